@@ -1,0 +1,103 @@
+"""What a model offers the studies: its hybrid system, section and parameters.
+
+A :class:`Model` is plain data plus a few functions of the section
+coordinates; it knows nothing of the studies that use it.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Callable, Mapping
+
+import numpy as np
+
+from stability.system import HybridSystem, Section
+
+
+@dataclass(frozen=True)
+class Parameter:
+    """A model parameter: unit, default, meaning, and the values it may take."""
+
+    name: str
+    unit: str
+    default: float | None
+    description: str
+    positive: bool = False          # strictly > 0
+    nonnegative: bool = False       # >= 0
+    boolean: bool = False           # stored as 0.0 / 1.0
+    minimum: float | None = None
+    maximum: float | None = None
+
+
+class ParameterError(ValueError):
+    """A bad parameter value; the message names the parameter and the value."""
+
+
+@dataclass(frozen=True)
+class Model:
+    name: str
+    system: HybridSystem
+    section: Section
+    parameters: tuple[Parameter, ...]
+    initial_guess: Callable[[Mapping[str, float]], np.ndarray]
+    apex_height: Callable[[np.ndarray, Mapping[str, float]], float]
+    diagnostics: Callable[..., dict] | None = None       # (trajectory, params) -> dict of flags
+    search_range: Callable[[Mapping[str, float]], list] | None = None  # [(lo, hi)] per coordinate
+    max_period: float = 10.0                             # s, a simulation limit for one return
+    notes: tuple[str, ...] = field(default_factory=tuple)
+
+    @property
+    def parameter_names(self) -> list[str]:
+        return [p.name for p in self.parameters]
+
+    def parameter(self, name: str) -> Parameter:
+        for p in self.parameters:
+            if p.name == name:
+                return p
+        raise ParameterError(f"{self.name}: unknown parameter {name!r}; known: {', '.join(self.parameter_names)}")
+
+    def resolve(self, overrides: Mapping[str, object] | None = None) -> dict[str, float]:
+        """Defaults updated by ``overrides``, every value checked; raises ParameterError."""
+        values: dict[str, float] = {}
+        given = dict(overrides or {})
+        for name in given:
+            self.parameter(name)
+        for p in self.parameters:
+            raw = given.get(p.name, p.default)
+            if raw is None:
+                raise ParameterError(f"{self.name}: parameter {p.name} ({p.unit}) is required: {p.description}")
+            values[p.name] = coerce(p, raw)
+        return values
+
+    def vector(self, values: Mapping[str, float]) -> np.ndarray:
+        return self.system.parameter_vector({k: values[k] for k in self.system.parameter_names})
+
+
+def coerce(p: Parameter, raw: object) -> float:
+    """One parameter value to float, with checks whose message names it."""
+    if p.boolean:
+        if isinstance(raw, str):
+            low = raw.strip().lower()
+            if low in ("true", "1", "yes", "on"):
+                return 1.0
+            if low in ("false", "0", "no", "off"):
+                return 0.0
+            raise ParameterError(f"parameter {p.name} must be true or false, got {raw!r}")
+        if raw in (0, 1, True, False):
+            return float(bool(raw))
+        raise ParameterError(f"parameter {p.name} must be true or false, got {raw!r}")
+    try:
+        value = float(raw)  # type: ignore[arg-type]
+    except (TypeError, ValueError):
+        raise ParameterError(f"parameter {p.name} must be a number ({p.unit}), got {raw!r}") from None
+    if not math.isfinite(value):
+        raise ParameterError(f"parameter {p.name} must be finite, got {raw!r}")
+    if p.positive and value <= 0:
+        raise ParameterError(f"parameter {p.name} must be > 0 ({p.unit}), got {value:g}")
+    if p.nonnegative and value < 0:
+        raise ParameterError(f"parameter {p.name} must be >= 0 ({p.unit}), got {value:g}")
+    if p.minimum is not None and value < p.minimum:
+        raise ParameterError(f"parameter {p.name} must be >= {p.minimum:g} ({p.unit}), got {value:g}")
+    if p.maximum is not None and value > p.maximum:
+        raise ParameterError(f"parameter {p.name} must be <= {p.maximum:g} ({p.unit}), got {value:g}")
+    return value

@@ -1,0 +1,17 @@
+"""tripedal's generic hybrid-systems engine.
+
+Knows nothing of robots: a model hands it a :class:`HybridSystem` and a
+:class:`Section`; the engine simulates, builds the differentiable Poincaré
+map, finds fixed points, multipliers, sweeps and continuations.
+"""
+from .system import (EITHER, FALLING, RISING, Guard, HybridSystem, Mode, ModeSequence, Section,
+                     Transition, Variable)
+from .simulate import (FailureEvent, GuardNotReached, SimulationError, TooManyEvents, Trajectory,
+                       simulate)
+from .poincare import MapError, PoincareMap, poincare_map
+from .floquet import (Multiplier, finite_difference_jacobian, floquet_multipliers,
+                      liouville_multiplier, saltation_jacobian)
+from .fixed_points import (FixedPoint, NoFixedPoint, SequenceChanged, first_return, fixed_point,
+                           fixed_points, simulated_map)
+
+__all__ = [name for name in dir() if not name.startswith("_")]

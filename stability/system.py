@@ -1,0 +1,248 @@
+"""A hybrid dynamical system as a value: modes, guards, resets, named states.
+
+Every function a model supplies (vector field, guard, reset, section lift and
+projection) is written once, symbolically, as ``fn(x, p)`` on CasADi SX
+expressions.  The engine turns them into numeric functions for the
+event-driven simulation and into differentiable building blocks for the
+Poincaré map, so a model never writes the same physics twice.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Callable, Mapping, Sequence
+
+import casadi as ca
+import numpy as np
+
+SymbolicFn = Callable[[ca.SX, ca.SX], ca.SX]
+
+FALLING = -1  #: guard fires when its value crosses zero from + to -
+RISING = +1   #: guard fires when its value crosses zero from - to +
+EITHER = 0    #: guard fires on any crossing
+
+
+@dataclass(frozen=True)
+class Variable:
+    """A named quantity (state, parameter, section coordinate) with its unit."""
+
+    name: str
+    unit: str = ""
+    description: str = ""
+
+
+@dataclass(frozen=True)
+class Guard:
+    """A zero-crossing event of a mode.
+
+    ``function(x, p)`` is a scalar whose zero crossing in ``direction`` fires
+    the event.  ``next_mode`` is the mode entered after ``reset`` (identity
+    if None); ``next_mode=None`` with ``failure`` set stops a simulation
+    with ``failure`` as the reason.  ``conditions`` are ``(name, fn)`` pairs
+    evaluated at the event: a negative value stops the simulation with a
+    failure naming the condition (e.g. SLIP liftoff with backward velocity).
+    """
+
+    name: str
+    function: SymbolicFn
+    direction: int
+    next_mode: str | None = None
+    reset: SymbolicFn | None = None
+    failure: str | None = None
+    conditions: tuple[tuple[str, SymbolicFn], ...] = ()
+
+    def __post_init__(self):
+        if self.direction not in (FALLING, RISING, EITHER):
+            raise ValueError(f"guard {self.name!r}: direction must be -1, 0 or +1, got {self.direction!r}")
+        if self.next_mode is None and self.failure is None:
+            raise ValueError(f"guard {self.name!r}: give next_mode or a failure reason")
+
+
+@dataclass(frozen=True)
+class Mode:
+    """A continuous mode: ``vector_field(x, p)`` and the guards that end it.
+
+    ``flow(x0, t, p)``, if given, is the closed-form solution of the vector
+    field (e.g. ballistic flight); the Poincaré map then uses it instead of
+    a numerical integrator.
+    """
+
+    name: str
+    vector_field: SymbolicFn
+    guards: tuple[Guard, ...]
+    flow: Callable[[ca.SX, ca.SX, ca.SX], ca.SX] | None = None
+
+    def guard(self, name: str) -> Guard:
+        for g in self.guards:
+            if g.name == name:
+                return g
+        raise KeyError(f"mode {self.name!r} has no guard {name!r}; it has {[g.name for g in self.guards]}")
+
+
+@dataclass(frozen=True)
+class HybridSystem:
+    """Named states and parameters, and the modes that act on them."""
+
+    name: str
+    states: tuple[Variable, ...]
+    parameters: tuple[Variable, ...]
+    modes: Mapping[str, Mode]
+
+    def __post_init__(self):
+        for mode in self.modes.values():
+            for g in mode.guards:
+                if g.next_mode is not None and g.next_mode not in self.modes:
+                    raise ValueError(f"guard {mode.name}.{g.name} leads to unknown mode {g.next_mode!r}")
+
+    @property
+    def nx(self) -> int:
+        return len(self.states)
+
+    @property
+    def np(self) -> int:
+        return len(self.parameters)
+
+    @property
+    def state_names(self) -> list[str]:
+        return [s.name for s in self.states]
+
+    @property
+    def parameter_names(self) -> list[str]:
+        return [p.name for p in self.parameters]
+
+    def parameter_vector(self, values: Mapping[str, float]) -> np.ndarray:
+        """Parameter dict -> vector in the system's order; names every missing or unknown key."""
+        unknown = sorted(set(values) - set(self.parameter_names))
+        if unknown:
+            raise KeyError(f"{self.name}: unknown parameter(s) {unknown}; known: {self.parameter_names}")
+        missing = [n for n in self.parameter_names if n not in values]
+        if missing:
+            raise KeyError(f"{self.name}: missing parameter(s) {missing}")
+        return np.array([float(values[n]) for n in self.parameter_names])
+
+    def symbols(self) -> tuple[ca.SX, ca.SX]:
+        return ca.SX.sym("x", self.nx), ca.SX.sym("p", self.np)
+
+
+@dataclass(frozen=True)
+class Section:
+    """A Poincaré section: the zero set of guard ``guard`` of mode ``mode``.
+
+    The section is parametrised by ``coordinates`` z (the reduced state: the
+    flow direction, cyclic coordinates and parameter-fixed conserved
+    quantities are not in it).  ``lift(z, p)`` gives the full state on the
+    section and ``project(x, p)`` the coordinates of a full state on it;
+    ``project(lift(z)) == z`` must hold.  ``removed`` says, for the report,
+    which trivial multipliers the construction removed and why.
+    """
+
+    mode: str
+    guard: str
+    coordinates: tuple[Variable, ...]
+    lift: SymbolicFn
+    project: SymbolicFn
+    removed: tuple[str, ...] = ()
+
+    @property
+    def nz(self) -> int:
+        return len(self.coordinates)
+
+    @property
+    def coordinate_names(self) -> list[str]:
+        return [c.name for c in self.coordinates]
+
+
+@dataclass(frozen=True)
+class Transition:
+    """One segment of a mode sequence: flow in ``mode`` until ``guard`` fires."""
+
+    mode: str
+    guard: str
+
+
+@dataclass(frozen=True)
+class ModeSequence:
+    """The signature of a hybrid orbit: the segments it visits, in order.
+
+    Discovered by the event-driven simulation, then held fixed for Newton and
+    differentiation (the last segment ends on the section's guard).
+    """
+
+    transitions: tuple[Transition, ...]
+
+    def __iter__(self):
+        return iter(self.transitions)
+
+    def __len__(self):
+        return len(self.transitions)
+
+    def __str__(self):
+        return " -> ".join(f"{t.mode}[{t.guard}]" for t in self.transitions)
+
+    def as_list(self) -> list[dict]:
+        return [{"mode": t.mode, "guard": t.guard} for t in self.transitions]
+
+
+def identity_reset(x: ca.SX, p: ca.SX) -> ca.SX:
+    return x
+
+
+@dataclass
+class NumericSystem:
+    """Numeric CasADi Functions of a system, built once and shared.
+
+    Kept separate from :class:`HybridSystem` so that the system stays a
+    plain, picklable value; this cache is rebuilt per process.
+    """
+
+    system: HybridSystem
+    vector_fields: dict = field(default_factory=dict)
+    jacobians: dict = field(default_factory=dict)
+    guards: dict = field(default_factory=dict)
+    guard_gradients: dict = field(default_factory=dict)
+    resets: dict = field(default_factory=dict)
+    reset_jacobians: dict = field(default_factory=dict)
+    conditions: dict = field(default_factory=dict)
+
+    @classmethod
+    def build(cls, system: HybridSystem) -> "NumericSystem":
+        x, p = system.symbols()
+        out = cls(system)
+        for mode in system.modes.values():
+            f = mode.vector_field(x, p)
+            out.vector_fields[mode.name] = ca.Function(f"f_{mode.name}", [x, p], [f])
+            out.jacobians[mode.name] = ca.Function(f"df_{mode.name}", [x, p], [ca.jacobian(f, x)])
+            for g in mode.guards:
+                key = (mode.name, g.name)
+                gx = g.function(x, p)
+                out.guards[key] = ca.Function(f"g_{mode.name}_{g.name}", [x, p], [gx])
+                out.guard_gradients[key] = ca.Function(f"dg_{mode.name}_{g.name}", [x, p], [ca.jacobian(gx, x)])
+                r = (g.reset or identity_reset)(x, p)
+                out.resets[key] = ca.Function(f"r_{mode.name}_{g.name}", [x, p], [r])
+                out.reset_jacobians[key] = ca.Function(f"dr_{mode.name}_{g.name}", [x, p], [ca.jacobian(r, x)])
+                out.conditions[key] = [
+                    (name, ca.Function(f"c_{mode.name}_{g.name}_{name}", [x, p], [fn(x, p)]))
+                    for name, fn in g.conditions
+                ]
+        return out
+
+
+_NUMERIC_CACHE: dict[int, NumericSystem] = {}
+
+
+def numeric(system: HybridSystem) -> NumericSystem:
+    """The (per-process cached) numeric functions of ``system``."""
+    key = id(system)
+    cached = _NUMERIC_CACHE.get(key)
+    if cached is None or cached.system is not system:
+        cached = NumericSystem.build(system)
+        _NUMERIC_CACHE[key] = cached
+    return cached
+
+
+def as_vector(values: Sequence[float] | np.ndarray, n: int, what: str) -> np.ndarray:
+    arr = np.asarray(values, dtype=float).reshape(-1)
+    if arr.size != n:
+        raise ValueError(f"{what}: expected {n} values, got {arr.size}")
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"{what}: non-finite value(s) {arr.tolist()}")
+    return arr
