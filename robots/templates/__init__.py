@@ -1,0 +1,1 @@
+"""The templates of the paper: AD vertical hopper, SLIP, fore-aft AD monopod."""
