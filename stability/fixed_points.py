@@ -178,7 +178,11 @@ def fixed_point(system: HybridSystem, section: Section, parameters, z_guess, *,
             notes.append(f"mode sequence changed during Newton: {sequence} -> {traj.sequence()}")
             sequence, durations = traj.sequence(), traj.durations()
             continue
-        orbit = first_return(system, section, z_star, p, t_max=t_max, max_events=max_events)
+        try:
+            orbit = first_return(system, section, z_star, p, t_max=t_max, max_events=max_events)
+        except SimulationError as exc:
+            raise SequenceChanged(f"Newton converged along {sequence} to {z_star.tolist()}, but the flow "
+                                  f"from there does not return: {exc}", 0.0) from None
         if orbit.sequence() != sequence:
             raise SequenceChanged(
                 f"Newton converged along {sequence}, but the orbit from the converged point "

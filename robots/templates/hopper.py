@@ -132,6 +132,11 @@ _xs, _ps = ca.SX.sym("x", 2), ca.SX.sym("p", len(PARAMETERS))
 _LEG_FORCE = ca.Function("leg_force", [_xs, _ps], [leg_force(_xs, _ps)])
 
 
+def _search_range(params) -> list[tuple[float, float]]:
+    """Apex deflections to scan for ``--all``: chi* grows like k_t^2 (exactly so without stance gravity)."""
+    return [(1e-3, max(2.0, 0.5 * params["kt"] ** 2 + 1.0))]
+
+
 def model() -> Model:
     return Model(
         name="hopper",
@@ -141,6 +146,6 @@ def model() -> Model:
         initial_guess=lambda params: np.array([START_HEIGHT - params["rest_length"]]),
         apex_height=lambda z, params: float(z[0] + params["rest_length"]),
         diagnostics=diagnostics,
-        search_range=lambda params: [(1e-3, 2.0)],
+        search_range=_search_range,
         notes=("AD law: tau = k_t x2/|x| (four-quadrant angle from the x2 axis); injects energy over stance",),
     )

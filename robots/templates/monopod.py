@@ -1,0 +1,254 @@
+"""The planar fore-aft actively damped (AD) monopod: the "single virtual leg" template.
+
+The three-legged robot of the paper is hypothesised to anchor one virtual
+leg that carries the AD vertical law along its axis and steps at a fixed
+angle (paper Sec. II-B, after Ghigliazza et al. 2003).  This module is that
+template in the sagittal plane: a point mass ``mass`` on a massless leg with
+a point foot, the hopper of :mod:`robots.templates.hopper` tilted.
+
+State x = (x, y, vx, vy, x_foot): mass position (m), velocity (m/s) and the
+foot position on the ground (m), meaningful in stance only.
+
+Leg angle convention: theta (rad) is measured from the *vertical*, positive
+when the foot is *ahead* of the mass (in +x).  At touchdown the leg is at
+theta_td = ``touchdown_angle``, so the foot lands at
+x_foot = x + L0 sin(theta_td), at height y = L0 cos(theta_td).  (The SLIP's
+alpha0, measured from the horizontal, is 90 deg - theta_td.)
+
+* flight: ballistic, closed form.  Guards ``touchdown`` (y - L0 cos theta_td
+  falling through zero; the reset places the foot) and ``apex`` (vy falling
+  through zero: the Poincaré section);
+* stance: the leg length r = |(x - x_foot, y)| obeys the AD law of the hopper
+  (eqs. ``stance``, ``controller``) as an axial force F = mass * a_r with
+
+      a_r = -(c/mass) r' - (k/mass)(r - L0) + kt x2/sqrt(x1^2 + x2^2),
+      x1 = r - L0,  x2 = r'/omega,  omega = sqrt(k/mass),
+
+  acting along the leg (the same four-quadrant angle convention as the
+  hopper: tau = kt cos(atan2(x1, x2)) = kt x2/|x| injects energy over
+  stance), and gravity acts on the mass: (x, y)'' = a_r e_leg - g e_y.
+  Guards: ``liftoff`` at r = L0 rising and the failure ``ground`` when the
+  mass reaches y = 0.
+
+Stance is bilateral, as in the hopper and the paper: it ends at r = L0
+rising whatever the sign of the leg force; the diagnostics report the
+minimum leg force and flag orbits on which the ground would have to pull.
+
+theta_lo: on the robot the liftoff angle set point acts through hip torque
+during stance.  On a point mass with a massless leg and a point foot there
+is no hip torque (the leg can only push along its axis) and the leg angle
+at liftoff is whatever the flow makes it, so a liftoff angle has no effect
+here; the template has no such parameter.  The liftoff angle reached is
+reported by the diagnostics.
+
+Energy is not conserved (the AD input injects, the damper dissipates), so
+the apex section has two coordinates: apex height y and forward speed vx.
+With touchdown_angle = 0 the vertical motion is exactly the hopper's (with
+stance_gravity on), see :func:`hopper_parameters`.
+"""
+from __future__ import annotations
+
+import math
+
+import casadi as ca
+import numpy as np
+
+from stability.system import FALLING, RISING, Guard, HybridSystem, Mode, Section, Variable
+
+from ..model import Model, Parameter
+
+PARAMETERS = (
+    Parameter("kt", "m/s^2", None, "AD gain k_t (mass-normalised), eq. controller, along the leg", nonnegative=True),
+    Parameter("c", "N s/m", 3.2, "leg damping constant c, Table 'Model Parameters'", nonnegative=True),
+    Parameter("k", "N/m", 1500.0, "leg spring constant k, Table 'Model Parameters'", positive=True),
+    Parameter("mass", "kg", 6.173, "mass mu, Table 'Model Parameters'", positive=True),
+    Parameter("rest_length", "m", 0.18, "leg rest length rho = L0, Table 'Model Parameters'", positive=True),
+    Parameter("gravity", "m/s^2", 9.81, "gravitational acceleration gamma", positive=True),
+    Parameter("touchdown_angle", "rad", 0.1,
+              "touchdown leg angle theta_td from the vertical, positive = foot ahead of the mass",
+              minimum=-1.2, maximum=1.2),
+)
+
+STATES = (
+    Variable("x", "m", "horizontal position of the mass"),
+    Variable("y", "m", "height of the mass above the ground"),
+    Variable("vx", "m/s", "horizontal velocity"),
+    Variable("vy", "m/s", "vertical velocity"),
+    Variable("x_foot", "m", "foot position on the ground (set at touchdown; unused in flight)"),
+)
+
+#: Index of each parameter in the system's parameter vector.
+KT, C, K, MASS, L0, G, THETA = range(7)
+
+#: The paper's starting height of the mass, chi0 in Table "Model Parameters" (m).
+START_HEIGHT = 0.28
+
+
+def leg_vector(x):
+    return x[0] - x[4], x[1]
+
+
+def leg_length(x):
+    dx, dy = leg_vector(x)
+    return ca.sqrt(dx**2 + dy**2)
+
+
+def leg_rate(x):
+    """r' = e_leg . v (m/s)."""
+    dx, dy = leg_vector(x)
+    return (dx * x[2] + dy * x[3]) / leg_length(x)
+
+
+def axial_acceleration(x, p):
+    """a_r = F/mass along the leg (m/s^2): spring, damper and the AD input."""
+    omega = ca.sqrt(p[K] / p[MASS])
+    r, rdot = leg_length(x), leg_rate(x)
+    x1, x2 = r - p[L0], rdot / omega
+    tau = p[KT] * x2 / ca.sqrt(x1**2 + x2**2)   # k_t cos(angle x), four-quadrant angle from the x2 axis
+    return -(p[C] / p[MASS]) * rdot - (p[K] / p[MASS]) * x1 + tau
+
+
+def leg_force(x, p):
+    """Axial force of the leg on the mass (N), positive = pushing."""
+    return p[MASS] * axial_acceleration(x, p)
+
+
+def stance_field(x, p):
+    dx, dy = leg_vector(x)
+    a = axial_acceleration(x, p) / leg_length(x)
+    return ca.vertcat(x[2], x[3], a * dx, a * dy - p[G], 0.0)
+
+
+def flight_field(x, p):
+    return ca.vertcat(x[2], x[3], 0.0, -p[G], 0.0)
+
+
+def flight_flow(x0, t, p):
+    g = p[G]
+    return ca.vertcat(x0[0] + x0[2] * t, x0[1] + x0[3] * t - 0.5 * g * t**2, x0[2], x0[3] - g * t, x0[4])
+
+
+def touchdown_height(p):
+    return p[L0] * ca.cos(p[THETA])
+
+
+def place_foot(x, p):
+    """Touchdown reset: the foot lands at L0 sin(theta_td) ahead of the mass."""
+    return ca.vertcat(x[0], x[1], x[2], x[3], x[0] + p[L0] * ca.sin(p[THETA]))
+
+
+def build_system() -> HybridSystem:
+    flight = Mode(
+        "flight",
+        flight_field,
+        (
+            Guard("touchdown", lambda x, p: x[1] - touchdown_height(p), FALLING, next_mode="stance",
+                  reset=place_foot),
+            Guard("apex", lambda x, p: x[3], FALLING, next_mode="flight"),
+        ),
+        flow=flight_flow,
+    )
+    stance = Mode(
+        "stance",
+        stance_field,
+        (
+            Guard("liftoff", lambda x, p: leg_length(x) - p[L0], RISING, next_mode="flight"),
+            Guard("ground", lambda x, p: x[1], FALLING,
+                  failure="the mass reached the ground (y = 0) in stance: the leg collapsed"),
+        ),
+    )
+    return HybridSystem(
+        "monopod",
+        states=STATES,
+        parameters=tuple(Variable(p.name, p.unit, p.description) for p in PARAMETERS),
+        modes={"flight": flight, "stance": stance},
+    )
+
+
+SECTION = Section(
+    mode="flight",
+    guard="apex",
+    coordinates=(Variable("y", "m", "apex height"), Variable("vx", "m/s", "forward speed at apex")),
+    lift=lambda z, p: ca.vertcat(0.0, z[0], z[1], 0.0, 0.0),
+    project=lambda x, p: ca.vertcat(x[1], x[2]),
+    removed=(
+        "flow direction: the apex section vy = 0",
+        "cyclic horizontal position x (set to 0 on the section)",
+        "foot position x_foot (irrelevant in flight, set by the touchdown reset)",
+    ),
+)
+
+
+def hopper_parameters(params) -> dict:
+    """The vertical hopper's parameters equal to a monopod's (stance_gravity on)."""
+    keys = ("kt", "c", "k", "mass", "rest_length", "gravity")
+    return {**{k: params[k] for k in keys}, "stance_gravity": 1.0}
+
+
+def search_range(params) -> list[tuple[float, float]]:
+    """Apex heights above touchdown height up to 3 L0 above it; forward speeds 0 to 2 m/s."""
+    y_td = params["rest_length"] * math.cos(params["touchdown_angle"])
+    return [(y_td + 1e-3, y_td + 3.0 * params["rest_length"]), (0.0, 2.0)]
+
+
+def initial_guess(params) -> np.ndarray:
+    """The paper's starting height chi0 = 0.28 m, and the speed of a symmetric stance guess.
+
+    For a stance of duration ~ pi/omega that is symmetric about the vertical,
+    the mass travels 2 L0 sin(theta_td) at roughly constant speed.
+    """
+    omega = math.sqrt(params["k"] / params["mass"])
+    vx = 2.0 * params["rest_length"] * math.sin(params["touchdown_angle"]) * omega / math.pi
+    return np.array([max(START_HEIGHT, params["rest_length"] * math.cos(params["touchdown_angle"]) + 0.02), vx])
+
+
+_xs, _ps = ca.SX.sym("x", 5), ca.SX.sym("p", len(PARAMETERS))
+_LEG_FORCE = ca.Function("monopod_leg_force", [_xs, _ps], [leg_force(_xs, _ps)])
+_LEG_LENGTH = ca.Function("monopod_leg_length", [_xs], [leg_length(_xs)])
+
+
+def diagnostics(trajectory, params) -> dict:
+    """Physical flags of one period: minimum leg force, compression, liftoff angle, speed."""
+    p = np.array([params[n] for n in trajectory.system.parameter_names])
+    fmin, rmin, ymin = np.inf, np.inf, np.inf
+    for seg in trajectory.segments:
+        if seg.mode == "stance":
+            fmin = min(fmin, min(float(_LEG_FORCE(x, p)) for x in seg.x))
+            rmin = min(rmin, min(float(_LEG_LENGTH(x)) for x in seg.x))
+        ymin = min(ymin, float(seg.x[:, 1].min()))
+    out = {
+        "min_leg_force": fmin,
+        "ground_must_pull": bool(fmin < 0),
+        "max_leg_compression": float(params["rest_length"] - rmin),
+        "min_mass_height": ymin,
+    }
+    lifts = [e for e in trajectory.events if e.guard == "liftoff"]
+    tds = [e for e in trajectory.events if e.guard == "touchdown"]
+    if lifts:
+        xl = lifts[0].state_before
+        out["liftoff_angle_rad"] = float(math.atan2(xl[4] - xl[0], xl[1]))  # same convention as theta_td
+        out["liftoff_vx"], out["liftoff_vy"] = float(xl[2]), float(xl[3])
+    if lifts and tds:
+        out["stance_time"] = float(lifts[0].time - tds[0].time)
+    if trajectory.events:
+        last = trajectory.events[-1]
+        out["stride_length"] = float(last.state_after[0] - trajectory.segments[0].x[0, 0])
+        out["mean_forward_speed"] = float(out["stride_length"] / last.time) if last.time > 0 else np.nan
+    return out
+
+
+def model() -> Model:
+    return Model(
+        name="monopod",
+        system=build_system(),
+        section=SECTION,
+        parameters=PARAMETERS,
+        initial_guess=initial_guess,
+        apex_height=lambda z, params: float(z[0]),
+        diagnostics=diagnostics,
+        search_range=search_range,
+        notes=("AD law along the leg: a_r = -(c/m) r' - (k/m)(r - L0) + k_t x2/|x| (four-quadrant angle "
+               "from the x2 axis, as the hopper); gravity acts on the mass in stance",
+               "touchdown_angle in rad from the vertical, positive = foot ahead; a liftoff angle has no "
+               "effect on a point mass (no hip torque)"),
+    )

@@ -1,0 +1,246 @@
+"""``tripedal``: the command line, a thin layer over the Python API.
+
+Exit codes: 0 success; 2 bad input (unknown model or parameter, a value
+that is NaN or out of range, a malformed --vary); 3 no periodic orbit
+(Newton failed or none exists at these parameters).  JSON goes to stdout;
+messages and errors go to stderr, one line, no traceback.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+EXIT_BAD_INPUT = 2
+EXIT_NO_ORBIT = 3
+
+EPILOG = """\
+examples:
+  tripedal fixed-point hopper --set kt=3.0
+  tripedal fixed-point hopper --set kt=5.5 --set c=11.9 --json
+  tripedal fixed-point slip --set touchdown_angle=68 --all --json
+  tripedal sweep hopper --vary kt=1:8:15 --set c=11.9 --out out/kt-sweep
+  tripedal simulate hopper --set kt=5.5 --hops 20 --out out/sim
+  tripedal figures --out out/figures --only kt1
+  tripedal parameters hopper        (lists a model's parameters, units, defaults)
+"""
+
+
+class UsageError(ValueError):
+    """Bad command-line input; reported on one line, exit code 2."""
+
+
+def parse_sets(items: list[str] | None) -> dict[str, str]:
+    out: dict[str, str] = {}
+    for item in items or []:
+        name, sep, value = item.partition("=")
+        if not sep or not name.strip() or not value.strip():
+            raise UsageError(f"--set expects NAME=VALUE, got {item!r}")
+        out[name.strip()] = value.strip()
+    return out
+
+
+def _model_and_params(args):
+    from robots.registry import get_model
+
+    model = get_model(args.model)
+    return model, model.resolve(parse_sets(args.set))
+
+
+def _print_json(obj) -> None:
+    json.dump(obj, sys.stdout, indent=2, allow_nan=False)
+    sys.stdout.write("\n")
+
+
+def _human_orbit(report: dict) -> str:
+    lines = [f"{report['model']}: periodic orbit along {' -> '.join(s['mode'] + '[' + s['guard'] + ']' for s in report['mode_sequence'])}"]
+    units = report.get("section_units", {})
+    for name, value in report["section"].items():
+        lines.append(f"  section {name:>12s} = {value:.10g} {units.get(name, '')}")
+    lines.append(f"  apex height         = {report['apex_height']:.10g} m")
+    lines.append(f"  period              = {report['period']:.10g} s")
+    mults = ", ".join(f"{m['re']:.8g}{m['im']:+.3g}j" if m["im"] else f"{m['re']:.8g}" for m in report["multipliers"])
+    lines.append(f"  multipliers         = {mults}   ({'stable' if report['stable'] else 'UNSTABLE'})")
+    lines.append(f"  removed by section  = {'; '.join(report['trivial_multipliers_removed'])}")
+    c = report["checks"]
+    lines.append(f"  checks: residual {c['residual']:.2e}, Jacobian vs central FD {c['jacobian_fd_max_rel_err']:.2e}, "
+                 f"vs saltation product {c.get('jacobian_saltation_max_rel_err') or float('nan'):.2e}, "
+                 f"map vs simulation {c['map_vs_simulation_max_abs_err']:.2e}")
+    if c.get("piecewise_smooth"):
+        lines.append(f"  WARNING: simultaneous events {c['simultaneous_events']}: the map is only piecewise smooth here")
+    for key, value in (report.get("physics") or {}).items():
+        lines.append(f"  {key:<20s}= {value}")
+    flags = report.get("physics") or {}
+    if flags.get("unphysical"):
+        lines.append("  FLAG: unphysical orbit - the body would reach the ground (compression beyond the rest length)")
+    if flags.get("ground_must_pull"):
+        lines.append("  FLAG: the leg force goes negative in stance - the ground would have to pull")
+    for note in report.get("notes", []):
+        lines.append(f"  note: {note}")
+    return "\n".join(lines)
+
+
+def cmd_fixed_point(args) -> int:
+    from studies.orbits import find_all_orbits, find_orbit, orbit_report
+
+    model, params = _model_and_params(args)
+    if args.all:
+        found = find_all_orbits(model, params)
+        reports = [orbit_report(model, params, fp) for fp in found]
+        if args.json:
+            _print_json({"fixed_points": reports})
+        else:
+            for r in reports:
+                print(_human_orbit(r))
+        if not found:
+            print(f"tripedal: {model.name}: no fixed point found in {model.search_range(params)}", file=sys.stderr)
+            return EXIT_NO_ORBIT
+        return 0
+    fp = find_orbit(model, params)
+    report = orbit_report(model, params, fp)
+    if args.json:
+        _print_json(report)
+    else:
+        print(_human_orbit(report))
+    return 0
+
+
+def cmd_sweep(args) -> int:
+    from studies.sweeps import parse_vary, run_sweep
+
+    try:
+        varies = [parse_vary(v) for v in args.vary]
+    except ValueError as exc:
+        raise UsageError(str(exc)) from None
+    fixed = parse_sets(args.set)
+    from robots.registry import get_model
+
+    model = get_model(args.model)
+    for name, _ in varies:
+        model.parameter(name)
+    model.resolve({**fixed, **{name: values[0] for name, values in varies}})
+    summary = run_sweep(args.model, varies, fixed, args.out, workers=args.workers, progress=not args.quiet,
+                        command=" ".join(sys.argv))
+    print(f"tripedal: sweep done: {summary.get('converged', '?')} converged, {summary.get('failed', '?')} failed, "
+          f"{summary.get('reused', 0)} reused from a previous run -> {args.out}", file=sys.stderr)
+    return 0
+
+
+def cmd_simulate(args) -> int:
+    from studies.simulation import run_simulation
+
+    model, params = _model_and_params(args)
+    if args.hops < 1:
+        raise UsageError(f"--hops must be >= 1, got {args.hops}")
+    result = run_simulation(model, params, hops=args.hops, out_dir=args.out)
+    if args.json:
+        _print_json(result)
+    else:
+        print(f"{model.name}: {len(result['apex_heights'])} apexes, stopped: {result['stopped']}")
+        for i, h in enumerate(result["apex_heights"], 1):
+            print(f"  apex {i:3d}: {h:.6f} m")
+        if args.out:
+            print(f"  wrote {', '.join(result['files'])}")
+    return 0
+
+
+def cmd_figures(args) -> int:
+    import paper_figures
+
+    try:
+        paths = paper_figures.generate(Path(args.out), only=args.only or None, progress=not args.quiet)
+    except (KeyError, ValueError) as exc:
+        raise UsageError(str(exc)) from None
+    for p in paths:
+        print(p)
+    return 0
+
+
+def cmd_parameters(args) -> int:
+    from robots.registry import get_model
+
+    model = get_model(args.model)
+    rows = [{"name": p.name, "unit": p.unit, "default": p.default, "description": p.description}
+            for p in model.parameters]
+    if args.json:
+        _print_json(rows)
+    else:
+        for r in rows:
+            default = "required" if r["default"] is None else f"{r['default']:g}"
+            print(f"  {r['name']:<16s} {default:>10s} {r['unit']:<8s} {r['description']}")
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="tripedal",
+        description="Poincaré stability of hybrid legged-robot models: periodic orbits, exact "
+                    "Floquet multipliers (every Jacobian cross-checked), sweeps, paper figures.",
+        epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    def model_command(name, help_text):
+        p = sub.add_parser(name, help=help_text, description=help_text, epilog=EPILOG,
+                           formatter_class=argparse.RawDescriptionHelpFormatter)
+        p.add_argument("model", metavar="MODEL", help="hopper, slip or monopod")
+        p.add_argument("--set", action="append", metavar="NAME=VALUE",
+                       help="set a parameter (repeatable); `tripedal parameters MODEL` lists them")
+        return p
+
+    p = model_command("fixed-point", "find the periodic orbit (fixed point of the apex return map) and its multipliers")
+    p.add_argument("--all", action="store_true", help="find every fixed point over the model's search range")
+    p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
+    p.set_defaults(func=cmd_fixed_point)
+
+    p = model_command("sweep", "fixed points and spectra over a 1-D or 2-D parameter grid (resumable)")
+    p.add_argument("--vary", action="append", required=True, metavar="NAME=START:STOP:COUNT",
+                   help="a swept parameter; START and STOP included (like numpy.linspace); repeat for 2-D")
+    p.add_argument("--out", required=True, metavar="DIR", help="results.csv, spectra and metadata.json go here")
+    p.add_argument("--workers", type=int, default=None, help="processes (default: min(2, cores))")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=cmd_sweep)
+
+    p = model_command("simulate", "event-driven simulation from the model's starting state")
+    p.add_argument("--hops", type=int, default=10, help="number of apexes to simulate (default 10)")
+    p.add_argument("--out", metavar="DIR", help="write trajectory.csv and plots here")
+    p.add_argument("--json", action="store_true", help="print per-hop results as JSON on stdout")
+    p.set_defaults(func=cmd_simulate)
+
+    p = sub.add_parser("figures", help="regenerate the paper's figures (PNG and PDF)")
+    p.add_argument("--out", default="figures", metavar="DIR", help="output folder (default ./figures)")
+    p.add_argument("--only", nargs="+", metavar="NAME", help="only these figures")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=cmd_figures)
+
+    p = sub.add_parser("parameters", help="list a model's parameters with units and defaults")
+    p.add_argument("model", metavar="MODEL")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=cmd_parameters)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    from robots.model import ParameterError
+    from stability import NoFixedPoint, SimulationError
+
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return args.func(args)
+    except (ParameterError, UsageError) as exc:
+        print(f"tripedal: error: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except NoFixedPoint as exc:
+        print(f"tripedal: no periodic orbit: {exc}", file=sys.stderr)
+        return EXIT_NO_ORBIT
+    except SimulationError as exc:
+        print(f"tripedal: simulation failed: {exc}", file=sys.stderr)
+        return EXIT_NO_ORBIT
+    except KeyboardInterrupt:
+        print("tripedal: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,71 @@
+"""The CLI contract: JSON on stdout, one-line errors on stderr, exit codes 0 / 2 / 3."""
+import json
+import subprocess
+import sys
+
+import pytest
+
+from studies.cli import main
+
+
+def run(capsys, *argv):
+    code = main(list(argv))
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+def test_fixed_point_json_contract(capsys):
+    code, out, err = run(capsys, "fixed-point", "hopper", "--set", "kt=5.5", "--set", "c=11.9", "--json")
+    assert code == 0
+    report = json.loads(out)
+    for key in ("model", "parameters", "section", "apex_height", "period", "multipliers", "stable",
+                "mode_sequence", "checks"):
+        assert key in report
+    assert report["parameters"]["stance_gravity"] is True and report["parameters"]["k"] == 1500.0
+    assert report["apex_height"] == pytest.approx(report["section"]["chi"] + 0.18)
+    assert report["checks"]["jacobian_fd_max_rel_err"] < 1e-6
+    assert report["multipliers"][0]["im"] == 0.0 and report["stable"]
+    assert [s["mode"] for s in report["mode_sequence"]] == ["flight", "stance", "flight"]
+
+
+def test_fixed_point_all(capsys):
+    code, out, _ = run(capsys, "fixed-point", "hopper", "--set", "kt=2", "--set", "c=11.9", "--all", "--json")
+    assert code == 0 and len(json.loads(out)["fixed_points"]) == 1
+
+
+@pytest.mark.parametrize("argv, needle", [
+    (["fixed-point", "hopper"], "kt"),
+    (["fixed-point", "hopper", "--set", "kt=nan"], "kt"),
+    (["fixed-point", "hopper", "--set", "kt=3", "--set", "mass=-1"], "mass"),
+    (["fixed-point", "hopper", "--set", "kt=3", "--set", "k=0"], "k"),
+    (["fixed-point", "hopper", "--set", "kt=3", "--set", "wings=2"], "wings"),
+    (["fixed-point", "hopper", "--set", "kt"], "NAME=VALUE"),
+    (["fixed-point", "hopper", "--set", "kt=3", "--set", "stance_gravity=maybe"], "stance_gravity"),
+    (["fixed-point", "unicorn", "--set", "kt=3"], "unicorn"),
+])
+def test_bad_input_is_one_line_exit_2(capsys, argv, needle):
+    code, out, err = run(capsys, *argv)
+    assert code == 2 and out == ""
+    assert needle in err and len(err.strip().splitlines()) == 1 and "Traceback" not in err
+
+
+def test_no_orbit_exit_3(capsys):
+    code, out, err = run(capsys, "fixed-point", "hopper", "--set", "kt=0")
+    assert code == 3 and "no periodic orbit" in err and "|P(z)-z|" in err
+    code, out, err = run(capsys, "fixed-point", "hopper", "--set", "kt=0", "--all", "--json")
+    assert code == 3 and json.loads(out) == {"fixed_points": []}
+
+
+def test_simulate_writes_table_and_plot(capsys, tmp_path):
+    code, out, _ = run(capsys, "simulate", "hopper", "--set", "kt=5.5", "--set", "c=11.9", "--hops", "4",
+                       "--out", str(tmp_path), "--json")
+    result = json.loads(out)
+    assert code == 0 and len(result["apex_heights"]) == 4
+    assert (tmp_path / "trajectory.csv").stat().st_size > 0 and (tmp_path / "trajectory.png").exists()
+    # the paper's start is 0.28 m; the stable orbit at these parameters is at 0.51 m: hops climb toward it
+    assert 0.28 < result["apex_heights"][0] < result["apex_heights"][-1] < 0.51
+
+
+def test_console_script_help():
+    out = subprocess.run([sys.executable, "-m", "studies.cli", "--help"], capture_output=True, text=True)
+    assert out.returncode == 0 and "fixed-point" in out.stdout and "examples" in out.stdout

@@ -1,0 +1,144 @@
+"""The engine on small systems whose answers are known in closed form."""
+import math
+
+import casadi as ca
+import numpy as np
+import pytest
+
+from stability import (EITHER, FALLING, RISING, Guard, GuardNotReached, HybridSystem, Mode, NoFixedPoint,
+                       Section, TooManyEvents, Variable, first_return, fixed_point, floquet_multipliers,
+                       poincare_map, simulate)
+from stability.floquet import finite_difference_jacobian, saltation_jacobian
+from toy_systems import kicked_ball, line
+
+G = 9.81
+
+
+def run_line(speed, guard):
+    system = line(speed, [guard])
+    return simulate(system, [0.0], [0.0], "run", t_max=5.0, stop_at=("run", guard.name))
+
+
+@pytest.mark.parametrize("speed, direction, fires", [
+    (+1.0, RISING, True), (+1.0, FALLING, False), (+1.0, EITHER, True),
+    (-1.0, FALLING, True), (-1.0, RISING, False), (-1.0, EITHER, True),
+])
+def test_guard_directions(speed, direction, fires):
+    # x' = speed from 0; the guard x - 0.5 speed crosses at t = 0.5 s in the direction of motion
+    guard = Guard("cross", lambda x, p: x[0] - 0.5 * speed, direction, next_mode="done")
+    traj = run_line(speed, guard)
+    if fires:
+        assert traj.status == "stopped"
+        assert traj.events[0].time == pytest.approx(0.5, abs=1e-12)
+    else:
+        assert traj.status == "time_limit" and not traj.events
+
+
+def test_several_guards_fire_in_time_order():
+    # three guards of one mode crossing 1e-7 s apart, listed out of order
+    gs = [Guard(f"g{i}", (lambda x, p, c=c: x[0] - c), RISING, next_mode="done")
+          for i, c in ((2, 1.0 + 2e-7), (0, 1.0), (1, 1.0 + 1e-7))]
+    traj = simulate(line(1.0, gs), [0.0], [0.0], "run", t_max=5.0)
+    assert traj.events[0].guard == "g0"
+    assert traj.events[0].time == pytest.approx(1.0, abs=1e-12)
+
+
+def test_simultaneous_crossing_fires_both_and_is_marked():
+    # a guard of the next mode is already zero and moving in its firing direction
+    system = HybridSystem("two", (Variable("x"),), (Variable("d"),), {
+        "a": Mode("a", lambda x, p: ca.vertcat(1.0 + 0 * p[0]),
+                  (Guard("first", lambda x, p: x[0] - 1.0, RISING, next_mode="b"),)),
+        "b": Mode("b", lambda x, p: ca.vertcat(1.0 + 0 * p[0]),
+                  (Guard("second", lambda x, p: x[0] - 1.0, RISING, next_mode="c"),)),
+        "c": Mode("c", lambda x, p: ca.vertcat(0 * x[0]), ()),
+    })
+    traj = simulate(system, [0.0], [0.0], "a", t_max=3.0, stop_at=("b", "second"))
+    assert [e.guard for e in traj.events] == ["first", "second"]
+    assert traj.events[1].time == pytest.approx(traj.events[0].time, abs=1e-12)
+    assert traj.events[0].simultaneous
+
+
+def test_event_cap_raises_clearly():
+    # a ball with restitution 0.5 and no kick: infinitely many impacts in finite time (Zeno)
+    system, _ = kicked_ball()
+    with pytest.raises(TooManyEvents, match="max_events = 30"):
+        simulate(system, [1.0, 0.0], [G, 0.5, 0.0], "air", t_max=10.0, max_events=30)
+
+
+def test_guard_never_reached_is_a_clear_error():
+    system, section = kicked_ball()
+    # g < 0: the ball rises forever, the apex is never reached again
+    with pytest.raises(GuardNotReached, match="not reached again within t_max = 2.0 s"):
+        first_return(system, section, [1.0], [-G, 0.5, 1.0], t_max=2.0)
+
+
+def test_failure_guard_stops_with_reason():
+    guard = Guard("wall", lambda x, p: x[0] - 1.0, RISING, failure="hit the wall")
+    traj = simulate(line(1.0, [guard]), [0.0], [0.0], "run", t_max=5.0)
+    assert traj.status == "failure" and traj.reason == "hit the wall"
+
+
+def test_ballistic_flight_closed_form():
+    system, _ = kicked_ball()
+    h0 = 0.7
+    traj = simulate(system, [h0, 0.0], [G, 0.8, 0.0], "air", t_max=5.0, stop_at=("air", "impact"),
+                    start_guard="apex")
+    t_impact = math.sqrt(2 * h0 / G)
+    assert traj.events[0].time == pytest.approx(t_impact, rel=1e-12)
+    assert traj.events[0].state_before[1] == pytest.approx(-G * t_impact, rel=1e-10)
+    assert traj.events[0].state_after[1] == pytest.approx(0.8 * G * t_impact, rel=1e-10)
+
+
+@pytest.mark.parametrize("e, b", [(0.5, 2.0), (0.8, 1.0), (0.0, 3.0)])
+def test_kicked_ball_fixed_point_and_multiplier_closed_form(e, b):
+    system, section = kicked_ball()
+    p = [G, e, b]
+    fp = fixed_point(system, section, p, [0.5])
+    s_star = b / (1 - e)
+    assert fp.z[0] == pytest.approx(s_star**2 / (2 * G), rel=1e-11)
+    assert fp.period == pytest.approx(2 * s_star / G, rel=1e-11)
+    (mult,) = fp.multipliers
+    assert mult.value.real == pytest.approx(e, abs=1e-10)
+    assert mult.impact_zero == (e == 0.0)
+    assert fp.checks["jacobian_fd_max_rel_err"] < 1e-8
+    assert fp.checks["jacobian_saltation_max_rel_err"] < 1e-10
+
+
+def test_jacobian_off_the_fixed_point_matches_closed_form_fd_and_saltation():
+    system, section = kicked_ball()
+    e, b, h = 0.6, 1.5, 0.3
+    p = [G, e, b]
+    traj = first_return(system, section, [h], p)
+    pmap = poincare_map(system, section, traj.sequence())
+    value = pmap.with_jacobian([h], p, traj.durations())
+    s = math.sqrt(2 * G * h)
+    assert value.z_next[0] == pytest.approx((e * s + b) ** 2 / (2 * G), rel=1e-12)
+    exact = e * (e * s + b) / s
+    assert value.jacobian[0, 0] == pytest.approx(exact, rel=1e-11)
+    assert finite_difference_jacobian(pmap, [h], p, value.durations)[0, 0] == pytest.approx(exact, rel=1e-8)
+    assert saltation_jacobian(pmap, [h], p, value.durations)[0, 0] == pytest.approx(exact, rel=1e-11)
+
+
+def test_multipliers_sorted_and_impact_zeros_marked():
+    J = np.diag([0.2, -0.9, 1e-14, 0.5])
+    mults = floquet_multipliers(J)
+    assert [round(m.modulus, 6) for m in mults] == [0.9, 0.5, 0.2, 0.0]
+    assert [m.impact_zero for m in mults] == [False, False, False, True]
+
+
+def test_no_fixed_point_reports_residual():
+    system, section = kicked_ball()
+    # no kick: the bounce decays, P(h) = e^2 h has only h = 0, which is not a bounce
+    with pytest.raises(NoFixedPoint) as info:
+        fixed_point(system, section, [G, 0.5, 0.0], [1.0], max_iter=8)
+    assert "does not return" in str(info.value) or "|P(z)-z|" in str(info.value)
+
+
+def test_bad_inputs_name_the_problem():
+    system, section = kicked_ball()
+    with pytest.raises(ValueError, match="non-finite"):
+        fixed_point(system, section, [G, 0.5, float("nan")], [1.0])
+    with pytest.raises(ValueError, match="expected 3 values"):
+        fixed_point(system, section, [G, 0.5], [1.0])
+    with pytest.raises(ValueError, match="direction"):
+        Guard("g", lambda x, p: x[0], 2, next_mode="a")

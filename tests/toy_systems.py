@@ -1,0 +1,33 @@
+"""Small hybrid systems with closed-form answers, for testing the engine."""
+import casadi as ca
+
+from stability import FALLING, RISING, EITHER, Guard, HybridSystem, Mode, Section, Variable
+
+
+def kicked_ball() -> tuple[HybridSystem, Section]:
+    """A ball bouncing with restitution e and a velocity kick b at each impact.
+
+    State (h, v); parameters (g, e, b).  Impact: v+ = -e v- + b.  Apex map:
+    h' = (e sqrt(2 g h) + b)^2 / (2 g); fixed point sqrt(2 g h*) = b/(1 - e),
+    and its multiplier is exactly e (e = 0: a plastic impact, multiplier 0).
+    """
+    def flow(x, t, p):
+        return ca.vertcat(x[0] + x[1] * t - 0.5 * p[0] * t**2, x[1] - p[0] * t)
+
+    air = Mode("air", lambda x, p: ca.vertcat(x[1], -p[0]), (
+        Guard("impact", lambda x, p: x[0], FALLING, next_mode="air",
+              reset=lambda x, p: ca.vertcat(x[0], -p[1] * x[1] + p[2])),
+        Guard("apex", lambda x, p: x[1], FALLING, next_mode="air"),
+    ), flow=flow)
+    system = HybridSystem("kicked_ball", (Variable("h", "m"), Variable("v", "m/s")),
+                          (Variable("g", "m/s^2"), Variable("e"), Variable("b", "m/s")), {"air": air})
+    section = Section("air", "apex", (Variable("h", "m"),), lambda z, p: ca.vertcat(z[0], 0.0),
+                      lambda x, p: x[0], removed=("flow direction (apex)",))
+    return system, section
+
+
+def line(speed: float = 1.0, guards=()) -> HybridSystem:
+    """x' = speed in one mode 'run', with the given guards (for direction tests)."""
+    return HybridSystem("line", (Variable("x"),), (Variable("dummy"),),
+                        {"run": Mode("run", lambda x, p: ca.vertcat(speed + 0 * p[0]), tuple(guards)),
+                         "done": Mode("done", lambda x, p: ca.vertcat(0 * x[0]), ())})
