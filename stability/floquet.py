@@ -96,7 +96,7 @@ def saltation_jacobian(pmap: PoincareMap, z, p, durations) -> np.ndarray:
         M = Phi @ M
         x_minus = x_events[:, i]
         key = (tr.mode, tr.guard)
-        f_minus = np.asarray(num.vector_fields[tr.mode](x_minus, p)).reshape(-1)
+        f_minus = num.vector_fields[tr.mode](x_minus, p)
         dg = np.asarray(num.guard_gradients[key](x_minus, p)).reshape(-1)
         rate = float(dg @ f_minus)
         if i == n - 1:   # the section: project along the flow

@@ -186,9 +186,49 @@ def identity_reset(x: ca.SX, p: ca.SX) -> ca.SX:
     return x
 
 
+class FastFunction:
+    """A numeric CasADi Function evaluated through a preallocated buffer.
+
+    A plain ``Function.__call__`` from Python costs ~30 us in argument
+    conversion; the buffer interface costs < 1 us, which is what makes the
+    event-driven simulation (thousands of vector-field calls) cheap.
+    Scalar outputs come back as ``float``, vectors as 1-D arrays, matrices
+    as 2-D arrays.  Not re-entrant: one buffer per function and process.
+    """
+
+    def __init__(self, fn: ca.Function, kind: str = "vector"):
+        if kind not in ("scalar", "vector", "matrix"):
+            raise ValueError(f"kind must be scalar, vector or matrix, got {kind!r}")
+        self.fn, self.kind = fn, kind
+        self._buffer, self._handle = fn.buffer()
+        self._args = [np.zeros(fn.nnz_in(i)) for i in range(fn.n_in())]
+        self._res = [np.zeros(fn.nnz_out(i)) for i in range(fn.n_out())]
+        self._shapes = [fn.size_out(i) for i in range(fn.n_out())]
+        for i, a in enumerate(self._args):
+            self._buffer.set_arg(i, memoryview(a))
+        for i, r in enumerate(self._res):
+            self._buffer.set_res(i, memoryview(r))
+
+    def __call__(self, *inputs):
+        for buf, value in zip(self._args, inputs):
+            buf[:] = np.ravel(value)
+        self._buffer._eval()
+        rows, cols = self._shapes[0]
+        res = self._res[0]
+        if self.kind == "scalar":
+            return float(res[0])
+        if self.kind == "vector":
+            return res.copy()
+        return res.reshape((rows, cols), order="F").copy()
+
+
+def _dense_function(name, inputs, output, kind="vector") -> FastFunction:
+    return FastFunction(ca.Function(name, inputs, [ca.densify(output)]), kind)
+
+
 @dataclass
 class NumericSystem:
-    """Numeric CasADi Functions of a system, built once and shared.
+    """Numeric functions of a system, built once and shared.
 
     Kept separate from :class:`HybridSystem` so that the system stays a
     plain, picklable value; this cache is rebuilt per process.
@@ -209,18 +249,20 @@ class NumericSystem:
         out = cls(system)
         for mode in system.modes.values():
             f = mode.vector_field(x, p)
-            out.vector_fields[mode.name] = ca.Function(f"f_{mode.name}", [x, p], [f])
-            out.jacobians[mode.name] = ca.Function(f"df_{mode.name}", [x, p], [ca.jacobian(f, x)])
+            out.vector_fields[mode.name] = _dense_function(f"f_{mode.name}", [x, p], f)
+            out.jacobians[mode.name] = _dense_function(f"df_{mode.name}", [x, p], ca.jacobian(f, x), "matrix")
             for g in mode.guards:
                 key = (mode.name, g.name)
                 gx = g.function(x, p)
-                out.guards[key] = ca.Function(f"g_{mode.name}_{g.name}", [x, p], [gx])
-                out.guard_gradients[key] = ca.Function(f"dg_{mode.name}_{g.name}", [x, p], [ca.jacobian(gx, x)])
+                out.guards[key] = _dense_function(f"g_{mode.name}_{g.name}", [x, p], gx, "scalar")
+                out.guard_gradients[key] = _dense_function(f"dg_{mode.name}_{g.name}", [x, p],
+                                                           ca.jacobian(gx, x).T)
                 r = (g.reset or identity_reset)(x, p)
-                out.resets[key] = ca.Function(f"r_{mode.name}_{g.name}", [x, p], [r])
-                out.reset_jacobians[key] = ca.Function(f"dr_{mode.name}_{g.name}", [x, p], [ca.jacobian(r, x)])
+                out.resets[key] = _dense_function(f"r_{mode.name}_{g.name}", [x, p], r)
+                out.reset_jacobians[key] = _dense_function(f"dr_{mode.name}_{g.name}", [x, p],
+                                                           ca.jacobian(r, x), "matrix")
                 out.conditions[key] = [
-                    (name, ca.Function(f"c_{mode.name}_{g.name}_{name}", [x, p], [fn(x, p)]))
+                    (name, _dense_function(f"c_{mode.name}_{g.name}_{name}", [x, p], fn(x, p), "scalar"))
                     for name, fn in g.conditions
                 ]
         return out

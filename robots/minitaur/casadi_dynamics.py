@@ -69,6 +69,8 @@ class JointTree:
     parents: tuple[int, ...]
     placements: tuple[tuple[np.ndarray, np.ndarray], ...]  # (R, p) of joint i in its parent
     inertias: tuple[np.ndarray, ...]  # 6x6 spatial inertia of body i in joint frame i
+    masses: tuple[float, ...]  # [kg] of body i
+    levers: tuple[np.ndarray, ...]  # [m] centre of mass of body i in joint frame i
     joints: tuple[_Joint | None, ...]
     armature: np.ndarray  # [kg m^2 or kg] per velocity coordinate, added to the mass matrix
     gravity: np.ndarray  # spatial gravity acceleration [linear; angular] in the world frame
@@ -102,6 +104,8 @@ def joint_tree(model: pin.Model) -> JointTree:
         parents=tuple(int(p) for p in model.parents),
         placements=tuple((np.array(m.rotation), np.array(m.translation)) for m in model.jointPlacements),
         inertias=tuple(np.array(inertia.matrix()) for inertia in model.inertias),
+        masses=tuple(float(inertia.mass) for inertia in model.inertias),
+        levers=tuple(np.array(inertia.lever) for inertia in model.inertias),
         joints=tuple(joints),
         armature=np.array(model.armature, dtype=float),
         gravity=np.array(model.gravity.vector, dtype=float),
@@ -416,12 +420,9 @@ def center_of_mass_function(model: pin.Model) -> ca.Function:
     world = _world_placements(tree, _local_placements(tree, q))
     total, moment = 0.0, ca.SX.zeros(3, 1)
     for i in range(1, tree.njoints):
-        mass = tree.inertias[i][0, 0]
-        # Inertia matrix block [0:3, 3:6] is -m [c]x, so c = (I[5,1], I[3,2], I[4,0]) / m.
-        lever = np.array([tree.inertias[i][5, 1], tree.inertias[i][3, 2], tree.inertias[i][4, 0]]) / mass if mass > 0 else np.zeros(3)
         rot, pos = world[i]
-        moment += mass * (rot @ ca.DM(lever) + pos)
-        total += mass
+        moment += tree.masses[i] * (rot @ ca.DM(tree.levers[i]) + pos)
+        total += tree.masses[i]
     return ca.Function("center_of_mass", [q], [moment / total], ["q"], ["com"])
 
 
@@ -481,17 +482,19 @@ def in_tangent_coordinates(function: ca.Function, model: pin.Model, q_input: str
     space Pinocchio's derivatives and Floquet analysis of the floating base live in.
     """
     tree = joint_tree(model)
-    q0, dq = ca.SX.sym("q0", tree.nq), ca.SX.sym("dq", tree.nv)
     names = function.name_in()
     if q_input not in names:
         raise ValueError(f"q_input = {q_input!r} is not an input of {function.name()} (inputs: {names})")
-    others = [ca.SX.sym(n, function.size_in(n)) for n in names if n != q_input]
-    args = {n: s for n, s in zip([n for n in names if n != q_input], others)}
-    args[q_input] = integrate_sx(tree, q0, dq)
-    outputs = function.call(args)
-    out_names = function.name_out()
+    q0, dq = ca.SX.sym("q0", tree.nq), ca.SX.sym("dq", tree.nv)
+    rest = [n for n in names if n != q_input]
+    args = {n: ca.SX.sym(n, function.sparsity_in(n)) for n in rest}
+    outputs = function.call({**args, q_input: integrate_sx(tree, q0, dq)})
     return ca.Function(
-        f"{function.name()}_tangent", [q0, dq, *others], [outputs[n] for n in out_names], ["q0", "dq", *[n for n in names if n != q_input]], out_names
+        f"{function.name()}_tangent",
+        [q0, dq, *args.values()],
+        [outputs[n] for n in function.name_out()],
+        ["q0", "dq", *rest],
+        function.name_out(),
     )
 
 

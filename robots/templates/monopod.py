@@ -185,21 +185,77 @@ def hopper_parameters(params) -> dict:
     return {**{k: params[k] for k in keys}, "stance_gravity": 1.0}
 
 
+def _speed_estimate(params) -> float:
+    """2 L0 sin(theta_td) / (pi/omega): the speed of a symmetric stance lasting half a spring period."""
+    omega = math.sqrt(params["k"] / params["mass"])
+    return 2.0 * params["rest_length"] * math.sin(params["touchdown_angle"]) * omega / math.pi
+
+
 def search_range(params) -> list[tuple[float, float]]:
-    """Apex heights above touchdown height up to 3 L0 above it; forward speeds 0 to 2 m/s."""
+    """Apex heights from touchdown height to 2 L0 above it; forward speeds 0.5 to 1.5 times the
+    symmetric-stance estimate 2 L0 sin(theta_td) omega/pi (the fore-aft multiplier is large, so
+    Newton needs starts near the right speed; a wider speed grid only adds failed starts)."""
     y_td = params["rest_length"] * math.cos(params["touchdown_angle"])
-    return [(y_td + 1e-3, y_td + 3.0 * params["rest_length"]), (0.0, 2.0)]
+    v = _speed_estimate(params)
+    speeds = sorted((0.5 * v, 1.5 * v)) if v != 0.0 else [-0.05, 0.05]
+    return [(y_td + 1e-3, y_td + 2.0 * params["rest_length"]), tuple(speeds)]
+
+
+def liftoff_angle_gap(params, y: float, vx: float) -> float:
+    """theta_lo + theta_td for the stance that follows the apex (y, vx): zero for a symmetric stance."""
+    from stability import simulate
+
+    system = _SYSTEM
+    p = system.parameter_vector({n: params[n] for n in system.parameter_names})
+    traj = simulate(system, [0.0, y, vx, 0.0, 0.0], p, "flight", t_max=10.0, stop_at=("stance", "liftoff"),
+                    start_guard="apex")
+    if traj.status != "stopped":
+        raise ValueError(f"monopod: no liftoff from apex y = {y:g} m, vx = {vx:g} m/s ({traj.reason})")
+    xl = traj.events[-1].state_before
+    return float(math.atan2(xl[4] - xl[0], xl[1])) + params["touchdown_angle"]
+
+
+def symmetric_speed(params, y: float) -> float:
+    """Apex forward speed (m/s) from which the stance is symmetric (theta_lo = -theta_td), at apex height y.
+
+    A fixed point of the map has a symmetric stance (time reversal of the
+    stance, vx -> vx, vy -> -vy, is a symmetry up to the non-conservative
+    terms), so this gives a good speed to start Newton from.
+    """
+    from scipy.optimize import brentq
+
+    theta = params["touchdown_angle"]
+    if theta == 0.0:
+        return 0.0
+    sign = 1.0 if theta > 0 else -1.0
+    mirrored = {**params, "touchdown_angle": abs(theta)}
+    v_hi = 2.0 * abs(_speed_estimate(params))
+    for _ in range(6):
+        if liftoff_angle_gap(mirrored, y, v_hi) < 0:
+            break
+        v_hi *= 2.0
+    return sign * float(brentq(lambda v: liftoff_angle_gap(mirrored, y, v), 0.0, v_hi, xtol=1e-10))
 
 
 def initial_guess(params) -> np.ndarray:
-    """The paper's starting height chi0 = 0.28 m, and the speed of a symmetric stance guess.
+    """Apex height of the vertical orbit (touchdown_angle = 0, a 1-D Newton problem) and the
+    symmetric-stance speed at that height; the paper's start height chi0 = 0.28 m and the
+    estimate 2 L0 sin(theta_td) omega/pi if those fail."""
+    from stability import NoFixedPoint, SimulationError, fixed_point
 
-    For a stance of duration ~ pi/omega that is symmetric about the vertical,
-    the mass travels 2 L0 sin(theta_td) at roughly constant speed.
-    """
-    omega = math.sqrt(params["k"] / params["mass"])
-    vx = 2.0 * params["rest_length"] * math.sin(params["touchdown_angle"]) * omega / math.pi
-    return np.array([max(START_HEIGHT, params["rest_length"] * math.cos(params["touchdown_angle"]) + 0.02), vx])
+    vertical = {**params, "touchdown_angle": 0.0}
+    y0 = max(START_HEIGHT, params["rest_length"] + 0.02)
+    try:
+        p0 = _SYSTEM.parameter_vector({n: vertical[n] for n in _SYSTEM.parameter_names})
+        y0 = float(fixed_point(_SYSTEM, SECTION, p0, [y0, 0.0], check=False).z[0])
+    except (NoFixedPoint, SimulationError, ValueError):
+        pass
+    y0 = max(y0, params["rest_length"] * math.cos(params["touchdown_angle"]) + 1e-3)
+    try:
+        vx = symmetric_speed(params, y0)
+    except (ValueError, RuntimeError):
+        vx = _speed_estimate(params)
+    return np.array([y0, vx])
 
 
 _xs, _ps = ca.SX.sym("x", 5), ca.SX.sym("p", len(PARAMETERS))
@@ -237,10 +293,13 @@ def diagnostics(trajectory, params) -> dict:
     return out
 
 
+_SYSTEM = build_system()
+
+
 def model() -> Model:
     return Model(
         name="monopod",
-        system=build_system(),
+        system=_SYSTEM,
         section=SECTION,
         parameters=PARAMETERS,
         initial_guess=initial_guess,

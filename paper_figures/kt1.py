@@ -1,0 +1,352 @@
+"""Figure ``kt1`` (paper fig:kt1): the hopper's fixed point as a function of k_t.
+
+Paper claim (Sec. III, from De & Koditschek 2015): the steady-state apex
+height of the AD hopper is an *affine* function of the gain k_t.  This
+figure computes the fixed point of the apex return map over a range of k_t
+at c = 11.9 N s/m (Table "Model Parameters", footnote for this figure),
+the other parameters the Table's, for two forms of the stance equation:
+
+* ``stance_gravity = 1``: gravity acts in stance (the physical default);
+* ``stance_gravity = 0``: the paper's literal eq. ``stance``.
+
+It fits a + b k_t to two apex coordinates - the apex height h = rho + chi*
+(m) and the liftoff speed v_lo = sqrt(2 gamma chi*) (m/s), which fixes the
+apex height - and reports each fit's residual, so the reader sees in which
+coordinate the relation is affine.
+
+Closed form for the literal form (no gravity in stance).  The stance
+equation is then homogeneous: on the circle |x| = R with
+R = mu k_t / (c omega) the AD term k_t x2/|x| cancels the damping
+(c/mu) omega x2 exactly, and the undamped spring carries the state half way
+round; so the fixed point is v_lo = omega R = mu k_t / c and
+chi* = (mu k_t / c)^2 / (2 gamma): the liftoff speed is *linear* in k_t, the
+apex height is *quadratic*.  The figure checks the computed fixed points
+against this closed form.
+
+Physical flags per point (from the fixed-point orbit sampled densely):
+``unphysical`` when the mass would reach the ground (chi <= -rho), and
+``ground_must_pull`` when the leg force drops below -PULL_TOLERANCE (the
+AD input jumps at touchdown and liftoff, so the force is discontinuous
+there).  Where the return map has no fixed point (gravity on, small k_t:
+the hop dies out) the point is recorded with the reason.
+"""
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+
+from .common import affine_fit, load_or_compute, metadata, progress_bar, pyplot, save
+
+NAME = "kt1"
+DESCRIPTION = ("fixed point (apex height, liftoff speed) of the AD hopper vs k_t at c = 11.9, "
+               "with and without stance gravity, affine fits and residuals (paper fig:kt1)")
+
+#: c for this figure: Table "Model Parameters", footnote ("increased to 11.9").
+C_KT1 = 11.9
+#: A leg force below -PULL_TOLERANCE N counts as "the ground must pull" (the
+#: literal-form orbits touch down and lift off with zero force, ~1e-9 N).
+PULL_TOLERANCE = 1e-6
+#: Height of the small hop used to estimate where the orbit stops existing (m).
+EXISTENCE_PROBE_HOP = 1e-4
+#: Samples per segment of the dense orbit the physical flags are read from.
+DENSE_POINTS = 400
+
+SERIES = (
+    {"key": "gravity_on", "stance_gravity": 1.0, "label": "stance gravity on (physical)",
+     "color": "tab:blue"},
+    {"key": "gravity_off", "stance_gravity": 0.0, "label": "paper's literal eq. (no stance gravity)",
+     "color": "tab:orange"},
+)
+
+
+def default_inputs(points: int = 25, kt_range=(1.0, 8.0)) -> dict:
+    from robots.registry import get_model
+
+    model = get_model("hopper")
+    base = model.resolve({"kt": 1.0, "c": C_KT1})
+    base.pop("kt")
+    base.pop("stance_gravity")
+    return {"kt_min": float(kt_range[0]), "kt_max": float(kt_range[1]), "points": int(points),
+            "parameters": base, "stance_gravity": [s["stance_gravity"] for s in SERIES],
+            "pull_tolerance": PULL_TOLERANCE, "dense_points": DENSE_POINTS}
+
+
+# ----------------------------------------------------------------------------- compute
+
+def orbit_point(model, params: dict, guess=None) -> dict:
+    """One fixed point: the numbers the figure needs, or ``exists: False`` with the reason."""
+    from stability import NoFixedPoint, SimulationError, first_return
+    from studies.orbits import find_orbit
+
+    rec: dict = {"kt": float(params["kt"])}
+    try:
+        fp = find_orbit(model, params, guess=guess)
+    except (NoFixedPoint, SimulationError) as exc:
+        rec.update(exists=False, reason=str(exc))
+        return rec
+    p = model.vector(params)
+    dense = first_return(model.system, model.section, fp.z, p, t_max=model.max_period,
+                         dense_points=DENSE_POINTS)
+    diag = model.diagnostics(dense, params)
+    chi = float(fp.z[0])
+    lift = [e for e in fp.orbit.events if e.guard == "liftoff"]
+    stance = [d for tr, d in zip(fp.sequence, fp.durations) if tr.mode == "stance"]
+    rec.update(
+        exists=True,
+        chi_star=chi,
+        apex_height=model.apex_height(fp.z, params),
+        liftoff_speed=math.sqrt(2.0 * params["gravity"] * max(chi, 0.0)),
+        liftoff_speed_simulated=float(lift[0].state_before[1]) if lift else None,
+        multipliers=[m.as_dict() for m in fp.multipliers],
+        max_abs_multiplier=fp.max_abs_multiplier,
+        stable=fp.stable,
+        period=fp.period,
+        stance_duration=float(sum(stance)),
+        max_compression=float(diag["max_compression"]),
+        min_mass_height=float(diag["min_mass_height"]),
+        min_leg_force=float(diag["min_leg_force"]),
+        unphysical=bool(diag["unphysical"]),
+        ground_must_pull=bool(diag["min_leg_force"] < -PULL_TOLERANCE),
+        jacobian_fd_max_rel_err=fp.checks.get("jacobian_fd_max_rel_err"),
+        residual=fp.residual,
+    )
+    return rec
+
+
+def closed_form_literal(params: dict) -> dict:
+    """Fixed point of the literal form (no stance gravity), see the module docstring."""
+    mu, c, k, g = params["mass"], params["c"], params["k"], params["gravity"]
+    v = mu * params["kt"] / c
+    omega = math.sqrt(k / mu)
+    return {"liftoff_speed": v, "chi_star": v**2 / (2 * g), "max_compression": v / omega,
+            "period": math.pi / omega + 2 * v / g}
+
+
+def _bisect(f, lo, hi, tol=1e-4, max_iter=40):
+    """A root of f between lo (f < 0) and hi (f >= 0)."""
+    for _ in range(max_iter):
+        if hi - lo <= tol:
+            break
+        mid = 0.5 * (lo + hi)
+        if f(mid) < 0:
+            lo = mid
+        else:
+            hi = mid
+    return 0.5 * (lo + hi)
+
+
+def _unphysical_threshold(model, base, rows):
+    """k_t at which the orbit's lowest mass height reaches the ground (bisection), or None."""
+    ok = [r for r in rows if r["exists"]]
+    for a, b in zip(ok, ok[1:]):
+        if not a["unphysical"] and b["unphysical"]:
+            def f(kt, guess=[a["chi_star"]]):
+                rec = orbit_point(model, {**base, "kt": kt}, guess=[guess[0]])
+                if not rec["exists"]:
+                    raise RuntimeError(f"orbit lost at kt = {kt} while bisecting: {rec['reason']}")
+                guess[0] = rec["chi_star"]
+                return rec["max_compression"] - base["rest_length"]
+            return _bisect(f, a["kt"], b["kt"])
+    return None
+
+
+def _existence_threshold(model, base, rows):
+    """Estimate of the smallest k_t with an orbit: hops of EXISTENCE_PROBE_HOP grow (bisection)."""
+    from stability import SimulationError, simulated_map
+
+    for a, b in zip(rows, rows[1:]):
+        if not a["exists"] and b["exists"]:
+            z0 = EXISTENCE_PROBE_HOP
+
+            def growth(kt):
+                p = model.vector({**base, "kt": kt})
+                try:
+                    return float(simulated_map(model.system, model.section, [z0], p,
+                                               t_max=model.max_period)[0][0]) - z0
+                except SimulationError:   # the hop never lifts off again: it died out
+                    return -1.0
+            return _bisect(growth, a["kt"], b["kt"], tol=1e-3)
+    return None
+
+
+def compute(inputs: dict, progress: bool = True) -> dict:
+    from robots.registry import get_model
+
+    model = get_model("hopper")
+    kts = np.linspace(inputs["kt_min"], inputs["kt_max"], inputs["points"])
+    out: dict = {"meta": metadata(model.name), "series": {}}
+    bar = progress_bar(total=len(kts) * len(SERIES), desc="kt1 fixed points", enabled=progress, leave=False)
+    for s in SERIES:
+        base = {**inputs["parameters"], "stance_gravity": s["stance_gravity"]}
+        rows = []
+        guess = None
+        prev = None
+        # descending: each point warm-starts the next; where the branch ends (small k_t) Newton
+        # falls back to find_orbit's scan, which then records why there is no orbit.
+        for kt in kts[::-1]:
+            if prev is not None:
+                guess = [max(prev["chi_star"] * (kt / prev["kt"]) ** 2, 1e-3)]
+            rec = orbit_point(model, {**base, "kt": float(kt)}, guess=guess)
+            if rec["exists"]:
+                prev = rec
+            if s["stance_gravity"] == 0.0 and rec["exists"]:
+                cf = closed_form_literal({**base, "kt": float(kt)})
+                rec["closed_form"] = cf
+                rec["closed_form_rel_err"] = abs(rec["chi_star"] - cf["chi_star"]) / cf["chi_star"]
+            rows.append(rec)
+            bar.update(1)
+            bar.set_postfix_str(f"{s['key']} kt={kt:.2f}")
+        rows = rows[::-1]
+        ok = [r for r in rows if r["exists"]]
+        phys = [r for r in ok if not r["unphysical"]]
+        kt_ok = np.array([r["kt"] for r in ok])
+        h = np.array([r["apex_height"] for r in ok])
+        v = np.array([r["liftoff_speed"] for r in ok])
+        fits = {
+            "apex_height": affine_fit(kt_ok, h),
+            "liftoff_speed": affine_fit(kt_ok, v),
+            "apex_height_physical_only": affine_fit([r["kt"] for r in phys], [r["apex_height"] for r in phys]),
+            "liftoff_speed_physical_only": affine_fit([r["kt"] for r in phys], [r["liftoff_speed"] for r in phys]),
+            # chi* against kt^2 (a + b kt^2): the literal form's exact law
+            "chi_star_vs_kt_squared": affine_fit(kt_ok**2, h - base["rest_length"]),
+        }
+        series = {
+            "stance_gravity": s["stance_gravity"],
+            "label": s["label"],
+            "points": rows,
+            "fits": fits,
+            "unphysical_above_kt": _unphysical_threshold(model, base, rows),
+            "orbit_exists_above_kt": _existence_threshold(model, base, rows),
+            "ground_must_pull_everywhere": bool(ok) and all(r["ground_must_pull"] for r in ok),
+            "min_leg_force_range": [min((r["min_leg_force"] for r in ok), default=None),
+                                    max((r["min_leg_force"] for r in ok), default=None)],
+        }
+        if s["stance_gravity"] == 0.0 and ok:
+            series["closed_form_max_rel_err"] = max(r["closed_form_rel_err"] for r in ok)
+        out["series"][s["key"]] = series
+    bar.close()
+    out["summary"] = summarize(out)
+    return out
+
+
+def affine_verdict(fit: dict, rel_tol: float = 1e-4) -> str:
+    """'affine' if the fit's max residual is below rel_tol of the data's span, else 'not affine'."""
+    r = fit.get("relative_max_residual")
+    if r is None:
+        return "n/a"
+    return "affine" if r < rel_tol else "not affine"
+
+
+def summarize(data: dict) -> dict:
+    """Which coordinate is affine in k_t, per series (what the report and the figure say)."""
+    out = {}
+    for key, s in data["series"].items():
+        out[key] = {
+            "apex_height": affine_verdict(s["fits"]["apex_height"]),
+            "liftoff_speed": affine_verdict(s["fits"]["liftoff_speed"]),
+            "apex_height_fit": s["fits"]["apex_height"],
+            "liftoff_speed_fit": s["fits"]["liftoff_speed"],
+            "unphysical_above_kt": s["unphysical_above_kt"],
+            "orbit_exists_above_kt": s["orbit_exists_above_kt"],
+            "ground_must_pull_everywhere": s["ground_must_pull_everywhere"],
+        }
+    out["verdict_rule"] = "affine if max |residual| < 1e-4 of the data span over the fitted points"
+    return out
+
+
+# ----------------------------------------------------------------------------- draw
+
+def _fit_text(fit: dict, unit: str, scale: float, sunit: str) -> str:
+    return (f"{fit['a']:+.4f} {unit} + {fit['b']:.4f} {unit}/(m/s$^2$)$\\cdot k_t$\n"
+            f"residual max {fit['max_abs_residual'] * scale:.3g} {sunit}, "
+            f"RMS {fit['rms_residual'] * scale:.3g} {sunit}  [{affine_verdict(fit)}]")
+
+
+def draw(data: dict, out_dir: Path) -> list[Path]:
+    plt = pyplot()
+    from matplotlib.lines import Line2D
+
+    from .common import STYLE
+
+    with plt.rc_context(STYLE):
+        fig, axes = plt.subplots(2, 2, figsize=(13, 8.6), sharex=True,
+                                 gridspec_kw={"height_ratios": [2.2, 1]})
+        coords = [("apex_height", "apex height $\\rho+\\chi^*$ (m)", "m", 1e3, "mm"),
+                  ("liftoff_speed", "liftoff speed $v_{lo}=\\sqrt{2\\gamma\\chi^*}$ (m/s)", "m/s", 1e3, "mm/s")]
+        rho = data["inputs"]["parameters"]["rest_length"]
+        for col, (coord, ylabel, unit, scale, sunit) in enumerate(coords):
+            ax, axr = axes[0, col], axes[1, col]
+            texts = []
+            for s in SERIES:
+                ser = data["series"][s["key"]]
+                ok = [r for r in ser["points"] if r["exists"]]
+                if not ok:
+                    continue
+                kt = np.array([r["kt"] for r in ok])
+                y = np.array([r[coord] for r in ok])
+                fit = ser["fits"][coord]
+                kk = np.linspace(kt.min(), kt.max(), 200)
+                ax.plot(kk, fit["a"] + fit["b"] * kk, "--", color=s["color"], lw=1.2, alpha=0.8)
+                ax.plot(kt, y, "-", color=s["color"], lw=0.8, alpha=0.5)
+                resid = (y - (fit["a"] + fit["b"] * kt)) * scale
+                axr.plot(kt, resid, "-", color=s["color"], lw=0.8, alpha=0.5)
+                for r, yi, ri in zip(ok, y, resid):
+                    mk, face = _marker(r, s["color"])
+                    ax.plot(r["kt"], yi, mk, color=s["color"], mfc=face, ms=6)
+                    axr.plot(r["kt"], ri, mk, color=s["color"], mfc=face, ms=4.5)
+                texts.append((s, _fit_text(fit, unit, scale, sunit)))
+                if ser["unphysical_above_kt"] is not None:
+                    for a in (ax, axr):
+                        a.axvline(ser["unphysical_above_kt"], color=s["color"], ls=":", lw=1.3)
+                    ax.annotate(f"body reaches ground\nabove $k_t$={ser['unphysical_above_kt']:.2f}",
+                                (ser["unphysical_above_kt"], 0.02 if col == 0 else 0.02),
+                                xycoords=("data", "axes fraction"), xytext=(4, 0 if s['key'] == 'gravity_on' else 30),
+                                textcoords="offset points", color=s["color"], fontsize=8.5)
+                if ser["orbit_exists_above_kt"] is not None:
+                    ax.axvspan(data["inputs"]["kt_min"], ser["orbit_exists_above_kt"], color=s["color"], alpha=0.08)
+                    ax.annotate(f"no orbit\n(hop dies out)\n$k_t$<{ser['orbit_exists_above_kt']:.2f}",
+                                (data["inputs"]["kt_min"], 0.55), xycoords=("data", "axes fraction"),
+                                xytext=(3, 0), textcoords="offset points", color=s["color"], fontsize=8.5)
+            y0 = 0.97
+            for s, t in texts:
+                ax.text(0.03 if col == 0 else 0.03, y0, f"affine fit, {s['key'].replace('_', ' ')}:\n{t}",
+                        transform=ax.transAxes, va="top", fontsize=8.5, color=s["color"],
+                        bbox=dict(boxstyle="round", fc="white", ec=s["color"], alpha=0.9))
+                y0 -= 0.2
+            ax.set_ylabel(ylabel)
+            axr.set_ylabel(f"residual of\naffine fit ({sunit})")
+            axr.axhline(0, color="k", lw=0.6)
+            axr.set_xlabel("AD gain $k_t$ (m/s$^2$)")
+        axes[0, 0].set_title("(a) apex height: affine in $k_t$?")
+        axes[0, 1].set_title("(b) liftoff speed (apex coordinate $\\sqrt{2\\gamma\\chi^*}$)")
+        p = data["inputs"]["parameters"]
+        handles = [Line2D([], [], color=s["color"], marker="o", ls="-", label=s["label"]) for s in SERIES]
+        handles += [Line2D([], [], color="k", ls="--", label="affine fit $a+b\\,k_t$"),
+                    Line2D([], [], color="gray", marker="o", ls="", label="physical orbit"),
+                    Line2D([], [], color="gray", marker="s", mfc="none", ls="", label=f"ground must pull (leg force < -{PULL_TOLERANCE:g} N)"),
+                    Line2D([], [], color="gray", marker="X", ls="", label="unphysical: mass reaches ground ($\\chi\\leq-\\rho$)"),
+                    Line2D([], [], color="gray", ls=":", label="onset of $\\chi_{min}=-\\rho$")]
+        fig.legend(handles=handles, loc="lower center", ncol=4, frameon=False, bbox_to_anchor=(0.5, -0.045))
+        fig.suptitle(f"AD hopper fixed point vs gain (fig:kt1): c = {p['c']:g} N s/m, k = {p['k']:g} N/m, "
+                     f"$\\mu$ = {p['mass']:g} kg, $\\rho$ = {rho:g} m, $\\gamma$ = {p['gravity']:g} m/s$^2$",
+                     fontsize=12)
+        fig.tight_layout(rect=(0, 0.03, 1, 1))
+        return save(fig, out_dir, NAME)
+
+
+def _marker(rec: dict, color: str):
+    if rec["unphysical"]:
+        return "X", color
+    if rec["ground_must_pull"]:
+        return "s", "none"
+    return "o", color
+
+
+def generate(out_dir: Path, *, recompute: bool = False, progress: bool = True, points: int = 25,
+             kt_range=(1.0, 8.0)) -> list[Path]:
+    inputs = default_inputs(points, kt_range)
+    data, _ = load_or_compute(out_dir, NAME, inputs, lambda i: compute(i, progress=progress),
+                              recompute=recompute)
+    return draw(data, out_dir) + [Path(out_dir) / "data" / f"{NAME}.json"]

@@ -1,0 +1,362 @@
+"""Parameter sweeps over 1-D and N-D grids, warm-started and deterministic.
+
+A sweep solves one problem per grid point with a caller-supplied *solve*
+function ``solve(values, previous) -> record``:
+
+* ``values`` is the point's dict of varied parameter values;
+* ``previous`` is the record of the previous converged point of the same
+  *line* (a warm start), or ``None`` for a cold start;
+* the returned ``record`` is any picklable dict (it is handed back as the
+  next point's ``previous``); raising any :class:`Exception` marks the point
+  failed, with ``"TypeName: message"`` as its reason, and the sweep goes on.
+
+**Determinism.**  The grid is cut into fixed *lines* that depend only on the
+grid (never on the worker count or on scheduling): a line runs along the
+first axis (for a 2-D grid: one row per value of the second axis; a 1-D grid
+or a path of points is cut into chunks of at most ``line_length`` points,
+as equal as possible).  Within a line the points are solved in order, each
+warm-started from the previous converged point of its line; the first point
+of a line, and a point after a failure, start cold.  If a warm start fails,
+the point is retried cold (``retry_cold``).  So the result of a point is a
+function of its line only, and ``workers=1`` and ``workers=N`` give
+bit-identical records.
+
+**Parallelism.**  ``workers > 1`` runs the lines in a
+:class:`concurrent.futures.ProcessPoolExecutor` (one line per task);
+``workers=1`` runs in-process.  The solve function is pickled to the
+workers: pass a top-level function or an instance of a top-level class
+(e.g. one that holds a model *name* and builds the model in the worker),
+not a lambda.
+
+**Streaming and resume.**  :func:`iter_sweep` yields each
+:class:`PointResult` as soon as it is solved (workers stream points through
+a queue, not line by line), so a caller can store it at once.  Points
+passed in ``done`` (index -> the stored :class:`PointResult`) are not
+recomputed; their records still seed the next point of their line, so a
+resumed sweep computes exactly what an uninterrupted one would have.
+
+This module is generic: it knows nothing of models or files (see
+``studies.sweeps`` for the job that writes tables).
+"""
+from __future__ import annotations
+
+import math
+import multiprocessing as mp
+import os
+import queue as queue_module
+import time
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from dataclasses import dataclass, field
+from itertools import product
+from typing import Any, Callable, Iterable, Iterator, Mapping, Sequence
+
+import numpy as np
+
+SolveFn = Callable[[dict, "dict | None"], dict]
+
+#: Default chunk length of a 1-D grid (or a path of points): short enough to share out over workers,
+#: long enough that few points pay a cold start.
+DEFAULT_LINE_LENGTH_1D = 16
+
+
+# -- the grid ---------------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class Grid:
+    """A product grid of named axes, or a path (an ordered list of points).
+
+    ``index`` of a point is a tuple: one integer per axis for a product
+    grid, ``(i,)`` for a path.  ``flat(index)`` numbers the points with the
+    first axis varying fastest (so a line is a contiguous run of numbers).
+    """
+
+    names: tuple[str, ...]
+    axes: tuple[np.ndarray, ...] | None = None
+    path: tuple[tuple[float, ...], ...] | None = None
+
+    # -- construction --
+    @classmethod
+    def from_axes(cls, axes: Sequence[tuple[str, Iterable[float]]] | Mapping[str, Iterable[float]]) -> "Grid":
+        items = list(axes.items()) if isinstance(axes, Mapping) else [tuple(a) for a in axes]
+        if not items:
+            raise ValueError("a sweep grid needs at least one axis")
+        names, arrays = [], []
+        for item in items:
+            if len(item) != 2:
+                raise ValueError(f"an axis is a (name, values) pair, got {item!r}")
+            name, values = item
+            name = str(name)
+            if name in names:
+                raise ValueError(f"axis {name!r} given twice")
+            arr = np.asarray(list(values) if not isinstance(values, np.ndarray) else values, dtype=float).reshape(-1)
+            if arr.size == 0:
+                raise ValueError(f"axis {name!r} has no values")
+            if not np.all(np.isfinite(arr)):
+                raise ValueError(f"axis {name!r} has non-finite values {arr.tolist()}")
+            names.append(name)
+            arrays.append(arr)
+        return cls(tuple(names), axes=tuple(arrays))
+
+    @classmethod
+    def from_points(cls, points: Sequence[Mapping[str, float]]) -> "Grid":
+        points = list(points)
+        if not points:
+            raise ValueError("a sweep path needs at least one point")
+        names = tuple(points[0])
+        rows = []
+        for i, pt in enumerate(points):
+            if tuple(pt) != names and set(pt) != set(names):
+                raise ValueError(f"point {i} varies {sorted(pt)}, point 0 varies {sorted(names)}")
+            row = tuple(float(pt[n]) for n in names)
+            if not all(math.isfinite(v) for v in row):
+                raise ValueError(f"point {i} has a non-finite value: {dict(pt)}")
+            rows.append(row)
+        return cls(names, path=tuple(rows))
+
+    # -- shape and points --
+    @property
+    def is_path(self) -> bool:
+        return self.path is not None
+
+    @property
+    def shape(self) -> tuple[int, ...]:
+        return (len(self.path),) if self.is_path else tuple(a.size for a in self.axes)
+
+    @property
+    def size(self) -> int:
+        return int(np.prod(self.shape))
+
+    def values(self, index: Sequence[int]) -> dict[str, float]:
+        index = tuple(int(i) for i in index)
+        if self.is_path:
+            return dict(zip(self.names, self.path[index[0]]))
+        return {n: float(a[i]) for n, a, i in zip(self.names, self.axes, index)}
+
+    def flat(self, index: Sequence[int]) -> int:
+        return int(np.ravel_multi_index(tuple(index), self.shape, order="F"))
+
+    def unflat(self, flat: int) -> tuple[int, ...]:
+        return tuple(int(i) for i in np.unravel_index(int(flat), self.shape, order="F"))
+
+    def indices(self) -> list[tuple[int, ...]]:
+        """All indices in flat order (first axis fastest)."""
+        return [self.unflat(k) for k in range(self.size)]
+
+    def default_line_length(self) -> int | None:
+        return DEFAULT_LINE_LENGTH_1D if len(self.shape) == 1 else None
+
+    def lines(self, line_length: int | None = "default") -> list[list[tuple[int, ...]]]:
+        """The fixed warm-start lines: runs along the first axis, cut into chunks of <= line_length.
+
+        ``line_length=None`` keeps whole rows; the default is
+        :data:`DEFAULT_LINE_LENGTH_1D` for a 1-D grid or path and whole rows
+        otherwise.  Chunks of one row are as equal as possible.
+        """
+        if line_length == "default":
+            line_length = self.default_line_length()
+        n0 = self.shape[0]
+        if line_length is None or line_length >= n0:
+            bounds = [(0, n0)]
+        else:
+            if int(line_length) < 1:
+                raise ValueError(f"line_length must be >= 1, got {line_length!r}")
+            pieces = math.ceil(n0 / int(line_length))
+            edges = [round(k * n0 / pieces) for k in range(pieces + 1)]
+            bounds = list(zip(edges[:-1], edges[1:]))
+        rest = [range(n) for n in self.shape[1:]]
+        out = []
+        # rows in flat order of the other axes (the second axis fastest)
+        tails = sorted(product(*rest), key=lambda t: tuple(reversed(t)))
+        for tail in tails:
+            for a, b in bounds:
+                out.append([(i, *tail) for i in range(a, b)])
+        return out
+
+    def describe(self) -> dict:
+        if self.is_path:
+            return {"path": [dict(zip(self.names, row)) for row in self.path]}
+        return {"axes": [{"name": n, "values": a.tolist()} for n, a in zip(self.names, self.axes)]}
+
+
+# -- results ----------------------------------------------------------------------------------
+
+@dataclass
+class PointResult:
+    """The outcome of one grid point.
+
+    ``start`` is "warm" (seeded from the previous converged point of the
+    line), "cold", or "cold-retry" (a warm start failed, then a cold one was
+    tried; the warm failure is in ``notes``).  ``elapsed`` (s) is the only
+    field that depends on the machine.
+    """
+
+    index: tuple[int, ...]
+    point: int
+    values: dict[str, float]
+    converged: bool
+    record: dict | None = None
+    error: str | None = None
+    start: str = "cold"
+    line: int = -1
+    notes: list[str] = field(default_factory=list)
+    elapsed: float = 0.0
+
+
+def describe_error(exc: BaseException) -> str:
+    """``TypeName: message`` (first line of the message kept whole, the rest dropped if huge)."""
+    msg = str(exc).strip() or repr(exc)
+    if len(msg) > 2000:
+        msg = msg[:2000] + " ..."
+    return f"{type(exc).__name__}: {msg}"
+
+
+def _solve_point(solve: SolveFn, values: dict, previous: dict | None, retry_cold: bool):
+    """(record, error, start, notes) of one point."""
+    notes: list[str] = []
+    start = "warm" if previous is not None else "cold"
+    try:
+        return solve(dict(values), previous), None, start, notes
+    except Exception as exc:  # noqa: BLE001 - any failure of a point is recorded, the sweep goes on
+        error = describe_error(exc)
+    if previous is None or not retry_cold:
+        return None, error, start, notes
+    notes.append(f"warm start failed: {error}")
+    try:
+        return solve(dict(values), None), None, "cold-retry", notes
+    except Exception as exc:  # noqa: BLE001
+        return None, describe_error(exc), "cold-retry", notes
+
+
+def iter_line(solve: SolveFn, grid: Grid, line_no: int, line: Sequence[tuple[int, ...]],
+              done: Mapping[tuple[int, ...], PointResult] | None = None,
+              retry_cold: bool = True) -> Iterator[PointResult]:
+    """Solve one line in order, yielding each new result; ``done`` points are skipped but seed the next."""
+    done = done or {}
+    previous: dict | None = None
+    for index in line:
+        index = tuple(int(i) for i in index)
+        if index in done:
+            old = done[index]
+            previous = old.record if old.converged else None
+            continue
+        values = grid.values(index)
+        t0 = time.perf_counter()
+        record, error, start, notes = _solve_point(solve, values, previous, retry_cold)
+        res = PointResult(index, grid.flat(index), values, error is None, record, error, start, line_no,
+                          notes, time.perf_counter() - t0)
+        previous = record if error is None else None
+        yield res
+
+
+def run_line(solve: SolveFn, grid: Grid, line_no: int, line: Sequence[tuple[int, ...]],
+             done: Mapping[tuple[int, ...], PointResult] | None = None, retry_cold: bool = True,
+             emit: Callable[[PointResult], None] | None = None) -> list[PointResult]:
+    """:func:`iter_line` as a list, calling ``emit`` on each result as it comes."""
+    out = []
+    for res in iter_line(solve, grid, line_no, line, done, retry_cold):
+        if emit is not None:
+            emit(res)
+        out.append(res)
+    return out
+
+
+# -- workers ----------------------------------------------------------------------------------
+
+_QUEUE = None
+
+
+def _init_worker(q):
+    global _QUEUE
+    _QUEUE = q
+
+
+def _line_task(solve, grid, line_no, line, done, retry_cold):
+    def emit(res):
+        if _QUEUE is not None:
+            try:
+                _QUEUE.put(res)
+            except Exception:  # noqa: BLE001 - the returned list still carries it
+                pass
+    return run_line(solve, grid, line_no, line, done, retry_cold, emit)
+
+
+def default_workers() -> int:
+    """min(2, number of CPUs)."""
+    return max(1, min(2, os.cpu_count() or 1))
+
+
+def _context(mp_context):
+    if mp_context is None:
+        mp_context = "fork" if "fork" in mp.get_all_start_methods() else "spawn"
+    return mp.get_context(mp_context) if isinstance(mp_context, str) else mp_context
+
+
+def iter_sweep(solve: SolveFn, grid: Grid, *, workers: int | None = 1, line_length: int | None = "default",
+               done: Mapping[tuple[int, ...], PointResult] | None = None, retry_cold: bool = True,
+               mp_context=None) -> Iterator[PointResult]:
+    """Yield a :class:`PointResult` for every grid point not in ``done``, as each is solved.
+
+    The order of arrival depends on scheduling; the records do not.
+    ``workers=None`` means :func:`default_workers`; ``mp_context`` is a
+    start method name or context (default: "fork" where available - a
+    solve function defined in a notebook then works - else "spawn").
+    """
+    if not isinstance(grid, Grid):
+        raise TypeError(f"grid must be a stability.sweep.Grid, got {type(grid).__name__}")
+    done = {tuple(k): v for k, v in (done or {}).items()}
+    lines = grid.lines(line_length)
+    todo = [(no, line) for no, line in enumerate(lines) if any(tuple(i) not in done for i in line)]
+    workers = default_workers() if workers is None else int(workers)
+    if workers < 1:
+        raise ValueError(f"workers must be >= 1, got {workers}")
+    workers = min(workers, max(1, len(todo)))
+    if workers == 1:
+        for no, line in todo:
+            yield from iter_line(solve, grid, no, line, done, retry_cold)
+        return
+    ctx = _context(mp_context)
+    q = ctx.Queue()
+    seen: set[tuple[int, ...]] = set()
+    executor = ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_init_worker, initargs=(q,))
+    try:
+        futures = {}
+        for no, line in todo:
+            sub = {tuple(i): done[tuple(i)] for i in line if tuple(i) in done}
+            futures[executor.submit(_line_task, solve, grid, no, line, sub, retry_cold)] = no
+        pending = set(futures)
+        while pending:
+            while True:
+                try:
+                    res = q.get(timeout=0.05)
+                except queue_module.Empty:
+                    break
+                if res.index not in seen:
+                    seen.add(res.index)
+                    yield res
+            finished, pending = wait(pending, timeout=0.0, return_when=FIRST_COMPLETED)
+            for fut in finished:
+                for res in fut.result():      # a crashed worker raises here (BrokenProcessPool)
+                    if res.index not in seen:
+                        seen.add(res.index)
+                        yield res
+    finally:
+        executor.shutdown(wait=True, cancel_futures=True)
+        try:
+            q.close()
+            q.join_thread()
+        except Exception:  # noqa: BLE001
+            pass
+
+
+def sweep(solve: SolveFn, grid: Grid, *, workers: int | None = 1, line_length: int | None = "default",
+          done: Mapping[tuple[int, ...], PointResult] | None = None, retry_cold: bool = True,
+          on_result: Callable[[PointResult], None] | None = None, mp_context=None) -> list[PointResult]:
+    """Run a whole sweep; returns the new results sorted by flat index (``on_result`` sees each as it comes)."""
+    out = []
+    for res in iter_sweep(solve, grid, workers=workers, line_length=line_length, done=done,
+                          retry_cold=retry_cold, mp_context=mp_context):
+        if on_result is not None:
+            on_result(res)
+        out.append(res)
+    out.sort(key=lambda r: r.point)
+    return out
