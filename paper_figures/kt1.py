@@ -49,7 +49,7 @@ C_KT1 = 11.9
 #: literal-form orbits touch down and lift off with zero force, ~1e-9 N).
 PULL_TOLERANCE = 1e-6
 #: Height of the small hop used to estimate where the orbit stops existing (m).
-EXISTENCE_PROBE_HOP = 1e-4
+EXISTENCE_PROBE_HOP = 1e-5
 #: Samples per segment of the dense orbit the physical flags are read from.
 DENSE_POINTS = 400
 
@@ -70,7 +70,8 @@ def default_inputs(points: int = 25, kt_range=(1.0, 8.0)) -> dict:
     base.pop("stance_gravity")
     return {"kt_min": float(kt_range[0]), "kt_max": float(kt_range[1]), "points": int(points),
             "parameters": base, "stance_gravity": [s["stance_gravity"] for s in SERIES],
-            "pull_tolerance": PULL_TOLERANCE, "dense_points": DENSE_POINTS}
+            "pull_tolerance": PULL_TOLERANCE, "dense_points": DENSE_POINTS,
+            "existence_probe_hop": EXISTENCE_PROBE_HOP}
 
 
 # ----------------------------------------------------------------------------- compute
@@ -152,13 +153,13 @@ def _unphysical_threshold(model, base, rows):
     return None
 
 
-def _existence_threshold(model, base, rows):
+def _existence_threshold(model, base, rows, probe=EXISTENCE_PROBE_HOP):
     """Estimate of the smallest k_t with an orbit: hops of EXISTENCE_PROBE_HOP grow (bisection)."""
     from stability import SimulationError, simulated_map
 
     for a, b in zip(rows, rows[1:]):
         if not a["exists"] and b["exists"]:
-            z0 = EXISTENCE_PROBE_HOP
+            z0 = probe
 
             def growth(kt):
                 p = model.vector({**base, "kt": kt})
@@ -218,7 +219,7 @@ def compute(inputs: dict, progress: bool = True) -> dict:
             "points": rows,
             "fits": fits,
             "unphysical_above_kt": _unphysical_threshold(model, base, rows),
-            "orbit_exists_above_kt": _existence_threshold(model, base, rows),
+            "orbit_exists_above_kt": _existence_threshold(model, base, rows, inputs["existence_probe_hop"]),
             "ground_must_pull_everywhere": bool(ok) and all(r["ground_must_pull"] for r in ok),
             "min_leg_force_range": [min((r["min_leg_force"] for r in ok), default=None),
                                     max((r["min_leg_force"] for r in ok), default=None)],
@@ -258,8 +259,9 @@ def summarize(data: dict) -> dict:
 
 # ----------------------------------------------------------------------------- draw
 
-def _fit_text(fit: dict, unit: str, scale: float, sunit: str) -> str:
-    return (f"{fit['a']:+.4f} {unit} + {fit['b']:.4f} {unit}/(m/s$^2$)$\\cdot k_t$\n"
+def _fit_text(fit: dict, unit: str, scale: float, sunit: str, bunit: str) -> str:
+    a = f"{fit['a']:+.4f}" if abs(fit["a"]) >= 1e-4 else f"{fit['a']:+.1e}"
+    return (f"a = {a} {unit},  b = {fit['b']:.4f} {bunit}\n"
             f"residual max {fit['max_abs_residual'] * scale:.3g} {sunit}, "
             f"RMS {fit['rms_residual'] * scale:.3g} {sunit}  [{affine_verdict(fit)}]")
 
@@ -273,10 +275,10 @@ def draw(data: dict, out_dir: Path) -> list[Path]:
     with plt.rc_context(STYLE):
         fig, axes = plt.subplots(2, 2, figsize=(13, 8.6), sharex=True,
                                  gridspec_kw={"height_ratios": [2.2, 1]})
-        coords = [("apex_height", "apex height $\\rho+\\chi^*$ (m)", "m", 1e3, "mm"),
-                  ("liftoff_speed", "liftoff speed $v_{lo}=\\sqrt{2\\gamma\\chi^*}$ (m/s)", "m/s", 1e3, "mm/s")]
+        coords = [("apex_height", "apex height $\\rho+\\chi^*$ (m)", "m", 1e3, "mm", "s$^2$"),
+                  ("liftoff_speed", "liftoff speed $v_{lo}=\\sqrt{2\\gamma\\chi^*}$ (m/s)", "m/s", 1e3, "mm/s", "s")]
         rho = data["inputs"]["parameters"]["rest_length"]
-        for col, (coord, ylabel, unit, scale, sunit) in enumerate(coords):
+        for col, (coord, ylabel, unit, scale, sunit, bunit) in enumerate(coords):
             ax, axr = axes[0, col], axes[1, col]
             texts = []
             for s in SERIES:
@@ -296,7 +298,7 @@ def draw(data: dict, out_dir: Path) -> list[Path]:
                     mk, face = _marker(r, s["color"])
                     ax.plot(r["kt"], yi, mk, color=s["color"], mfc=face, ms=6)
                     axr.plot(r["kt"], ri, mk, color=s["color"], mfc=face, ms=4.5)
-                texts.append((s, _fit_text(fit, unit, scale, sunit)))
+                texts.append((s, _fit_text(fit, unit, scale, sunit, bunit)))
                 if ser["unphysical_above_kt"] is not None:
                     for a in (ax, axr):
                         a.axvline(ser["unphysical_above_kt"], color=s["color"], ls=":", lw=1.3)
@@ -311,7 +313,7 @@ def draw(data: dict, out_dir: Path) -> list[Path]:
                                 xytext=(3, 0), textcoords="offset points", color=s["color"], fontsize=8.5)
             y0 = 0.97
             for s, t in texts:
-                ax.text(0.03 if col == 0 else 0.03, y0, f"affine fit, {s['key'].replace('_', ' ')}:\n{t}",
+                ax.text(0.03 if col == 0 else 0.03, y0, f"fit $a+b\\,k_t$, {s['key'].replace('_', ' ')}:\n{t}",
                         transform=ax.transAxes, va="top", fontsize=8.5, color=s["color"],
                         bbox=dict(boxstyle="round", fc="white", ec=s["color"], alpha=0.9))
                 y0 -= 0.2
@@ -319,8 +321,24 @@ def draw(data: dict, out_dir: Path) -> list[Path]:
             axr.set_ylabel(f"residual of\naffine fit ({sunit})")
             axr.axhline(0, color="k", lw=0.6)
             axr.set_xlabel("AD gain $k_t$ (m/s$^2$)")
-        axes[0, 0].set_title("(a) apex height: affine in $k_t$?")
-        axes[0, 1].set_title("(b) liftoff speed (apex coordinate $\\sqrt{2\\gamma\\chi^*}$)")
+        summ = summarize(data)
+        for col, (coord, what) in enumerate([("apex_height", "(a) apex height"), ("liftoff_speed", "(b) liftoff speed")]):
+            verdict = ", ".join(f"{summ[s['key']][coord]} ({'gravity on' if s['stance_gravity'] else 'literal'})"
+                                for s in SERIES if s["key"] in summ)
+            axes[0, col].set_title(f"{what}: {verdict}", fontsize=11)
+        notes = []
+        on = data["series"].get("gravity_on", {})
+        if on.get("ground_must_pull_everywhere"):
+            lo, hi = on["min_leg_force_range"]
+            notes.append(f"gravity on: the leg force jumps to $c|v|-\\mu k_t$ < 0 at touchdown on every orbit "
+                         f"({lo:.1f} to {hi:.1f} N): the ground must pull")
+        off = data["series"].get("gravity_off", {})
+        if off.get("closed_form_max_rel_err") is not None:
+            notes.append("literal form: $\\chi^*=(\\mu k_t/c)^2/(2\\gamma)$ exactly (closed form, max rel. error "
+                         f"{off['closed_form_max_rel_err']:.1e}), so $v_{{lo}}=\\mu k_t/c$ is linear and the "
+                         "apex height quadratic in $k_t$")
+        if notes:
+            fig.text(0.5, -0.075, "\n".join(notes), ha="center", va="top", fontsize=9.5)
         p = data["inputs"]["parameters"]
         handles = [Line2D([], [], color=s["color"], marker="o", ls="-", label=s["label"]) for s in SERIES]
         handles += [Line2D([], [], color="k", ls="--", label="affine fit $a+b\\,k_t$"),

@@ -44,6 +44,7 @@ class Model:
     diagnostics: Callable[..., dict] | None = None       # (trajectory, params) -> dict of flags
     search_range: Callable[[Mapping[str, float]], list] | None = None  # [(lo, hi)] per coordinate
     max_period: float = 10.0                             # s, a simulation limit for one return
+    start: Callable[[Mapping[str, float]], np.ndarray] | None = None  # simulations start here (else initial_guess)
     notes: tuple[str, ...] = field(default_factory=tuple)
 
     @property
@@ -68,6 +69,10 @@ class Model:
                 raise ParameterError(f"{self.name}: parameter {p.name} ({p.unit}) is required: {p.description}")
             values[p.name] = coerce(p, raw)
         return values
+
+    def start_point(self, params: Mapping[str, float]) -> np.ndarray:
+        """Section coordinates a simulation starts from (the paper's start where it gives one)."""
+        return np.asarray((self.start or self.initial_guess)(params), dtype=float)
 
     def vector(self, values: Mapping[str, float]) -> np.ndarray:
         return self.system.parameter_vector({k: values[k] for k in self.system.parameter_names})

@@ -22,12 +22,20 @@ from .simulate import SimulationError, Trajectory, simulate
 from .system import HybridSystem, ModeSequence, Section, as_vector
 
 
+#: Relative tolerance of the simulations that only seed Newton (sequence and event-time guesses).
+SEED_RTOL = 1e-8
+#: An "orbit" shorter than this fraction of the seed's period is a degenerate fixed point
+#: (a ball come to rest on the ground: every event at once), not a periodic orbit.
+MIN_PERIOD_FRACTION = 1e-6
+
+
 class NoFixedPoint(RuntimeError):
     """Newton did not converge (the message carries the last residual)."""
 
     def __init__(self, message: str, residual: float = float("nan")):
         super().__init__(message)
         self.residual = residual
+        self.z_last = None   # Newton's last iterate, where known
 
 
 class SequenceChanged(NoFixedPoint):
@@ -80,6 +88,10 @@ def first_return(system: HybridSystem, section: Section, z, p, *, t_max: float =
     failure event) with a message that names what happened.
     """
     x0 = np.asarray(_lift(section, system)(z, p)).reshape(-1)
+    if not np.all(np.isfinite(x0)):
+        from .simulate import FailureEvent
+        raise FailureEvent(f"{dict(zip(section.coordinate_names, np.asarray(z, float).tolist()))} is outside the "
+                           f"section's domain: its lift gives the state {x0.tolist()}")
     traj = simulate(system, x0, p, section.mode, t_max=t_max, stop_at=(section.mode, section.guard),
                     start_guard=section.guard, max_events=max_events, **sim_options)
     if traj.status == "failure":
@@ -133,13 +145,17 @@ def newton(pmap: PoincareMap, z0, p, durations, *, tol: float = 1e-11, max_iter:
                 break
             lam /= 2
         if not accepted:
-            raise NoFixedPoint(f"Newton line search failed at z = {z.tolist()} (|P(z)-z| = {norm:.3e})", norm)
+            err = NoFixedPoint(f"Newton line search failed at z = {z.tolist()} (|P(z)-z| = {norm:.3e})", norm)
+            err.z_last = z
+            raise err
         z, value, res = z + lam * dz, trial, tres
     norm = float(np.abs(res).max())
     if norm <= tol * max(1.0, float(np.abs(z).max())) * 10:
         return z, value.durations, value, max_iter
-    raise NoFixedPoint(f"Newton did not converge in {max_iter} iterations: |P(z)-z| = {norm:.3e} "
+    err = NoFixedPoint(f"Newton did not converge in {max_iter} iterations: |P(z)-z| = {norm:.3e} "
                        f"at z = {z.tolist()}", norm)
+    err.z_last = z
+    raise err
 
 
 def fixed_point(system: HybridSystem, section: Section, parameters, z_guess, *,
@@ -156,52 +172,68 @@ def fixed_point(system: HybridSystem, section: Section, parameters, z_guess, *,
     z = as_vector(z_guess, section.nz, "initial guess")
     notes: list[str] = []
     try:
-        traj = first_return(system, section, z, p, t_max=t_max, max_events=max_events)
+        traj = first_return(system, section, z, p, t_max=t_max, max_events=max_events, rtol=SEED_RTOL)
     except SimulationError as exc:
         raise NoFixedPoint(f"cannot seed Newton: {exc}") from None
     sequence = traj.sequence()
     durations = traj.durations()
+    seed_period = float(np.sum(durations))
     for attempt in range(4):
         pmap = poincare_map(system, section, sequence, integrator, integrator_options)
         try:
             z_star, durations, value, iterations = newton(pmap, z, p, durations, tol=tol,
                                                           max_iter=max_iter, max_step=max_step)
         except (MapError, NoFixedPoint) as exc:
-            # The rootfinders may have failed because the sequence changed on the way.
-            z_now = z
+            # The rootfinders may have failed because the flow changed its mode sequence on
+            # the way: re-simulate from Newton's last iterate and, if so, go on with the new one.
+            z_last = z if getattr(exc, "z_last", None) is None else exc.z_last
             try:
-                traj = first_return(system, section, z_now, p, t_max=t_max, max_events=max_events)
+                traj = first_return(system, section, z_last, p, t_max=t_max, max_events=max_events,
+                                    rtol=SEED_RTOL)
             except SimulationError:
                 raise NoFixedPoint(str(exc), getattr(exc, "residual", float("nan"))) from None
             if traj.sequence() == sequence:
                 raise NoFixedPoint(str(exc), getattr(exc, "residual", float("nan"))) from None
             notes.append(f"mode sequence changed during Newton: {sequence} -> {traj.sequence()}")
-            sequence, durations = traj.sequence(), traj.durations()
+            z, sequence, durations = np.asarray(z_last, dtype=float), traj.sequence(), traj.durations()
             continue
         try:
-            orbit = first_return(system, section, z_star, p, t_max=t_max, max_events=max_events)
+            # the orbit re-simulated: its mode sequence must be Newton's; with checks it is
+            # also the independent value of the map, so then it runs at full accuracy
+            orbit = first_return(system, section, z_star, p, t_max=t_max, max_events=max_events,
+                                 rtol=1e-10 if check else SEED_RTOL)
         except SimulationError as exc:
             raise SequenceChanged(f"Newton converged along {sequence} to {z_star.tolist()}, but the flow "
                                   f"from there does not return: {exc}", 0.0) from None
         if orbit.sequence() != sequence:
-            raise SequenceChanged(
-                f"Newton converged along {sequence}, but the orbit from the converged point "
-                f"{z_star.tolist()} takes {orbit.sequence()}; no fixed point of the seeded sequence here")
+            # Newton's point is a fixed point of the seeded sequence's map only; the flow takes
+            # another sequence there.  Say so, and solve again along the sequence the flow takes.
+            notes.append(f"mode sequence changed during Newton: {sequence} -> {orbit.sequence()} "
+                         f"(at {np.round(z_star, 9).tolist()})")
+            z, sequence, durations = z_star, orbit.sequence(), orbit.durations()
+            continue
+        if float(np.sum(durations)) <= MIN_PERIOD_FRACTION * seed_period:
+            raise NoFixedPoint(f"Newton converged to a degenerate orbit of period {float(np.sum(durations)):.3g} s "
+                               f"at {z_star.tolist()} (every event at once): not a periodic orbit", 0.0)
         residual = float(np.abs(value.z_next - z_star).max())
         fp = FixedPoint(system, section, p, z_star, sequence, durations, value.jacobian,
                         floquet_multipliers(value.jacobian), residual, iterations, notes=notes, orbit=orbit)
         if check:
             fp.checks = cross_checks(pmap, fp, fd_step=fd_step)
         return fp
-    raise NoFixedPoint(f"the mode sequence kept changing during Newton: {'; '.join(notes)}")
+    raise SequenceChanged(f"the mode sequence kept changing during Newton: {'; '.join(notes)}")
 
 
 def cross_checks(pmap: PoincareMap, fp: FixedPoint, fd_step: float = 1e-5) -> dict:
     """Independent routes to the map value and Jacobian at a fixed point."""
     z, p, T = fp.z, fp.parameters, fp.durations
     checks: dict = {"residual": fp.residual, "newton_iterations": fp.iterations}
-    J_fd = finite_difference_jacobian(pmap, z, p, T, step=fd_step)
-    checks["jacobian_fd_max_rel_err"] = relative_error(fp.jacobian, J_fd)
+    try:
+        J_fd = finite_difference_jacobian(pmap, z, p, T, step=fd_step)
+        checks["jacobian_fd_max_rel_err"] = relative_error(fp.jacobian, J_fd)
+    except MapError as exc:   # a fixed point at the edge of the sequence's domain
+        checks["jacobian_fd_max_rel_err"] = None
+        checks["fd_note"] = f"central differences left the mode sequence's domain: {exc}"
     checks["fd_step"] = fd_step
     try:
         J_salt = saltation_jacobian(pmap, z, p, T)

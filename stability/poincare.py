@@ -19,7 +19,7 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from .system import HybridSystem, ModeSequence, Section, as_vector, identity_reset
+from .system import HybridSystem, ModeSequence, Section, _identifier, as_vector, identity_reset
 
 
 class MapError(RuntimeError):
@@ -58,7 +58,8 @@ class PoincareMap:
             raise ValueError(f"mode sequence {sequence} does not start in the section's mode {section.mode!r}")
         self.system, self.section, self.sequence = system, section, sequence
         self.integrator = integrator
-        self.integrator_options = {**DEFAULT_INTEGRATOR, **(integrator_options or {})}
+        defaults = DEFAULT_INTEGRATOR if integrator == "cvodes" else {}
+        self.integrator_options = {**defaults, **(integrator_options or {})}
         self._flows: dict[str, ca.Function] = {}
         self._rootfinders: dict[tuple[str, str], ca.Function] = {}
         self._build()
@@ -72,15 +73,15 @@ class PoincareMap:
         x, p = self.system.symbols()
         T = ca.SX.sym("T")
         if mode.flow is not None:
-            fn = ca.Function(f"Phi_{mode_name}", [x, p, T], [mode.flow(x, T, p)])
+            fn = ca.Function(_identifier(f"Phi_{mode_name}"), [x, p, T], [mode.flow(x, T, p)])
         else:
             pT = ca.vertcat(p, T)
             dae = {"x": x, "p": pT, "ode": T * mode.vector_field(x, p)}
-            opts = dict(self.integrator_options) if self.integrator == "cvodes" else {}
-            integ = ca.integrator(f"I_{mode_name}", self.integrator, dae, 0.0, 1.0, opts)
+            opts = dict(self.integrator_options)
+            integ = ca.integrator(_identifier(f"I_{mode_name}"), self.integrator, dae, 0.0, 1.0, opts)
             x0, pm, Tm = ca.MX.sym("x0", self.system.nx), ca.MX.sym("p", self.system.np), ca.MX.sym("T")
             xf = integ(x0=x0, p=ca.vertcat(pm, Tm))["xf"]
-            fn = ca.Function(f"Phi_{mode_name}", [x0, pm, Tm], [xf])
+            fn = ca.Function(_identifier(f"Phi_{mode_name}"), [x0, pm, Tm], [xf])
         self._flows[mode_name] = fn
         return fn
 
@@ -97,8 +98,8 @@ class PoincareMap:
         xs, ps = self.system.symbols()
         gfun = ca.Function("g", [xs, ps], [guard.function(xs, ps)])
         residual = gfun(phi(x0, p, T), p)
-        G = ca.Function(f"G_{mode_name}_{guard_name}", [T, xp], [residual])
-        rf = ca.rootfinder(f"event_{mode_name}_{guard_name}", "newton", G,
+        G = ca.Function(_identifier(f"G_{mode_name}_{guard_name}"), [T, xp], [residual])
+        rf = ca.rootfinder(_identifier(f"event_{mode_name}_{guard_name}"), "newton", G,
                            {"abstol": 1e-13, "abstolStep": 1e-15, "max_iter": 50, "error_on_fail": True})
         self._rootfinders[key] = rf
         return rf

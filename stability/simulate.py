@@ -1,9 +1,10 @@
 """Event-driven simulation of a hybrid system: discovers the mode sequence.
 
-Each mode is integrated with SciPy's ``solve_ivp`` on the system's numeric
-CasADi functions; its guards are terminal events with their direction.
-Simultaneous crossings within one step are ordered by their root times
-(SciPy sorts them); crossings at the very start of a mode are handled here:
+Each mode is integrated by stepping one of SciPy's solvers (DOP853 by
+default) on the system's numeric CasADi functions; every guard is sampled
+on each step's dense output and located by Brent's method, and of several
+crossings in one step the earliest fires, so simultaneous and nearly
+simultaneous crossings are ordered by time.  At the very start of a mode:
 
 * the guard that just fired (a self-loop such as the apex) and the guard a
   simulation starts on are *disarmed* until their value has left a small
@@ -17,9 +18,12 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.integrate import solve_ivp
+from scipy.integrate import DOP853, LSODA, RK45, BDF, Radau
+from scipy.optimize import brentq
 
-from .system import HybridSystem, ModeSequence, Transition, as_vector, numeric
+from .system import FALLING, RISING, HybridSystem, ModeSequence, Transition, as_vector, numeric
+
+METHODS = {"DOP853": DOP853, "RK45": RK45, "LSODA": LSODA, "BDF": BDF, "Radau": Radau}
 
 
 class SimulationError(RuntimeError):
@@ -41,6 +45,9 @@ class FailureEvent(SimulationError):
 ZERO_BAND = 1e-9      #: |g| below this at the start of a mode counts as "on the guard"
 ARMING_BAND = 1e-8    #: a disarmed guard is re-armed once |g| exceeds this
 SIMULTANEOUS_TIME = 1e-9  #: events closer than this (s) are reported as simultaneous
+SUBSAMPLES = 4            #: guard samples per solver step (catches a zero crossed twice in one step)
+DEFAULT_MAX_STEP = 0.01   #: s; with SUBSAMPLES, guards are sampled at least every 2.5 ms
+EPS_TIME = 1e-15          #: s, the event time resolution asked of Brent's method
 
 
 @dataclass
@@ -102,7 +109,7 @@ def simulate(system: HybridSystem, x0, parameters, mode: str, *, t_max: float,
              stop_at: tuple[str, str] | None = None, stop_count: int = 1,
              max_events: int = 200, start_guard: str | None = None,
              rtol: float = 1e-10, atol: float = 1e-12, method: str = "DOP853",
-             max_step: float = np.inf, dense_points: int = 0) -> Trajectory:
+             max_step: float = DEFAULT_MAX_STEP, dense_points: int = 0) -> Trajectory:
     """Simulate from ``x0`` in ``mode`` for at most ``t_max`` seconds.
 
     Stops after the guard ``stop_at = (mode, guard)`` has fired ``stop_count``
@@ -112,7 +119,10 @@ def simulate(system: HybridSystem, x0, parameters, mode: str, *, t_max: float,
     start lies on (e.g. the section) so that it is not fired at once.
     More than ``max_events`` events raise :class:`TooManyEvents`.
     ``dense_points`` > 0 samples each segment on that many points instead of
-    the solver's steps (for plots).
+    the solver's steps (for plots).  Guards are sampled ``SUBSAMPLES`` times
+    per step of at most ``max_step`` seconds: a guard that crosses zero and
+    back within less than max_step / SUBSAMPLES can be missed (say so if a
+    model needs finer sampling, by passing a smaller ``max_step``).
     """
     if mode not in system.modes:
         raise KeyError(f"unknown mode {mode!r}; modes are {list(system.modes)}")
@@ -178,50 +188,101 @@ def simulate(system: HybridSystem, x0, parameters, mode: str, *, t_max: float,
     return traj
 
 
+def _crossed(direction: int, a: float, b: float) -> bool:
+    """Did a guard go from value a to value b through zero in its firing direction?"""
+    if direction == RISING:
+        return a < 0.0 <= b
+    if direction == FALLING:
+        return a > 0.0 >= b
+    return (a < 0.0 <= b) or (a > 0.0 >= b)
+
+
 def _integrate_mode(num, mode_name, mode, x, p, t, t_max, disarmed, rate_of,
                     rtol, atol, method, max_step, dense_points):
-    """Integrate one mode until an armed guard fires; re-arm disarmed guards on the way."""
+    """Integrate one mode until an armed guard fires; re-arm disarmed guards on the way.
+
+    Steps SciPy's solver by hand and samples every guard on ``SUBSAMPLES``
+    points of each step's dense output, so a guard that crosses zero and back
+    within one step (a ball rising through a level and falling back) is not
+    missed; the crossing is then located by Brent's method on the dense
+    output.  Of several guards crossing in one step the earliest fires.
+    """
     f = num.vector_fields[mode_name]
-    ts, xs = [np.array([t])], [x[None, :].copy()]
+    solver_cls = METHODS.get(method)
+    if solver_cls is None:
+        raise ValueError(f"method must be one of {sorted(METHODS)}, got {method!r}")
 
     def rhs(_t, y):
-        return np.asarray(f(y, p)).reshape(-1)
+        return f(y, p)
 
-    while True:
-        events, owners = [], []
-        for g in mode.guards:
-            gf = num.guards[(mode_name, g.name)]
-            if g.name in disarmed:
-                band = ARMING_BAND * np.sign(rate_of.get(g.name, 1.0) or 1.0)
-                ev = (lambda _t, y, gf=gf, band=band: float(gf(y, p)) - band)
-                ev.direction = 0
-                owners.append(("arm", g))
-            else:
-                ev = (lambda _t, y, gf=gf: float(gf(y, p)))
-                ev.direction = g.direction
-                owners.append(("fire", g))
-            ev.terminal = True
-            events.append(ev)
-        sol = solve_ivp(rhs, (t, t_max), x, method=method, rtol=rtol, atol=atol, events=events,
-                        max_step=max_step, dense_output=dense_points > 0)
-        if sol.status == -1:
-            raise SimulationError(f"integration failed in mode {mode_name!r} at t = {sol.t[-1]:.6g} s: {sol.message}")
-        if dense_points > 0:
-            tt = np.linspace(t, sol.t[-1], max(dense_points, 2))
-            ts.append(tt[1:])
-            xs.append(sol.sol(tt[1:]).T)
+    watched = []   # (guard, function, direction, offset): fires when function - offset crosses 0
+    for g in mode.guards:
+        gf = num.guards[(mode_name, g.name)]
+        if g.name in disarmed:
+            sign = np.sign(rate_of.get(g.name, 1.0) or 1.0)
+            watched.append((g, gf, 0, ARMING_BAND * sign, "arm"))
         else:
-            ts.append(sol.t[1:])
-            xs.append(sol.y[:, 1:].T)
-        if sol.status == 0:
-            return None, sol.t[-1], sol.y[:, -1], Segment(mode_name, np.concatenate(ts), np.concatenate(xs))
-        # the earliest terminal event ends this run
-        fired = [(te[0], i) for i, te in enumerate(sol.t_events) if len(te)]
-        t_ev, i = min(fired)
-        x_ev = sol.y_events[i][0]
-        kind, g = owners[i]
+            watched.append((g, gf, g.direction, 0.0, "fire"))
+    solver = solver_cls(rhs, t, x, t_max, rtol=rtol, atol=atol, max_step=max_step)
+    ts, xs = [np.array([t])], [x[None, :].copy()]
+    dense_t, dense_x = [], []
+    values = [gf(x, p) - off for (_, gf, _, off, _) in watched]
+    while True:
+        message = solver.step()
+        if solver.status == "failed":
+            raise SimulationError(f"integration failed in mode {mode_name!r} at t = {solver.t:.6g} s: {message}")
+        t0, t1 = solver.t_old, solver.t
+        sol = solver.dense_output()
+        grid = np.linspace(t0, t1, SUBSAMPLES + 1)
+        states = sol(grid).T
+        hit = None   # (time, index)
+        new_values = []
+        for k, (g, gf, direction, off, kind) in enumerate(watched):
+            vals = [values[k]] + [gf(y, p) - off for y in states[1:]]
+            new_values.append(vals[-1])
+            for j in range(SUBSAMPLES):
+                if _crossed(direction, vals[j], vals[j + 1]):
+                    root = brentq(lambda tt: gf(sol(tt), p) - off, grid[j], grid[j + 1], xtol=4 * EPS_TIME,
+                                  rtol=4 * np.finfo(float).eps)
+                    if hit is None or root < hit[0]:
+                        hit = (root, k)
+                    break
+        if hit is None:
+            values = new_values
+            _record(ts, xs, dense_t, dense_x, sol, t0, t1, solver.y, dense_points)
+            if solver.status == "finished":
+                return None, t1, solver.y, _segment(mode_name, ts, xs, dense_t, dense_x, dense_points, t)
+            continue
+        t_ev, k = hit
+        x_ev = sol(t_ev)
+        _record(ts, xs, dense_t, dense_x, sol, t0, t_ev, x_ev, dense_points)
+        g, _, _, _, kind = watched[k]
         if kind == "fire":
-            seg = Segment(mode_name, np.concatenate(ts), np.concatenate(xs))
-            return g, t_ev, x_ev, seg
-        disarmed = disarmed - {g.name}
-        t, x = t_ev, x_ev
+            return g, t_ev, x_ev, _segment(mode_name, ts, xs, dense_t, dense_x, dense_points, t)
+        # a disarmed guard left its band around zero: watch it for real from here on
+        watched[k] = (g, watched[k][1], g.direction, 0.0, "fire")
+        solver = solver_cls(rhs, t_ev, x_ev, t_max, rtol=rtol, atol=atol, max_step=max_step)
+        values = [gf(x_ev, p) - off for (_, gf, _, off, _) in watched]
+
+
+def _record(ts, xs, dense_t, dense_x, sol, t0, t1, y1, dense_points):
+    ts.append(np.array([t1]))
+    xs.append(np.asarray(y1)[None, :].copy())
+    if dense_points > 0:
+        dense_t.append((t0, t1, sol))
+
+
+def _segment(mode_name, ts, xs, dense_t, dense_x, dense_points, t_start) -> Segment:
+    t_all, x_all = np.concatenate(ts), np.concatenate(xs)
+    if dense_points > 0 and t_all[-1] > t_start:
+        grid = np.linspace(t_start, t_all[-1], max(dense_points, 2))
+        out = np.empty((grid.size, x_all.shape[1]))
+        for i, tt in enumerate(grid):
+            for (a, b, sol) in dense_t:
+                if a <= tt <= b + 1e-15:
+                    out[i] = sol(min(tt, b))
+                    break
+            else:
+                out[i] = x_all[-1]
+        return Segment(mode_name, grid, out)
+    return Segment(mode_name, t_all, x_all)

@@ -222,8 +222,14 @@ class FastFunction:
         return res.reshape((rows, cols), order="F").copy()
 
 
+def _identifier(text: str) -> str:
+    """A CasADi Function name from free text (condition names may be sentences)."""
+    out = "".join(ch if ch.isalnum() else "_" for ch in text)
+    return out if out[:1].isalpha() else f"f_{out}"
+
+
 def _dense_function(name, inputs, output, kind="vector") -> FastFunction:
-    return FastFunction(ca.Function(name, inputs, [ca.densify(output)]), kind)
+    return FastFunction(ca.Function(_identifier(name), inputs, [ca.densify(output)]), kind)
 
 
 @dataclass

@@ -14,11 +14,13 @@ from typing import Mapping
 import numpy as np
 
 from robots.model import Model
-from stability import FixedPoint, NoFixedPoint, fixed_point, fixed_points
+from stability import FixedPoint, NoFixedPoint, first_return, fixed_point, fixed_points
 
 #: Scan resolution for ``--all`` and for the fallback search (points per coordinate).
 SCAN_SAMPLES_1D = 80
 SCAN_SAMPLES_ND = 5
+#: Samples per segment of the orbit handed to a model's diagnostics.
+DIAGNOSTIC_POINTS = 2000
 
 
 def find_orbit(model: Model, params: Mapping[str, float], guess=None, **options) -> FixedPoint:
@@ -71,7 +73,11 @@ def orbit_report(model: Model, params: Mapping[str, float], fp: FixedPoint) -> d
         "notes": list(fp.notes) + list(model.notes),
     }
     if model.diagnostics is not None and fp.orbit is not None:
-        report["physics"] = _json_safe(model.diagnostics(fp.orbit, params))
+        # the diagnostics (extreme compression, minimum force) need the orbit finely sampled,
+        # not at the solver's steps
+        dense = first_return(model.system, model.section, fp.z, fp.parameters, t_max=model.max_period,
+                             dense_points=DIAGNOSTIC_POINTS)
+        report["physics"] = _json_safe(model.diagnostics(dense, params))
     return report
 
 

@@ -14,14 +14,14 @@ from stability import simulate
 
 def run_simulation(model: Model, params: Mapping[str, float], hops: int = 10, out_dir=None,
                    dense_points: int = 200) -> dict:
-    """Simulate ``hops`` returns to the section from the model's initial guess.
+    """Simulate ``hops`` returns to the section from the model's start (the paper's, for the hopper).
 
     Returns per-hop apex heights and why the simulation stopped; with
     ``out_dir``, also writes ``trajectory.csv`` and ``trajectory.png``.
     """
     sys_, sec = model.system, model.section
     p = model.vector(params)
-    z0 = np.asarray(model.initial_guess(params), dtype=float)
+    z0 = model.start_point(params)
     zs, ps = ca.SX.sym("z", sec.nz), ca.SX.sym("p", sys_.np)
     x0 = np.asarray(ca.Function("lift", [zs, ps], [sec.lift(zs, ps)])(z0, p)).reshape(-1)
     traj = simulate(sys_, x0, p, sec.mode, t_max=model.max_period * hops, stop_at=(sec.mode, sec.guard),

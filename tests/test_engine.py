@@ -131,7 +131,7 @@ def test_no_fixed_point_reports_residual():
     # no kick: the bounce decays, P(h) = e^2 h has only h = 0, which is not a bounce
     with pytest.raises(NoFixedPoint) as info:
         fixed_point(system, section, [G, 0.5, 0.0], [1.0], max_iter=8)
-    assert "does not return" in str(info.value) or "|P(z)-z|" in str(info.value)
+    assert "degenerate orbit" in str(info.value)
 
 
 def test_bad_inputs_name_the_problem():
@@ -142,3 +142,27 @@ def test_bad_inputs_name_the_problem():
         fixed_point(system, section, [G, 0.5], [1.0])
     with pytest.raises(ValueError, match="direction"):
         Guard("g", lambda x, p: x[0], 2, next_mode="a")
+
+
+def test_sequence_change_during_newton_is_reported_and_followed():
+    from scipy.optimize import brentq
+
+    from toy_systems import kicked_ball_with_sensor
+
+    system, section = kicked_ball_with_sensor()
+    g, e, b, H, kappa = G, 0.5, 2.0, 0.6, 0.95
+    p = [g, e, b, H, kappa]
+    # the seed (0.3 m) is below H, so its sequence has no sensor event; the seeded map's fixed
+    # point (b/(1-e))^2/2g = 0.815 m is above H, where the flow does take the sensor event
+    fp = fixed_point(system, section, p, [0.3])
+    assert [t.guard for t in fp.sequence] == ["impact", "sensor", "apex"]
+    assert any("mode sequence changed" in n for n in fp.notes)
+
+    def apex_map(h):
+        s_lo = e * math.sqrt(2 * g * h) + b
+        return H + kappa**2 * (s_lo**2 - 2 * g * H) / (2 * g)
+
+    h_star = brentq(lambda h: apex_map(h) - h, H, 5.0, xtol=1e-15)
+    assert fp.z[0] == pytest.approx(h_star, rel=1e-11)
+    s = math.sqrt(2 * g * h_star)
+    assert fp.multipliers[0].value.real == pytest.approx(kappa**2 * e * (e * s + b) / s, rel=1e-10)

@@ -31,3 +31,28 @@ def line(speed: float = 1.0, guards=()) -> HybridSystem:
     return HybridSystem("line", (Variable("x"),), (Variable("dummy"),),
                         {"run": Mode("run", lambda x, p: ca.vertcat(speed + 0 * p[0]), tuple(guards)),
                          "done": Mode("done", lambda x, p: ca.vertcat(0 * x[0]), ())})
+
+
+def kicked_ball_with_sensor() -> tuple[HybridSystem, Section]:
+    """The kicked ball plus a level H it may rise through: an extra event above H.
+
+    Parameters (g, e, b, H, kappa): passing H upward scales the velocity by
+    kappa, so orbits whose apex is above H take the sequence
+    impact -> sensor -> apex, and the others impact -> apex.
+    """
+    def flow(x, t, p):
+        return ca.vertcat(x[0] + x[1] * t - 0.5 * p[0] * t**2, x[1] - p[0] * t)
+
+    air = Mode("air", lambda x, p: ca.vertcat(x[1], -p[0]), (
+        Guard("impact", lambda x, p: x[0], FALLING, next_mode="air",
+              reset=lambda x, p: ca.vertcat(x[0], -p[1] * x[1] + p[2])),
+        Guard("sensor", lambda x, p: x[0] - p[3], RISING, next_mode="air",
+              reset=lambda x, p: ca.vertcat(x[0], p[4] * x[1])),
+        Guard("apex", lambda x, p: x[1], FALLING, next_mode="air"),
+    ), flow=flow)
+    system = HybridSystem("sensor_ball", (Variable("h", "m"), Variable("v", "m/s")),
+                          (Variable("g"), Variable("e"), Variable("b"), Variable("H"), Variable("kappa")),
+                          {"air": air})
+    section = Section("air", "apex", (Variable("h", "m"),), lambda z, p: ca.vertcat(z[0], 0.0),
+                      lambda x, p: x[0], removed=("flow direction (apex)",))
+    return system, section

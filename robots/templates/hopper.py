@@ -46,6 +46,9 @@ PARAMETERS = (
 )
 #: The paper's starting height of the mass, chi0 in Table "Model Parameters" (m).
 START_HEIGHT = 0.28
+#: N; a leg force below -PULL_TOLERANCE counts as the ground pulling (the literal form's orbits
+#: touch down at exactly zero force, which integration puts at ~ -1e-9 N).
+PULL_TOLERANCE = 1e-6
 
 
 def _unpack(p):
@@ -121,7 +124,7 @@ def diagnostics(trajectory, params) -> dict:
     rho = params["rest_length"]
     return {
         "min_leg_force": fmin,
-        "ground_must_pull": bool(fmin < 0),
+        "ground_must_pull": bool(fmin < -PULL_TOLERANCE),
         "min_mass_height": chi_min + rho,
         "unphysical": bool(chi_min <= -rho),
         "max_compression": -chi_min,
@@ -132,9 +135,29 @@ _xs, _ps = ca.SX.sym("x", 2), ca.SX.sym("p", len(PARAMETERS))
 _LEG_FORCE = ca.Function("leg_force", [_xs, _ps], [leg_force(_xs, _ps)])
 
 
+def literal_form_apex(params) -> float:
+    """chi* of the paper's literal form (no stance gravity), in closed form (m).
+
+    On that orbit the AD input exactly cancels the damping in stance: with
+    x2 = chi'/omega, tau = kt x2/|x| and |x| = r constant, the damping term
+    -2 beta omega x2 and tau/omega cancel when r = mu kt / (c omega), so the
+    liftoff speed is omega r = mu kt / c and chi* = (mu kt / c)^2 / (2 gamma).
+    Exact for stance_gravity = 0; a good Newton guess with gravity.
+    """
+    if params["c"] <= 0 or params["kt"] <= 0:
+        return float("nan")
+    return (params["mass"] * params["kt"] / params["c"]) ** 2 / (2 * params["gravity"])
+
+
+def _initial_guess(params) -> np.ndarray:
+    guess = literal_form_apex(params)
+    return np.array([guess if np.isfinite(guess) and guess > 0 else START_HEIGHT - params["rest_length"]])
+
+
 def _search_range(params) -> list[tuple[float, float]]:
-    """Apex deflections to scan for ``--all``: chi* grows like k_t^2 (exactly so without stance gravity)."""
-    return [(1e-3, max(2.0, 0.5 * params["kt"] ** 2 + 1.0))]
+    """Apex deflections to scan for ``--all``: up to twice the literal form's closed-form chi*."""
+    guess = literal_form_apex(params)
+    return [(1e-3, max(2.0, 2.0 * guess if np.isfinite(guess) else 0.5 * params["kt"] ** 2 + 1.0))]
 
 
 def model() -> Model:
@@ -143,7 +166,8 @@ def model() -> Model:
         system=build_system(),
         section=SECTION,
         parameters=PARAMETERS,
-        initial_guess=lambda params: np.array([START_HEIGHT - params["rest_length"]]),
+        initial_guess=_initial_guess,
+        start=lambda params: np.array([START_HEIGHT - params["rest_length"]]),
         apex_height=lambda z, params: float(z[0] + params["rest_length"]),
         diagnostics=diagnostics,
         search_range=_search_range,

@@ -16,8 +16,9 @@ x_foot = x + L0 sin(theta_td), at height y = L0 cos(theta_td).  (The SLIP's
 alpha0, measured from the horizontal, is 90 deg - theta_td.)
 
 * flight: ballistic, closed form.  Guards ``touchdown`` (y - L0 cos theta_td
-  falling through zero; the reset places the foot) and ``apex`` (vy falling
-  through zero: the Poincaré section);
+  falling through zero; the reset places the foot), ``apex`` (vy falling
+  through zero: the Poincaré section) and the failure ``ground`` (y = 0 with
+  no touchdown);
 * stance: the leg length r = |(x - x_foot, y)| obeys the AD law of the hopper
   (eqs. ``stance``, ``controller``) as an axial force F = mass * a_r with
 
@@ -145,6 +146,9 @@ def build_system() -> HybridSystem:
             Guard("touchdown", lambda x, p: x[1] - touchdown_height(p), FALLING, next_mode="stance",
                   reset=place_foot),
             Guard("apex", lambda x, p: x[3], FALLING, next_mode="flight"),
+            Guard("ground", lambda x, p: x[1], FALLING,
+                  failure="the mass reached the ground in flight without a touchdown "
+                          "(apex below the touchdown height L0 cos theta_td)"),
         ),
         flow=flight_flow,
     )
@@ -215,12 +219,14 @@ def liftoff_angle_gap(params, y: float, vx: float) -> float:
     return float(math.atan2(xl[4] - xl[0], xl[1])) + params["touchdown_angle"]
 
 
-def symmetric_speed(params, y: float) -> float:
+def symmetric_speed(params, y: float, samples: int = 32) -> float:
     """Apex forward speed (m/s) from which the stance is symmetric (theta_lo = -theta_td), at apex height y.
 
-    A fixed point of the map has a symmetric stance (time reversal of the
-    stance, vx -> vx, vy -> -vy, is a symmetry up to the non-conservative
-    terms), so this gives a good speed to start Newton from.
+    For a conservative leg a symmetric stance returns the apex state, so it
+    is a fixed point; with the AD input and the damper the fixed point's
+    stance is only nearly symmetric (liftoff angle -0.0998 rad for
+    theta_td = 0.1 at kt = 3, c = 11.9), which makes this speed a close start
+    for Newton - needed, since the fore-aft multiplier is large (~30).
     """
     from scipy.optimize import brentq
 
@@ -229,12 +235,22 @@ def symmetric_speed(params, y: float) -> float:
         return 0.0
     sign = 1.0 if theta > 0 else -1.0
     mirrored = {**params, "touchdown_angle": abs(theta)}
-    v_hi = 2.0 * abs(_speed_estimate(params))
-    for _ in range(6):
-        if liftoff_angle_gap(mirrored, y, v_hi) < 0:
-            break
-        v_hi *= 2.0
-    return sign * float(brentq(lambda v: liftoff_angle_gap(mirrored, y, v), 0.0, v_hi, xtol=1e-10))
+
+    def gap(v):
+        try:
+            return liftoff_angle_gap(mirrored, y, v)
+        except ValueError:      # the mass fell over (reached the ground) or no liftoff
+            return math.nan
+
+    # The speeds with a liftoff can be a narrow band (slower or faster, the mass falls over):
+    # bracket the sign change on a scan, then refine.
+    speeds = np.linspace(0.0, 4.0 * abs(_speed_estimate(params)), samples + 1)[1:]
+    gaps = np.array([gap(v) for v in speeds])
+    for i in range(samples - 1):
+        if np.isfinite(gaps[i]) and np.isfinite(gaps[i + 1]) and gaps[i] > 0 >= gaps[i + 1]:
+            return sign * float(brentq(gap, speeds[i], speeds[i + 1], xtol=1e-10))
+    raise ValueError(f"monopod: no symmetric stance from apex height {y:g} m for forward speeds up to "
+                     f"{speeds[-1]:.3g} m/s at touchdown_angle = {theta:g} rad")
 
 
 def initial_guess(params) -> np.ndarray:

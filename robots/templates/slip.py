@@ -13,8 +13,9 @@ the foot position on the ground (m), meaningful in stance only.
 
 * flight: ballistic, closed-form flow.  Guards: ``touchdown`` when
   y - L0 sin(alpha0) falls through zero (reset places the foot,
-  x_foot = x + L0 cos alpha0) and ``apex`` when vy falls through zero (the
-  Poincaré section);
+  x_foot = x + L0 cos alpha0), ``apex`` when vy falls through zero (the
+  Poincaré section), and the failure ``ground`` (y = 0 with no touchdown:
+  an apex below the touchdown height);
 * stance: spring force k (L0 - r) along the leg, r = |(x - x_foot, y)|,
   plus gravity.  Guards: ``liftoff`` at r = L0 rising, with the condition
   that vx >= 0 (a liftoff with backward velocity is rejected: the gait has
@@ -131,6 +132,9 @@ def build_system() -> HybridSystem:
             Guard("touchdown", lambda x, p: x[1] - touchdown_height(p), FALLING, next_mode="stance",
                   reset=place_foot),
             Guard("apex", lambda x, p: x[3], FALLING, next_mode="flight"),
+            Guard("ground", lambda x, p: x[1], FALLING,
+                  failure="the mass reached the ground in flight without a touchdown "
+                          "(apex below the touchdown height L0 sin alpha0)"),
         ),
         flow=flight_flow,
     )
