@@ -27,7 +27,7 @@ class MapError(RuntimeError):
 
 
 #: CVODES settings: Adams (non-stiff) was ~4x faster than BDF on the templates at equal accuracy.
-DEFAULT_INTEGRATOR = {"abstol": 1e-12, "reltol": 1e-12, "max_num_steps": 200000,
+DEFAULT_INTEGRATOR = {"abstol": 1e-12, "reltol": 1e-12, "max_num_steps": 20000,
                       "linear_multistep_method": "adams"}
 
 
@@ -100,7 +100,7 @@ class PoincareMap:
         residual = gfun(phi(x0, p, T), p)
         G = ca.Function(_identifier(f"G_{mode_name}_{guard_name}"), [T, xp], [residual])
         rf = ca.rootfinder(_identifier(f"event_{mode_name}_{guard_name}"), "newton", G,
-                           {"abstol": 1e-13, "abstolStep": 1e-15, "max_iter": 50, "error_on_fail": True})
+                           {"abstol": 1e-13, "abstolStep": 1e-15, "max_iter": 20, "error_on_fail": True})
         self._rootfinders[key] = rf
         return rf
 

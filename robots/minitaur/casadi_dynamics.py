@@ -29,13 +29,15 @@ trunk frame; three toes are then rank deficient too.)
 ``solver="auto"`` (default) checks the contact set's rank numerically when the function is built:
 full rank -> direct LDL^T solve of the Delassus system G lambda = rhs, G = J M^-1 J^T (exact);
 rank deficient -> ``solver="proximal"``: lambda = minimum-norm least-squares solution, computed by
-iterated Tikhonov regularisation of the normal equations,
-    lambda_{k+1} = lambda_k + (G^2 + mu I)^-1 G (rhs - G lambda_k),   mu = proximal_mu tr(G^2)/n.
-The iterates stay in range(G), so no squeeze force is added; for consistent constraints (J v = 0
-in stance) this is also the limit of Pinocchio's proximal solver. The acceleration a is unique
-whenever the constraints are consistent. Where G has a nonzero eigenvalue s with s^2 below a few
-mu (toes nearly collinear) the fixed number of iterations leaves a smooth regularised answer,
-not the exact minimum-norm one (like a slightly compliant contact).
+nonstationary iterated Tikhonov regularisation of the normal equations,
+    lambda_{k+1} = lambda_k + (G^2 + mu_k s I)^-1 G (rhs - G lambda_k),   s = tr(G^2)/n,
+    mu_k = max(1e-2 * 10^-k, proximal_mu)   (k = 0 .. proximal_iterations - 1).
+The iterates stay in range(G) = range(J), so no squeeze force is added (up to rounding: measured
+<= 3e-8 relative); for consistent constraints (J v = 0 in stance) this is the limit of Pinocchio's
+proximal solver. The acceleration a and J^T lambda are unique whenever the constraints are
+consistent and are computed to round-off. Where G has a nonzero eigenvalue s_min with
+s_min^2 < ~proximal_mu tr(G^2)/n (toes all but exactly collinear) the answer is regularised
+(like a slightly compliant contact) rather than rigid.
 """
 from __future__ import annotations
 
@@ -262,13 +264,12 @@ def crba_sx(tree: JointTree, q):
 @dataclass(frozen=True)
 class _PointFrame:
     joint: int
-    rotation: np.ndarray  # frame placement in its joint frame
-    translation: np.ndarray
+    translation: np.ndarray  # [m] frame origin in its joint's frame (a point: no orientation)
 
 
 def _point_frames(model: pin.Model, frame_ids: Sequence[int]) -> list[_PointFrame]:
     return [
-        _PointFrame(int(model.frames[f].parentJoint), np.array(model.frames[f].placement.rotation), np.array(model.frames[f].placement.translation))
+        _PointFrame(int(model.frames[f].parentJoint), np.array(model.frames[f].placement.translation))
         for f in frame_ids
     ]
 
@@ -328,7 +329,9 @@ def integrate_sx(tree: JointTree, q, dq):
             # M1 = M0 exp6(dq): translation p0 + R0 V(w) v, rotation quat0 * exp(w).
             rot0 = sp.quaternion_to_rotation(qj[3:7])
             parts.append(qj[0:3] + rot0 @ sp.se3_exp_translation(dj[3:6], dj[0:3]))
-            parts.append(sp.quaternion_product(qj[3:7], sp.quaternion_exp(dj[3:6])))
+            quat = sp.quaternion_product(qj[3:7], sp.quaternion_exp(dj[3:6]))
+            # Same rotation either sign; pick the one nearer q0, as pin.integrate does.
+            parts.append(ca.if_else(ca.dot(quat, qj[3:7]) < 0, -quat, quat))
         else:
             parts.append(qj + dj)
     return ca.vertcat(*parts)
@@ -338,38 +341,45 @@ def integrate_sx(tree: JointTree, q, dq):
 # Contact solves
 
 
+_FIRST_RELATIVE_MU = 1e-2  # start of the regularisation schedule (relative to tr(G^2)/n)
+
+
 def _delassus_solve(delassus, rhs, proximal: bool, proximal_mu: float, iterations: int):
     """lambda with G lambda = rhs: direct (G regular) or min-norm least squares (proximal)."""
     if not proximal:
         return sp.ldl_solve(delassus, rhs)
     n = delassus.shape[0]
     g_sq = delassus @ delassus
-    # mu relative to G^2's scale keeps the regularised matrix equally conditioned in any units.
-    # Trade-off: rounding leaks ~eps |G|^2 / mu into the null space, while each iteration shrinks
-    # the error along an eigenvalue s of G by mu / (s^2 + mu).
-    mu = proximal_mu * ca.trace(g_sq) / n
-    factor = sp.ldl_factor(g_sq + mu * ca.SX.eye(n))
-    lam = sp.ldl_substitute(factor, delassus @ rhs)
-    for _ in range(iterations - 1):
-        lam = lam + sp.ldl_substitute(factor, delassus @ (rhs - delassus @ lam))
+    scale = ca.trace(g_sq) / n  # makes mu unit-free
+    # Nonstationary iterated Tikhonov: mu_k = max(1e-2 * 10^-k, proximal_mu). A large mu first
+    # converges the well-determined directions while the error is large; a small mu last
+    # converges directions with small eigenvalues s (s^2 > ~mu). Rounding leaks about
+    # eps |G|^2 / mu of each step into the null space (the undetermined squeeze forces), which
+    # is why mu is not small from the start.
+    lam = ca.SX.zeros(n, rhs.shape[1])
+    factors: dict[float, object] = {}
+    for k in range(iterations):
+        mu = max(_FIRST_RELATIVE_MU * 10.0**-k, proximal_mu)
+        if mu not in factors:
+            factors[mu] = sp.ldl_factor(g_sq + mu * scale * ca.SX.eye(n))
+        lam = lam + sp.ldl_substitute(factors[mu], delassus @ (rhs - delassus @ lam))
     return lam
 
 
 def _is_rank_deficient(model: pin.Model, frame_ids: Sequence[int]) -> bool:
     """Whether the stacked toe Jacobian loses rank, judged at a fixed generic configuration."""
-    data = model.createData()
     rng = np.random.default_rng(12345)
     q = pin.integrate(model, pin.neutral(model), 0.3 * rng.standard_normal(model.nv))
-    for j in range(1, model.njoints):  # keep prismatic joints inside their reach
-        jm = model.joints[j]
-        if "Prismatic" in jm.shortname() or jm.shortname()[-2:-1] == "P":
-            lo, hi = model.lowerPositionLimit[jm.idx_q], model.upperPositionLimit[jm.idx_q]
-            q[jm.idx_q] = lo + (hi - lo) * rng.uniform(0.3, 0.7) if np.isfinite(hi - lo) else 0.2
+    for joint in joint_tree(model).joints[1:]:
+        if joint.kind == "prismatic":  # a leg extension: keep it inside the 5-bar's reach
+            lo, hi = model.lowerPositionLimit[joint.idx_q], model.upperPositionLimit[joint.idx_q]
+            q[joint.idx_q] = lo + (hi - lo) * rng.uniform(0.3, 0.7) if np.isfinite(hi - lo) else 0.2
+    data = model.createData()
     pin.computeJointJacobians(model, data, q)
     pin.framesForwardKinematics(model, data, q)
     jac = np.vstack([pin.getFrameJacobian(model, data, f, pin.LOCAL_WORLD_ALIGNED)[:3] for f in frame_ids])
-    sv = np.linalg.svd(jac, compute_uv=False)
-    return int(np.sum(sv > 1e-9 * sv[0])) < jac.shape[0]
+    singular_values = np.linalg.svd(jac, compute_uv=False)
+    return int(np.sum(singular_values > 1e-9 * singular_values[0])) < jac.shape[0]
 
 
 # ----------------------------------------------------------------------------------------------
@@ -427,12 +437,14 @@ def center_of_mass_function(model: pin.Model) -> ca.Function:
 
 
 def contact_dynamics_function(
-    model: pin.Model, stance_legs: Sequence[str], *, solver: str = "auto", proximal_mu: float = 1e-6, proximal_iterations: int = 16
+    model: pin.Model, stance_legs: Sequence[str], *, solver: str = "auto", proximal_mu: float = 1e-10, proximal_iterations: int = 16
 ) -> ca.Function:
     """``contact_dynamics(q, v, tau) -> (a, lambda)`` with the toes of ``stance_legs`` pinned.
 
     lambda (3k) is the force of the ground on each toe, world axes, stacked in leg order; see the
     module docstring for redundant contact sets (``proximal_mu`` relative, ``proximal_iterations``).
+    Three toes collinear in the trunk's sagittal projection (e.g. equal vertical legs) make G
+    singular; pass ``solver="proximal"`` if a trajectory can come near such a pose.
     """
     tree = joint_tree(model)
     frame_ids = _checked_contact_frames(model, stance_legs)
@@ -450,7 +462,7 @@ def contact_dynamics_function(
 
 
 def impulse_dynamics_function(
-    model: pin.Model, contact_legs: Sequence[str], *, solver: str = "auto", proximal_mu: float = 1e-6, proximal_iterations: int = 16
+    model: pin.Model, contact_legs: Sequence[str], *, solver: str = "auto", proximal_mu: float = 1e-10, proximal_iterations: int = 16
 ) -> ca.Function:
     """``impulse_dynamics(q, v_minus) -> (v_plus, impulse)``: plastic impact of ``contact_legs``' toes.
 
@@ -476,7 +488,8 @@ def integrate_function(model: pin.Model) -> ca.Function:
 
 
 def in_tangent_coordinates(function: ca.Function, model: pin.Model, q_input: str = "q") -> ca.Function:
-    """``function`` with its configuration input replaced by (q0, dq), evaluated at q0 (+) dq.
+    """``function`` (an SX function of this module) with its configuration input replaced by
+    (q0, dq), evaluated at q0 (+) dq.
 
     Differentiate with respect to dq at dq = 0 for Jacobians in the tangent space (size nv), the
     space Pinocchio's derivatives and Floquet analysis of the floating base live in.

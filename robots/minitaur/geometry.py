@@ -21,9 +21,11 @@ tau_theta dtheta + f_r dr = tau0 dphi0 + tau1 dphi1 gives (tau0, tau1) = J^T (ta
 
       tau0 = (tau_theta + r' f_r) / 2,   tau1 = (tau_theta - r' f_r) / 2.
 
-So a per-motor command tau_i = r' u_ext +- u_ang (the SDK/koduino mapping) produces the *doubled*
-physical leg forces f_r = 2 u_ext and tau_theta = 2 u_ang: the factor 2 is the two motors
-sharing each end-effector coordinate.
+So a per-motor command tau0 = r' u_ext + u_ang, tau1 = -r' u_ext + u_ang (the SDK/koduino
+Jacobian-transpose mapping without its 1/2, written in our same-sense motor convention; koduino's
+mirrored motors put the sign flip on the angle term instead) produces the *doubled* physical leg
+forces f_r = 2 u_ext and tau_theta = 2 u_ang: the factor 2 is the two motors sharing each
+end-effector coordinate. The functions below use the physical J^T (with the 1/2).
 """
 from __future__ import annotations
 

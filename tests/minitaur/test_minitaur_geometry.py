@@ -66,11 +66,11 @@ def test_torques_do_the_same_virtual_work_as_the_leg_force():
 
 
 def test_sdk_style_command_doubles_the_leg_force():
-    """Per-motor tau_i = r' u_ext +- u_ang gives f_r = 2 u_ext, tau_theta = 2 u_ang (two motors)."""
+    """tau0 = r' u_ext + u_ang, tau1 = -r' u_ext + u_ang gives f_r = 2 u_ext, tau_theta = 2 u_ang."""
     phi0, phi1 = geo.motor_angles_from_leg(0.1, 0.18, PARAMS)
     dr_dm = geo.extension_rate_per_opening(0.5 * (phi0 - phi1), PARAMS)
     u_ext, u_ang = 1.3, -0.4
-    tau_theta, f_r = geo.leg_force_from_motor_torques(phi0, phi1, dr_dm * u_ext + u_ang, dr_dm * u_ext - u_ang, PARAMS)
+    tau_theta, f_r = geo.leg_force_from_motor_torques(phi0, phi1, dr_dm * u_ext + u_ang, -dr_dm * u_ext + u_ang, PARAMS)
     assert f_r == pytest.approx(2 * u_ext)
     assert tau_theta == pytest.approx(2 * u_ang)
 
