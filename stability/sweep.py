@@ -45,10 +45,10 @@ import multiprocessing as mp
 import os
 import queue as queue_module
 import time
-from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, as_completed, wait
 from dataclasses import dataclass, field
 from itertools import product
-from typing import Any, Callable, Iterable, Iterator, Mapping, Sequence
+from typing import Callable, Iterable, Iterator, Mapping, Sequence
 
 import numpy as np
 
@@ -61,7 +61,7 @@ DEFAULT_LINE_LENGTH_1D = 16
 
 # -- the grid ---------------------------------------------------------------------------------
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class Grid:
     """A product grid of named axes, or a path (an ordered list of points).
 
@@ -293,19 +293,30 @@ def _context(mp_context):
 
 def iter_sweep(solve: SolveFn, grid: Grid, *, workers: int | None = 1, line_length: int | None = "default",
                done: Mapping[tuple[int, ...], PointResult] | None = None, retry_cold: bool = True,
-               mp_context=None) -> Iterator[PointResult]:
+               mp_context=None, executor=None) -> Iterator[PointResult]:
     """Yield a :class:`PointResult` for every grid point not in ``done``, as each is solved.
 
     The order of arrival depends on scheduling; the records do not.
     ``workers=None`` means :func:`default_workers`; ``mp_context`` is a
     start method name or context (default: "fork" where available - a
     solve function defined in a notebook then works - else "spawn").
+    ``executor``: any :class:`concurrent.futures.Executor` to run the lines
+    on instead (e.g. ``dask.distributed.Client(address).get_executor()`` for
+    a cluster); it is not shut down here, and its results arrive a whole
+    line at a time.
     """
     if not isinstance(grid, Grid):
         raise TypeError(f"grid must be a stability.sweep.Grid, got {type(grid).__name__}")
     done = {tuple(k): v for k, v in (done or {}).items()}
     lines = grid.lines(line_length)
     todo = [(no, line) for no, line in enumerate(lines) if any(tuple(i) not in done for i in line)]
+    if executor is not None:
+        futures = [executor.submit(_line_task, solve, grid, no, line,
+                                   {tuple(i): done[tuple(i)] for i in line if tuple(i) in done}, retry_cold)
+                   for no, line in todo]
+        for fut in as_completed(futures):
+            yield from fut.result()
+        return
     workers = default_workers() if workers is None else int(workers)
     if workers < 1:
         raise ValueError(f"workers must be >= 1, got {workers}")
@@ -339,22 +350,34 @@ def iter_sweep(solve: SolveFn, grid: Grid, *, workers: int | None = 1, line_leng
                     if res.index not in seen:
                         seen.add(res.index)
                         yield res
-    finally:
+    except BaseException:
+        # interrupted (KeyboardInterrupt) or closed early by the caller: stop the workers now rather
+        # than let them finish their lines (what they streamed so far has been yielded)
+        for proc in list((getattr(executor, "_processes", None) or {}).values()):
+            try:
+                proc.terminate()
+            except Exception:  # noqa: BLE001
+                pass
+        q.cancel_join_thread()
         executor.shutdown(wait=True, cancel_futures=True)
+        raise
+    else:
+        executor.shutdown(wait=True)
+    finally:
         try:
             q.close()
-            q.join_thread()
         except Exception:  # noqa: BLE001
             pass
 
 
 def sweep(solve: SolveFn, grid: Grid, *, workers: int | None = 1, line_length: int | None = "default",
           done: Mapping[tuple[int, ...], PointResult] | None = None, retry_cold: bool = True,
-          on_result: Callable[[PointResult], None] | None = None, mp_context=None) -> list[PointResult]:
+          on_result: Callable[[PointResult], None] | None = None, mp_context=None,
+          executor=None) -> list[PointResult]:
     """Run a whole sweep; returns the new results sorted by flat index (``on_result`` sees each as it comes)."""
     out = []
     for res in iter_sweep(solve, grid, workers=workers, line_length=line_length, done=done,
-                          retry_cold=retry_cold, mp_context=mp_context):
+                          retry_cold=retry_cold, mp_context=mp_context, executor=executor):
         if on_result is not None:
             on_result(res)
         out.append(res)

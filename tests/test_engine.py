@@ -131,7 +131,8 @@ def test_no_fixed_point_reports_residual():
     # no kick: the bounce decays, P(h) = e^2 h has only h = 0, which is not a bounce
     with pytest.raises(NoFixedPoint) as info:
         fixed_point(system, section, [G, 0.5, 0.0], [1.0], max_iter=8)
-    assert "degenerate orbit" in str(info.value)
+    # Newton reaches h = 0, the ball at rest: rejected as degenerate or as an orbit that does not return
+    assert "degenerate orbit" in str(info.value) or "does not return" in str(info.value)
 
 
 def test_bad_inputs_name_the_problem():

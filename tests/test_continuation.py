@@ -1,0 +1,200 @@
+"""Continuation of fixed points: closed-form maps, the hopper in kt, the SLIP in touchdown angle.
+
+The synthetic systems are "clocked maps": the state (u, s) flows with u
+constant and s' = 1 until the guard s = 1 + 0.1 u_0^2 fires, whose reset is
+u -> f(u, lam), s -> 0.  The Poincaré map is then exactly f, so its fixed
+points, folds and period doublings are known in closed form, while the map
+still goes through the engine's rootfinders (a state-dependent event time).
+"""
+import math
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+import pytest
+
+from stability import RISING, Guard, HybridSystem, Mode, Section, Variable, fixed_point
+from stability.continuation import continuation, event_as_json, events_between_points
+from stability.floquet import Multiplier
+
+
+def clocked_map(f, nz: int, parameters: tuple[str, ...], extra_guards=()) -> tuple[HybridSystem, Section]:
+    def field(x, p):
+        return ca.vertcat(*([0.0] * nz), 1.0)
+
+    def flow(x0, t, p):
+        return ca.vertcat(x0[:nz], x0[nz] + t)
+
+    def reset(x, p):
+        return ca.vertcat(f(x[:nz], p), 0.0)
+
+    guards = (Guard("tick", lambda x, p: x[nz] - 1.0 - 0.1 * x[0] ** 2, RISING, next_mode="run", reset=reset),)
+    run = Mode("run", field, guards + tuple(extra_guards), flow=flow)
+    states = tuple(Variable(f"u{i}") for i in range(nz)) + (Variable("s", "s"),)
+    system = HybridSystem("clocked", states, tuple(Variable(n) for n in parameters), {"run": run})
+    section = Section("run", "tick", tuple(Variable(f"u{i}") for i in range(nz)),
+                      lift=lambda z, p: ca.vertcat(z, 0.0), project=lambda x, p: x[:nz])
+    return system, section
+
+
+def fold_pd_system(extra_guards=()):
+    """P(u) = u + lam - u^2: fixed points u = +-sqrt(lam), multiplier 1 - 2u.
+
+    Fold at lam = 0 (u = 0, multiplier +1); on the upper branch the multiplier
+    reaches -1 at u = 1, lam = 1 (period doubling)."""
+    return clocked_map(lambda u, p: u + p[0] - u ** 2, 1, ("lam", "b"), extra_guards)
+
+
+def test_fold_and_period_doubling_of_a_closed_form_map():
+    system, section = fold_pd_system()
+    p = np.array([0.5, 0.0])
+    fp = fixed_point(system, section, p, [0.7], t_max=5.0, check=False)
+    assert fp.z[0] == pytest.approx(math.sqrt(0.5), abs=1e-12)
+
+    down = continuation(system, section, p, "lam", fp, bounds=(-1.0, 2.0), step=0.05, direction=-1, t_max=5.0)
+    folds = down.events_of("fold")
+    assert len(folds) == 1 and "bound" in down.stop_reason
+    assert folds[0]["value"] == pytest.approx(0.0, abs=1e-9)
+    assert folds[0]["z"][0] == pytest.approx(0.0, abs=1e-6)
+    assert folds[0]["multiplier"] == pytest.approx(1.0, abs=1e-6)
+    assert folds[0]["stability"] == "lost"          # stable upper branch -> unstable lower branch
+    assert not down.events_of("period_doubling")
+    # around the fold onto the lower branch, up to the bound lam = 2
+    assert down.points[-1].parameter == pytest.approx(2.0, abs=1e-12)
+    for pt in down.points:
+        branch = math.sqrt(max(pt.parameter, 0.0))
+        assert min(abs(pt.z[0] - branch), abs(pt.z[0] + branch)) < 1e-9
+        assert pt.multipliers[0].value.real == pytest.approx(1 - 2 * pt.z[0], abs=1e-9)
+    assert down.points[-1].z[0] == pytest.approx(-math.sqrt(2.0), abs=1e-9)
+
+    up = continuation(system, section, p, "lam", fp, bounds=(-1.0, 2.0), step=0.05, direction=+1, t_max=5.0)
+    pds = up.events_of("period_doubling")
+    assert len(pds) == 1 and not up.events_of("fold")
+    assert pds[0]["value"] == pytest.approx(1.0, abs=1e-9)
+    assert pds[0]["multiplier"] == pytest.approx(-1.0, abs=1e-8)
+    assert pds[0]["stability"] == "lost"
+    assert pds[0]["unstable_before"] == 0 and pds[0]["unstable_after"] == 1
+    js = event_as_json(pds[0])
+    assert js["multiplier"]["abs"] == pytest.approx(1.0, abs=1e-8)
+
+
+def test_natural_parameter_continuation_stops_at_the_fold_and_finds_the_flip():
+    system, section = fold_pd_system()
+    p = np.array([0.5, 0.0])
+    fp = fixed_point(system, section, p, [0.7], t_max=5.0, check=False)
+    down = continuation(system, section, p, "lam", fp, bounds=(-1.0, 2.0), step=0.05, direction=-1,
+                        method="natural", t_max=5.0)
+    assert "min_step" in down.stop_reason
+    assert 0.0 < down.points[-1].parameter < 1e-3          # got close to the fold, cannot pass it
+    up = continuation(system, section, p, "lam", fp, bounds=(-1.0, 1.5), step=0.05, direction=+1,
+                      method="natural", t_max=5.0)
+    assert up.points[-1].parameter == pytest.approx(1.5)
+    (pd,) = up.events_of("period_doubling")
+    assert pd["value"] == pytest.approx(1.0, abs=1e-9)
+    for pt in up.points:
+        assert pt.z[0] == pytest.approx(math.sqrt(pt.parameter), abs=1e-10)
+
+
+def test_neimark_sacker_of_a_rotating_map():
+    """u -> w + (1 + lam) R(1 rad) (u - w) + 0.1 (u - w)_0^2 e_0, w = (lam, lam^2).
+
+    Fixed point w(lam), multipliers (1 + lam) e^{+-i}: a complex pair leaves the
+    unit circle at lam = 0."""
+    th = 1.0
+
+    def f(u, p):
+        lam = p[0]
+        d0, d1 = u[0] - lam, u[1] - lam ** 2
+        r = 1 + lam
+        return ca.vertcat(lam + r * (math.cos(th) * d0 - math.sin(th) * d1) + 0.1 * d0 ** 2,
+                          lam ** 2 + r * (math.sin(th) * d0 + math.cos(th) * d1))
+
+    system, section = clocked_map(f, 2, ("lam",))
+    p = np.array([-0.3])
+    fp = fixed_point(system, section, p, [-0.25, 0.1], t_max=5.0, check=False)
+    np.testing.assert_allclose(fp.z, [-0.3, 0.09], atol=1e-12)
+    br = continuation(system, section, p, "lam", fp, bounds=(-0.3, 0.3), step=0.05, t_max=5.0)
+    (ns,) = br.events_of("neimark_sacker")
+    assert ns["value"] == pytest.approx(0.0, abs=1e-9)
+    assert abs(ns["multiplier"]) == pytest.approx(1.0, abs=1e-9)
+    assert np.angle(ns["multiplier"]) == pytest.approx(th, abs=1e-8)
+    assert ns["stability"] == "lost" and ns["unstable_after"] == 2
+    assert [e["kind"] for e in br.events] == ["neimark_sacker"]
+    for pt in br.points:
+        np.testing.assert_allclose(pt.z, [pt.parameter, pt.parameter ** 2], atol=1e-10)
+
+
+def test_a_mode_sequence_change_stops_the_branch():
+    """A second guard s = b fires before the tick once 1 + 0.1 lam > b (u^2 = lam on the upper branch)."""
+    kick = Guard("kick", lambda x, p: x[1] - p[1], RISING, next_mode="run")
+    system, section = fold_pd_system(extra_guards=(kick,))
+    p = np.array([0.5, 1.15])                           # change at lam = 1.5
+    fp = fixed_point(system, section, p, [0.7], t_max=5.0, check=False)
+    br = continuation(system, section, p, "lam", fp, bounds=(0.0, 3.0), step=0.1, t_max=5.0)
+    kinds = [e["kind"] for e in br.events]
+    assert kinds == ["period_doubling", "sequence_change"]
+    change = br.events[-1]
+    assert change["value"] == pytest.approx(1.5, abs=1e-6)
+    assert "kick" in change["to"] and "mode sequence changed" in br.stop_reason
+    assert br.points[-1].parameter < 1.5
+
+
+def test_events_between_sweep_points():
+    a = [Multiplier(complex(-0.9, 0.0))]
+    b = [Multiplier(complex(-1.1, 0.0))]
+    (e,) = events_between_points("x", 1.0, a, 2.0, b)
+    assert e["kind"] == "period_doubling" and e["value"] == pytest.approx(1.5)
+    assert e["stability"] == "lost"
+    assert events_between_points("x", 1.0, a, 2.0, a) == []
+
+
+def test_hopper_continuation_in_kt_matches_independent_fixed_points():
+    from robots.registry import get_model
+
+    m = get_model("hopper")
+    params = m.resolve({"kt": 2.0, "c": 11.9})
+    p = m.vector(params)
+    fp = fixed_point(m.system, m.section, p, m.initial_guess(params), t_max=m.max_period, check=False)
+    br = continuation(m.system, m.section, p, "kt", fp, bounds=(2.0, 7.5), step=0.5, t_max=m.max_period)
+    assert br.stop_reason.startswith("reached the bound") and br.events == []
+    assert br.points[-1].parameter == 7.5
+    assert br.points[-1].z[0] == pytest.approx(0.6584, abs=1e-4)
+    assert br.points[-1].multipliers[0].value.real == pytest.approx(0.7998, abs=1e-4)
+    assert np.all(np.diff(br.values) > 0) and len(br.points) >= 5
+    from studies.orbits import find_orbit
+
+    for pt in br.points[1::2] + [br.points[-1]]:
+        ref = find_orbit(m, {**params, "kt": pt.parameter}, check=False)   # a cold, independent solve
+        assert pt.z[0] == pytest.approx(ref.z[0], abs=1e-10)
+        assert pt.multipliers[0].value.real == pytest.approx(ref.multipliers[0].value.real, abs=1e-9)
+        assert pt.stable
+
+
+SLIP = Path(__file__).resolve().parents[1] / "robots" / "templates" / "slip.py"
+
+
+@pytest.mark.skipif(not SLIP.exists(), reason="the SLIP template is not there yet")
+def test_slip_fold_and_period_doubling_in_touchdown_angle():
+    """Known: a fold between 66 and 67 deg and a period doubling between 68 and 69 deg (E/m = 22.31)."""
+    from robots.registry import get_model
+    from robots.templates import slip
+
+    m = get_model("slip")
+    params = m.resolve({"touchdown_angle": 68.0})
+    p = m.vector(params)
+    fp = fixed_point(m.system, m.section, p, m.initial_guess(params), t_max=m.max_period, check=False)
+    assert fp.stable
+    down = continuation(m.system, m.section, p, "touchdown_angle", fp, bounds=(60.0, 72.0), step=0.2,
+                        direction=-1, t_max=m.max_period)
+    (fold,) = down.events_of("fold")
+    assert 66.0 < fold["value"] < 67.0
+    assert fold["multiplier"] == pytest.approx(1.0, abs=1e-6) and fold["stability"] == "lost"
+    up = continuation(m.system, m.section, p, "touchdown_angle", fp, bounds=(60.0, 72.0), step=0.2,
+                      direction=+1, t_max=m.max_period)
+    (pd,) = up.events_of("period_doubling")
+    assert 68.0 < pd["value"] < 69.0
+    assert pd["multiplier"] == pytest.approx(-1.0, abs=1e-8)
+    # independent routes in the template: the fold from the simulated return map's minimum gap,
+    # the flip by Brent on lambda + 1 over independent Newton solves
+    assert fold["value"] == pytest.approx(slip.fold_angle(), abs=1e-6)
+    assert pd["value"] == pytest.approx(slip.flip_angle(), abs=1e-8)
