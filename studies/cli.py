@@ -120,8 +120,15 @@ def cmd_sweep(args) -> int:
     for name, _ in varies:
         model.parameter(name)
     model.resolve({**fixed, **{name: values[0] for name, values in varies}})
-    summary = run_sweep(args.model, varies, fixed, args.out, workers=args.workers, progress=not args.quiet,
-                        command=" ".join(sys.argv))
+    from studies.sweeps import SweepMismatch
+
+    if args.workers is not None and args.workers < 1:
+        raise UsageError(f"--workers must be >= 1, got {args.workers}")
+    try:
+        summary = run_sweep(args.model, varies, fixed, args.out, workers=args.workers, progress=not args.quiet,
+                            command=" ".join(sys.argv))
+    except SweepMismatch as exc:
+        raise UsageError(str(exc)) from None
     print(f"tripedal: sweep done: {summary.get('converged', '?')} converged, {summary.get('failed', '?')} failed, "
           f"{summary.get('reused', 0)} reused from a previous run -> {args.out}", file=sys.stderr)
     return 0
