@@ -13,5 +13,7 @@ from .floquet import (Multiplier, finite_difference_jacobian, floquet_multiplier
                       liouville_multiplier, saltation_jacobian)
 from .fixed_points import (FixedPoint, NoFixedPoint, SequenceChanged, first_return, fixed_point,
                            fixed_points, simulated_map)
+from .sweep import Grid, PointResult, iter_sweep, sweep
+from .continuation import Branch, BranchPoint, continuation
 
 __all__ = [name for name in dir() if not name.startswith("_")]

@@ -130,8 +130,10 @@ class Section:
     The section is parametrised by ``coordinates`` z (the reduced state: the
     flow direction, cyclic coordinates and parameter-fixed conserved
     quantities are not in it).  ``lift(z, p)`` gives the full state on the
-    section and ``project(x, p)`` the coordinates of a full state on it;
-    ``project(lift(z)) == z`` must hold.  ``removed`` says, for the report,
+    section *just after* the section guard's reset (the state the next
+    period starts from), and ``project(x, p)`` the coordinates of a full
+    state there: the map applies the section guard's reset before
+    projecting.  ``project(lift(z)) == z`` must hold.  ``removed`` says, for the report,
     which trivial multipliers the construction removed and why.
     """
 

@@ -70,7 +70,8 @@ def _human_orbit(report: dict) -> str:
     if c.get("piecewise_smooth"):
         lines.append(f"  WARNING: simultaneous events {c['simultaneous_events']}: the map is only piecewise smooth here")
     for key, value in (report.get("physics") or {}).items():
-        lines.append(f"  {key:<20s}= {value}")
+        shown = f"{value:.6g}" if isinstance(value, float) else value
+        lines.append(f"  {key:<20s}= {shown}")
     flags = report.get("physics") or {}
     if flags.get("unphysical"):
         lines.append("  FLAG: unphysical orbit - the body would reach the ground (compression beyond the rest length)")
