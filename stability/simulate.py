@@ -46,7 +46,8 @@ ZERO_BAND = 1e-9      #: |g| below this at the start of a mode counts as "on the
 ARMING_BAND = 1e-8    #: a disarmed guard is re-armed once |g| exceeds this
 SIMULTANEOUS_TIME = 1e-9  #: events closer than this (s) are reported as simultaneous
 SUBSAMPLES = 4            #: guard samples per solver step (catches a zero crossed twice in one step)
-DEFAULT_MAX_STEP = 0.01   #: s; with SUBSAMPLES, guards are sampled at least every 2.5 ms
+DEFAULT_MAX_STEP = 0.05   #: s, integrated modes; with SUBSAMPLES, guards sampled at least every 12.5 ms
+CLOSED_FORM_STEP = 0.01   #: s, closed-form modes (steps cost no integration): guards every 2.5 ms
 EPS_TIME = 1e-15          #: s, the event time resolution asked of Brent's method
 
 
@@ -188,6 +189,31 @@ def simulate(system: HybridSystem, x0, parameters, mode: str, *, t_max: float,
     return traj
 
 
+class _ClosedFormSolver:
+    """Steps a mode's closed-form flow like a SciPy OdeSolver (no integration error)."""
+
+    def __init__(self, flow, p, t0, y0, t_bound, max_step):
+        self.flow, self.p, self.t0, self.y0 = flow, p, t0, np.array(y0, dtype=float)
+        self.t, self.t_old, self.y, self.t_bound = t0, t0, self.y0.copy(), t_bound
+        self.max_step = max_step if np.isfinite(max_step) else (t_bound - t0) / 100
+        self.status = "running"
+
+    def step(self):
+        self.t_old = self.t
+        self.t = min(self.t + self.max_step, self.t_bound)
+        self.y = self.flow(self.y0, self.t - self.t0, self.p)
+        if self.t >= self.t_bound:
+            self.status = "finished"
+        return None
+
+    def dense_output(self):
+        def sol(tt):
+            if np.ndim(tt) == 0:
+                return self.flow(self.y0, float(tt) - self.t0, self.p)
+            return np.array([self.flow(self.y0, float(ti) - self.t0, self.p) for ti in tt]).T
+        return sol
+
+
 def _crossed(direction: int, a: float, b: float) -> bool:
     """Did a guard go from value a to value b through zero in its firing direction?"""
     if direction == RISING:
@@ -223,7 +249,14 @@ def _integrate_mode(num, mode_name, mode, x, p, t, t_max, disarmed, rate_of,
             watched.append((g, gf, 0, ARMING_BAND * sign, "arm"))
         else:
             watched.append((g, gf, g.direction, 0.0, "fire"))
-    solver = solver_cls(rhs, t, x, t_max, rtol=rtol, atol=atol, max_step=max_step)
+    flow = num.flows.get(mode_name)
+
+    def new_solver(t0, y0):
+        if flow is not None:   # closed-form flow (e.g. ballistic flight): sample it, no integration
+            return _ClosedFormSolver(flow, p, t0, y0, t_max, min(max_step, CLOSED_FORM_STEP))
+        return solver_cls(rhs, t0, y0, t_max, rtol=rtol, atol=atol, max_step=max_step)
+
+    solver = new_solver(t, x)
     ts, xs = [np.array([t])], [x[None, :].copy()]
     dense_t, dense_x = [], []
     values = [gf(x, p) - off for (_, gf, _, off, _) in watched]
@@ -261,7 +294,7 @@ def _integrate_mode(num, mode_name, mode, x, p, t, t_max, disarmed, rate_of,
             return g, t_ev, x_ev, _segment(mode_name, ts, xs, dense_t, dense_x, dense_points, t)
         # a disarmed guard left its band around zero: watch it for real from here on
         watched[k] = (g, watched[k][1], g.direction, 0.0, "fire")
-        solver = solver_cls(rhs, t_ev, x_ev, t_max, rtol=rtol, atol=atol, max_step=max_step)
+        solver = new_solver(t_ev, x_ev)
         values = [gf(x_ev, p) - off for (_, gf, _, off, _) in watched]
 
 

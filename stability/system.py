@@ -213,7 +213,7 @@ class FastFunction:
 
     def __call__(self, *inputs):
         for buf, value in zip(self._args, inputs):
-            buf[:] = np.ravel(value)
+            buf[:] = value
         self._buffer._eval()
         rows, cols = self._shapes[0]
         res = self._res[0]
@@ -250,6 +250,7 @@ class NumericSystem:
     resets: dict = field(default_factory=dict)
     reset_jacobians: dict = field(default_factory=dict)
     conditions: dict = field(default_factory=dict)
+    flows: dict = field(default_factory=dict)        # closed-form flows: (x0, t, p) -> x(t)
 
     @classmethod
     def build(cls, system: HybridSystem) -> "NumericSystem":
@@ -259,6 +260,9 @@ class NumericSystem:
             f = mode.vector_field(x, p)
             out.vector_fields[mode.name] = _dense_function(f"f_{mode.name}", [x, p], f)
             out.jacobians[mode.name] = _dense_function(f"df_{mode.name}", [x, p], ca.jacobian(f, x), "matrix")
+            if mode.flow is not None:
+                t = ca.SX.sym("t")
+                out.flows[mode.name] = _dense_function(f"phi_{mode.name}", [x, t, p], mode.flow(x, t, p))
             for g in mode.guards:
                 key = (mode.name, g.name)
                 gx = g.function(x, p)
