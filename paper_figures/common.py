@@ -9,13 +9,15 @@ recomputed only when that file is missing, was made with other inputs, or
 from __future__ import annotations
 
 import json
-import math
+
 import os
 import sys
 from pathlib import Path
-from typing import Any, Callable
+from typing import Callable
 
 import numpy as np
+
+from studies.jsonio import json_safe
 
 #: Bumped whenever the content of a data file changes meaning; a file with
 #: another version is recomputed.
@@ -52,24 +54,6 @@ def pyplot():
 
 def data_path(out_dir: Path, name: str) -> Path:
     return Path(out_dir) / "data" / f"{name}.json"
-
-
-def json_safe(obj: Any) -> Any:
-    """Plain JSON types; NaN and inf become None."""
-    if isinstance(obj, dict):
-        return {str(k): json_safe(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [json_safe(v) for v in obj]
-    if isinstance(obj, np.ndarray):
-        return json_safe(obj.tolist())
-    if isinstance(obj, (bool, np.bool_)):
-        return bool(obj)
-    if isinstance(obj, (int, np.integer)):
-        return int(obj)
-    if isinstance(obj, (float, np.floating)):
-        v = float(obj)
-        return v if math.isfinite(v) else None
-    return obj
 
 
 def metadata(model_name: str) -> dict:

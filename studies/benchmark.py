@@ -19,7 +19,6 @@ import statistics
 import sys
 import time
 
-import numpy as np
 
 RTOL, ATOL = 1e-10, 1e-12
 

@@ -14,6 +14,7 @@ from typing import Mapping
 import numpy as np
 
 from robots.model import Model
+from studies.jsonio import json_safe
 from stability import FixedPoint, NoFixedPoint, first_return, fixed_point, fixed_points
 
 #: Scan resolution for ``--all`` and for the fallback search (points per coordinate).
@@ -69,7 +70,7 @@ def orbit_report(model: Model, params: Mapping[str, float], fp: FixedPoint) -> d
         "stable": fp.stable,
         "trivial_multipliers_removed": list(fp.section.removed),
         "mode_sequence": fp.sequence.as_list(),
-        "checks": _json_safe(fp.checks),
+        "checks": json_safe(fp.checks),
         "notes": list(fp.notes) + list(model.notes),
     }
     if model.diagnostics is not None and fp.orbit is not None:
@@ -77,7 +78,7 @@ def orbit_report(model: Model, params: Mapping[str, float], fp: FixedPoint) -> d
         # not at the solver's steps
         dense = first_return(model.system, model.section, fp.z, fp.parameters, t_max=model.max_period,
                              dense_points=DIAGNOSTIC_POINTS)
-        report["physics"] = _json_safe(model.diagnostics(dense, params))
+        report["physics"] = json_safe(model.diagnostics(dense, params))
     return report
 
 
@@ -94,18 +95,3 @@ def versions() -> dict:
     except ImportError:  # the templates do not need it
         pass
     return out
-
-
-def _json_safe(obj):
-    if isinstance(obj, dict):
-        return {k: _json_safe(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_json_safe(v) for v in obj]
-    if isinstance(obj, (np.floating, float)):
-        v = float(obj)
-        return v if np.isfinite(v) else None
-    if isinstance(obj, (np.integer,)):
-        return int(obj)
-    if isinstance(obj, np.bool_):
-        return bool(obj)
-    return obj

@@ -54,6 +54,7 @@ from stability.floquet import Multiplier
 from stability.poincare import DEFAULT_INTEGRATOR
 from stability.simulate import ZERO_BAND
 from stability.sweep import Grid, PointResult, default_workers, iter_sweep
+from studies.jsonio import json_safe
 from studies.orbits import find_orbit, versions
 
 FORMAT = "tripedal-sweep/1"
@@ -531,22 +532,3 @@ def load_sweep(out_dir) -> tuple[dict, list[dict]]:
         rows.append({**rec, "point": point, "spectrum": spectra.get(point)})
     rows.sort(key=lambda r: r["point"])
     return meta, rows
-
-
-def json_safe(obj):
-    if isinstance(obj, Mapping):
-        return {str(k): json_safe(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [json_safe(v) for v in obj]
-    if isinstance(obj, (bool, np.bool_)):
-        return bool(obj)
-    if isinstance(obj, (int, np.integer)):
-        return int(obj)
-    if isinstance(obj, (float, np.floating)):
-        v = float(obj)
-        return v if math.isfinite(v) else None
-    if isinstance(obj, complex):
-        return {"re": obj.real, "im": obj.imag, "abs": abs(obj)}
-    if isinstance(obj, np.ndarray):
-        return json_safe(obj.tolist())
-    return obj

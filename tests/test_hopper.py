@@ -1,11 +1,11 @@
 """The AD vertical hopper against closed forms, Liouville's formula and an independent SciPy code."""
 import math
 
-import numpy as np
+
 import pytest
 
 from robots.registry import get_model
-from stability import first_return, fixed_point, liouville_multiplier, poincare_map, simulate
+from stability import first_return, liouville_multiplier, poincare_map
 from studies.baselines.scipy_templates import hopper_fixed_point
 from studies.orbits import find_all_orbits, find_orbit
 

@@ -1,7 +1,7 @@
 """Small hybrid systems with closed-form answers, for testing the engine."""
 import casadi as ca
 
-from stability import FALLING, RISING, EITHER, Guard, HybridSystem, Mode, Section, Variable
+from stability import FALLING, RISING, Guard, HybridSystem, Mode, Section, Variable
 
 
 def kicked_ball() -> tuple[HybridSystem, Section]:
