@@ -1,0 +1,141 @@
+"""Quasi-static poses, static stability margins, the start procedure and the resting height."""
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from robots.minitaur.gaits import leg_roles, load_gait
+from robots.minitaur.model import LEG_NAMES, build_model
+from robots.minitaur.parameters import load_parameters
+from robots.minitaur import statics as st
+
+PARAMS = load_parameters()
+MODELS = {leg: build_model(PARAMS, leg) for leg in (None, *LEG_NAMES)}
+
+
+def _pose(gait, sign=1.0, which="touchdown_angle_rad", lengths=None):
+    angles = {leg: sign * a for leg, a in getattr(gait, which).items()}
+    lengths = dict(gait.rest_length_m) if lengths is None else lengths
+    return st.static_pose(MODELS[gait.missing_leg], PARAMS, angles, lengths, gait.legs)
+
+
+def _normal_forces(pose):
+    """Static normal forces of three toes from force and moment balance (independent of the margin)."""
+    toes = np.array([pose.toe_positions[leg] for leg in pose.stance_legs])
+    a = np.vstack([np.ones(3), toes[:, 0] - pose.com[0], toes[:, 1] - pose.com[1]])
+    return np.linalg.solve(a, [1.0, 0.0, 0.0])
+
+
+def test_toes_touch_the_ground_and_the_pose_is_consistent():
+    for name in ("tripedal-vertical", "tripedal-fore-aft"):
+        for which in ("touchdown_angle_rad", "liftoff_angle_rad"):
+            pose = _pose(load_gait(name), which=which)
+            for leg in pose.stance_legs:
+                assert abs(pose.toe_positions[leg][2]) < 1e-10
+            assert pose.residual_m < 1e-10
+            assert pose.clearance_m > 0.05  # the retracted toe stays clear of the ground
+            np.testing.assert_allclose(pose.com_projection, pose.com[:2])
+            assert pose.margin_m == st.support_margin(pose)
+
+
+def test_vertical_pose_sign_convention():
+    """The table's pose with theta > 0 = toe forward (the model's convention) and with the opposite sign.
+
+    Both are statically stable in this model: the shortened diagonal leg (0.138 m) tilts the body
+    toward it and gives most of the margin. The angles' own contribution decides the sign: with the
+    rest lengths equalised, only the model's convention keeps the CoM inside the triangle.
+    """
+    gait = load_gait("tripedal-vertical")
+    model_sign, opposite = _pose(gait, +1.0).margin_m, _pose(gait, -1.0).margin_m
+    assert model_sign == pytest.approx(0.0403, abs=5e-4) and opposite == pytest.approx(0.0324, abs=5e-4)
+    assert model_sign > opposite > 0.0
+    equal = {leg: 0.18 for leg in gait.legs}
+    angles_only, angles_only_opposite = _pose(gait, +1.0, lengths=equal).margin_m, _pose(gait, -1.0, lengths=equal).margin_m
+    assert angles_only > 0.005 and angles_only_opposite < -0.005
+    assert min(_normal_forces(_pose(gait, +1.0, lengths=equal))) > 0.0
+    assert min(_normal_forces(_pose(gait, -1.0, lengths=equal))) < 0.0  # would tip over
+
+
+def test_fore_aft_pose_is_statically_stable():
+    gait = load_gait("tripedal-fore-aft")
+    for which in ("touchdown_angle_rad", "liftoff_angle_rad"):
+        pose = _pose(gait, which=which)
+        assert pose.margin_m > 0.02
+        assert min(_normal_forces(pose)) > 0.0
+
+
+@pytest.mark.parametrize("name", ["tripedal-vertical", "tripedal-fore-aft"])
+@pytest.mark.parametrize("missing", ["LF", "LB", "RB", "RF"])
+def test_symmetry_mapped_pose_is_statically_stable_for_every_missing_leg(name, missing):
+    reference = _pose(load_gait(name))
+    gait = load_gait(name, missing)
+    pose = _pose(gait)
+    assert pose.margin_m > 0.0 and min(_normal_forces(pose)) > 0.0
+    assert pose.margin_m == pytest.approx(reference.margin_m, abs=1e-9)  # exact mirror of the paper's pose
+    diagonal = next(leg for leg, role in leg_roles(missing).items() if role == "diagonal")
+    assert gait.rest_length_m[diagonal] == min(gait.rest_length_m.values())
+    # the body tilts down toward the shortened diagonal leg: its hip is the lowest of the four
+    rotation = pin.Quaternion(pose.q[3:7]).toRotationMatrix()
+    signs = {"LF": (1, 1), "LB": (-1, 1), "RF": (1, -1), "RB": (-1, -1)}
+    hip_z = {leg: pose.q[2] + rotation[2] @ np.array([sx * PARAMS.hip_x_m, sy * PARAMS.hip_y_m, 0.0])
+             for leg, (sx, sy) in signs.items()}
+    assert min(hip_z, key=hip_z.get) == diagonal
+    # vertical gait: keeping the angle signs under a front-back mirror would be the wrong rule
+    # (the angles' own contribution, rest lengths equalised, turns negative)
+    if name == "tripedal-vertical" and missing in ("LB", "RB"):
+        equal = {leg: 0.18 for leg in gait.legs}
+        assert _pose(gait, +1.0, lengths=equal).margin_m > 0.005
+        assert _pose(gait, -1.0, lengths=equal).margin_m < -0.005
+
+
+@pytest.mark.parametrize("missing", ["RF", "LF", "LB", "RB"])
+def test_start_procedure(missing):
+    gait = load_gait("tripedal-vertical", missing)
+    steps = st.start_procedure(MODELS[missing], PARAMS, gait)
+    assert [s["step"] for s in steps] == ["stand_on_four_legs", "retract_missing_leg", "shift_to_three_legged_pose"]
+    four, retracted, three = steps
+    assert four["stance_legs"] == LEG_NAMES and four["margin_m"] > 0.09 and four["pose"].residual_m < 1e-12
+    # the robot would fall onto the retracted leg (a few millimetres: set by the -0.05 rad standing angle)
+    assert retracted["margin_m"] < -0.003 and not retracted["statically_stable"]
+    assert missing not in retracted["stance_legs"]
+    assert three["margin_m"] > 0.03 and three["statically_stable"] and three["liftoff_margin_m"] > 0.03
+
+
+def test_start_procedure_for_the_intact_robot_and_mismatched_models():
+    steps = st.start_procedure(MODELS[None], PARAMS, load_gait("quadrupedal-fore-aft"))
+    assert len(steps) == 1 and steps[0]["margin_m"] > 0.09
+    with pytest.raises(st.StaticsError, match="missing leg"):
+        st.start_procedure(MODELS["LF"], PARAMS, load_gait("tripedal-vertical"))
+
+
+def test_four_toes_least_squares_reports_the_residual():
+    model = MODELS[None]
+    angles = {leg: 0.0 for leg in LEG_NAMES}
+    even = st.static_pose(model, PARAMS, angles, {leg: 0.18 for leg in LEG_NAMES}, LEG_NAMES)
+    assert even.residual_m < 1e-14 and abs(even.roll_rad) < 1e-14 and abs(even.pitch_rad) < 1e-14
+    uneven = st.static_pose(model, PARAMS, angles, {"LF": 0.18, "LB": 0.18, "RF": 0.18, "RB": 0.16}, LEG_NAMES)
+    # one short leg: the best plane misses each toe by a quarter of the 2 cm (cos of the tilt aside)
+    assert uneven.residual_m == pytest.approx(0.005, rel=0.02)
+    with pytest.raises(st.StaticsError, match="need 3 or 4"):
+        st.static_pose(model, PARAMS, angles, {leg: 0.18 for leg in LEG_NAMES}, ("LF", "LB"))
+    with pytest.raises(st.StaticsError, match="RF"):
+        st.static_pose(MODELS["RF"], PARAMS, angles, {leg: 0.18 for leg in LEG_NAMES}, ("LF", "LB", "RF"))
+
+
+def test_support_margin_geometry():
+    square = st.convex_hull_2d(np.array([[1.0, 1.0], [-1.0, 1.0], [-1.0, -1.0], [1.0, -1.0], [0.0, 0.0]]))
+    assert len(square) == 4
+    assert st.signed_distance_to_polygon([0.0, 0.0], square) == pytest.approx(1.0)
+    assert st.signed_distance_to_polygon([0.5, 0.2], square) == pytest.approx(0.5)
+    assert st.signed_distance_to_polygon([3.0, 0.0], square) == pytest.approx(-2.0)
+    assert st.signed_distance_to_polygon([4.0, 5.0], square) == pytest.approx(-5.0)  # nearest: the corner
+
+
+def test_resting_height_footnote():
+    for missing in (None, "RF"):
+        rest = st.resting_height(MODELS[missing], PARAMS, 0.18)
+        assert rest["hip_height_m"] == pytest.approx(0.18, abs=1e-12)
+        assert rest["marker_height_m"] == pytest.approx(0.247, abs=1e-12)
+        assert rest["paper_resting_height_m"] == 0.247
+        assert 0.15 < rest["com_height_m"] < 0.18  # legs hang below the hips
+    lower = st.resting_height(MODELS[None], PARAMS, 0.15)
+    assert lower["marker_height_m"] == pytest.approx(0.15 + 0.067)
