@@ -165,6 +165,25 @@ def cmd_figures(args) -> int:
     return 0
 
 
+def cmd_info(args) -> int:
+    if args.model != "minitaur":
+        raise UsageError(f"info knows the robot only: MODEL must be minitaur, got {args.model!r} "
+                         f"(for a template, try `tripedal parameters {args.model}`)")
+    from robots.minitaur.gaits import DEFAULT, GaitError
+    from studies.robot_info import format_info, robot_info
+
+    missing = DEFAULT if args.missing_leg is None else (None if args.missing_leg.lower() == "none" else args.missing_leg)
+    try:
+        info = robot_info(args.gait, missing)
+    except GaitError as exc:
+        raise UsageError(str(exc)) from None
+    if args.json:
+        _print_json(info)
+    else:
+        print(format_info(info))
+    return 0
+
+
 def cmd_parameters(args) -> int:
     from robots.registry import get_model
 
@@ -220,6 +239,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--only", nargs="+", metavar="NAME", help="only these figures")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=cmd_figures)
+
+    p = sub.add_parser("info", help="the robot model: mass, resting height, leg geometry, static margins")
+    p.add_argument("model", metavar="MODEL", help="minitaur")
+    p.add_argument("--gait", default="tripedal-vertical",
+                   help="tripedal-vertical, tripedal-fore-aft, quadrupedal-fore-aft, or a gait file path")
+    p.add_argument("--missing-leg", metavar="LEG", help="LF, LB, RF, RB or none (default: the gait's)")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=cmd_info)
 
     p = sub.add_parser("parameters", help="list a model's parameters with units and defaults")
     p.add_argument("model", metavar="MODEL")

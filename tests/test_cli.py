@@ -69,3 +69,18 @@ def test_simulate_writes_table_and_plot(capsys, tmp_path):
 def test_console_script_help():
     out = subprocess.run([sys.executable, "-m", "studies.cli", "--help"], capture_output=True, text=True)
     assert out.returncode == 0 and "fixed-point" in out.stdout and "examples" in out.stdout
+
+
+def test_info_minitaur(capsys):
+    code, out, _ = run(capsys, "info", "minitaur", "--json")
+    info = json.loads(out)
+    assert code == 0 and info["missing_leg"] == "RF" and info["mass_kg"] == pytest.approx(6.173, abs=1e-9)
+    assert info["resting_height"]["marker_height_m"] == pytest.approx(0.247, abs=1e-9)
+    steps = {s["step"]: s for s in info["start_procedure"]}
+    assert not steps["retract_missing_leg"]["statically_stable"]
+    assert steps["shift_to_three_legged_pose"]["statically_stable"] and info["static_stability_margin_m"] > 0.01
+
+
+def test_info_bad_gait_exit_2(capsys):
+    code, out, err = run(capsys, "info", "minitaur", "--gait", "moonwalk")
+    assert code == 2 and "moonwalk" in err and out == ""
