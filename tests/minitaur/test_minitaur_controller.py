@@ -1,0 +1,214 @@
+"""The leg controller of eq. closed_loop_robot (robots/minitaur/controller.py)."""
+import math
+
+import casadi as ca
+import numpy as np
+import pytest
+
+from robots.minitaur import actuators
+from robots.minitaur.controller import (
+    PHASE_EPS, ControllerError, Gains, controller_function, leg_controller, physical_angle_gains)
+from robots.minitaur.gaits import load_gait
+from robots.minitaur.model import active_legs, build_model, leg_indices, neutral_configuration
+from robots.minitaur.parameters import load_parameters
+
+PARAMS = load_parameters()
+MODEL = build_model(PARAMS, "RF")
+LEGS = active_legs(MODEL)
+GAIT = load_gait("tripedal-vertical")
+
+
+def gains(rest=None, **kw) -> Gains:
+    g = dict(kst=GAIT.kst, software_damping=GAIT.software_damping, software_spring=GAIT.software_spring,
+             robot_mass=GAIT.robot_mass_kg, rest_length=rest or dict(GAIT.rest_length_m),
+             touchdown_angle=dict(GAIT.touchdown_angle_rad), liftoff_angle=dict(GAIT.liftoff_angle_rad))
+    g.update(kw)
+    return Gains(**g)
+
+
+def evaluate(q, v, stance, g, calibration="template", phase="deflection"):
+    qs, vs = ca.SX.sym("q", MODEL.nq), ca.SX.sym("v", MODEL.nv)
+    out = leg_controller(MODEL, qs, vs, stance, g, calibration=calibration, phase=phase, params=PARAMS)
+    named = out.byproducts()
+    fn = ca.Function("c", [qs, vs], [out.tau, *named.values()])
+    res = fn(q, v)
+    return np.asarray(res[0]).ravel(), {k: float(r) for k, r in zip(named, res[1:])}
+
+
+def state(chi, chi_dot, theta=None, theta_dot=None):
+    q = neutral_configuration(MODEL, PARAMS)
+    v = np.zeros(MODEL.nv)
+    for leg in LEGS:
+        i = leg_indices(MODEL, leg)
+        q[i.q_extension], v[i.v_extension] = chi[leg], chi_dot[leg]
+        q[i.q_angle] = 0.0 if theta is None else theta[leg]
+        v[i.v_angle] = 0.0 if theta_dot is None else theta_dot[leg]
+    return q, v
+
+
+def template_force(mu, beta, omega, kt, chi, chi_dot, rho):
+    """The template's leg force mu (-2 beta omega chi' - omega^2 (chi - rho) + k_t cos angle x)."""
+    x1, x2 = chi - rho, chi_dot / omega
+    return mu * (-2 * beta * omega * chi_dot - omega**2 * (chi - rho) + kt * x2 / math.hypot(x1, x2))
+
+
+@pytest.mark.parametrize("chi, chi_dot", [(0.15, -0.4), (0.16, 0.3), (0.175, 0.05), (0.12, -0.01)])
+def test_template_calibration_with_equal_legs_is_the_template(chi, chi_dot):
+    rho = 0.17
+    g = gains(rest={leg: rho for leg in LEGS})
+    q, v = state({l: chi for l in LEGS}, {l: chi_dot for l in LEGS})
+    _, out = evaluate(q, v, LEGS, g)
+    total = sum(out[f"leg_force_{l}"] for l in LEGS)
+    expected = template_force(g.robot_mass, g.software_damping, float(g.omega), g.kst, chi, chi_dot, rho)
+    assert total == pytest.approx(expected, rel=1e-12, abs=1e-12)
+    # each leg carries a third of it
+    for l in LEGS:
+        assert out[f"leg_force_{l}"] == pytest.approx(expected / 3, rel=1e-12, abs=1e-12)
+
+
+def test_ad_term_uses_averages_spring_damper_individual_data():
+    g = gains()
+    chi = {"LF": 0.160, "LB": 0.130, "RB": 0.170}
+    chi_dot = {"LF": -0.30, "LB": -0.20, "RB": -0.35}
+    omega, beta = float(g.omega), g.software_damping
+    for perturbed in LEGS:
+        base_q, base_v = state(chi, chi_dot)
+        chi2 = dict(chi)
+        chi2[perturbed] += 0.004
+        q, v = state(chi2, chi_dot)
+        _, a = evaluate(base_q, base_v, LEGS, g)
+        _, b = evaluate(q, v, LEGS, g)
+        for leg in LEGS:
+            # by hand: the AD term from the averages over the stance legs, the rest per leg
+            def u(c):
+                x1 = np.mean([c[l] for l in LEGS]) - np.mean([g.rest_length[l] for l in LEGS])
+                x2 = np.mean([chi_dot[l] for l in LEGS]) / omega
+                return (-2 * beta * omega * chi_dot[leg] - omega**2 * (c[leg] - g.rest_length[leg])
+                        + g.kst * x2 / math.hypot(x1, x2))
+            assert b[f"command_{leg}"] == pytest.approx(u(chi2), rel=1e-12)
+            change = b[f"command_{leg}"] - a[f"command_{leg}"]
+            ad_change = b["ad_term"] - a["ad_term"]
+            assert ad_change != 0.0
+            spring = -omega**2 * 0.004 if leg == perturbed else 0.0
+            assert change == pytest.approx(ad_change + spring, rel=1e-9, abs=1e-12)
+
+
+def test_average_is_over_the_legs_in_stance_only():
+    g = gains()
+    chi = {"LF": 0.160, "LB": 0.130, "RB": 0.170}
+    chi_dot = {"LF": -0.30, "LB": 0.20, "RB": -0.35}
+    q, v = state(chi, chi_dot)
+    _, out = evaluate(q, v, ["LF", "RB"], g)
+    x1 = (0.160 + 0.170) / 2 - (g.rest_length["LF"] + g.rest_length["RB"]) / 2
+    x2 = (-0.30 - 0.35) / 2 / float(g.omega)
+    assert out["ad_term"] == pytest.approx(g.kst * x2 / math.hypot(x1, x2), rel=1e-12)
+    # the flying leg LB: spring-damper only (held at its rest length), force shared over 2 legs
+    u_lb = -2 * g.software_damping * float(g.omega) * 0.20 - float(g.omega) ** 2 * (0.130 - g.rest_length["LB"])
+    assert out["command_LB"] == pytest.approx(u_lb, rel=1e-12)
+    assert out["leg_force_LB"] == pytest.approx(g.robot_mass * u_lb / 2, rel=1e-12)
+
+
+def test_flight_has_no_ad_term_and_holds_rest_length():
+    g = gains()
+    q, v = state(dict(g.rest_length), {l: 0.0 for l in LEGS})
+    tau, out = evaluate(q, v, [], g)
+    assert out["ad_term"] == 0.0
+    for l in LEGS:
+        assert out[f"leg_force_{l}"] == pytest.approx(0.0, abs=1e-12)
+    q, v = state({l: g.rest_length[l] - 0.01 for l in LEGS}, {l: 0.0 for l in LEGS})
+    _, out = evaluate(q, v, [], g)
+    for l in LEGS:  # a PD: k_ss / n [N/m] with n = 3 active legs
+        assert out[f"leg_force_{l}"] == pytest.approx(g.software_spring / 3 * 0.01, rel=1e-12)
+
+
+def test_phase_angle_convention_injects_energy_and_is_defined_at_rest():
+    g = gains(rest={l: 0.17 for l in LEGS})
+    for chi_dot in (-0.5, -0.1, 0.1, 0.5):
+        for chi in (0.14, 0.165, 0.17):
+            q, v = state({l: chi for l in LEGS}, {l: chi_dot for l in LEGS})
+            _, out = evaluate(q, v, LEGS, g)
+            assert out["ad_term"] * chi_dot >= 0.0   # tau chi' >= 0: the AD input injects energy
+            assert out["phase_x1"] == pytest.approx(chi - 0.17)
+            assert out["phase_x2"] == pytest.approx(chi_dot / float(g.omega))
+    q, v = state({l: 0.17 for l in LEGS}, {l: 0.0 for l in LEGS})
+    _, out = evaluate(q, v, LEGS, g)
+    assert out["ad_term"] == 0.0 and PHASE_EPS > 0
+    # the literal reading x1 = chi_bar (an extension, not a deflection) nearly kills the AD term
+    q, v = state({l: 0.15 for l in LEGS}, {l: -0.3 for l in LEGS})
+    _, literal = evaluate(q, v, LEGS, g, phase="extension")
+    _, default = evaluate(q, v, LEGS, g)
+    assert abs(literal["ad_term"]) < 0.2 * abs(default["ad_term"])
+
+
+def test_generalized_forces_sit_on_the_leg_joints():
+    g = gains()
+    q, v = state({"LF": 0.16, "LB": 0.13, "RB": 0.17}, {"LF": -0.2, "LB": -0.1, "RB": 0.1},
+                 theta={"LF": 0.05, "LB": -0.1, "RB": 0.25}, theta_dot={"LF": 0.3, "LB": 0.0, "RB": -1.0})
+    tau, out = evaluate(q, v, LEGS, g)
+    assert np.all(tau[:6] == 0.0)
+    kp, kd = physical_angle_gains(PARAMS)
+    assert (kp, kd) == pytest.approx(actuators.sdk_pd_to_physical(2.0, 0.03, actuators.actuator_from_parameters()))
+    assert kp == pytest.approx(32.8, abs=0.05) and kd == pytest.approx(0.590, abs=0.001)
+    thetas = {"LF": (0.05, 0.3), "LB": (-0.1, 0.0), "RB": (0.25, -1.0)}
+    for l in LEGS:
+        i = leg_indices(MODEL, l)
+        assert tau[i.v_extension] == out[f"leg_force_{l}"]
+        theta, rate = thetas[l]
+        expected = kp * (g.liftoff_angle[l] - theta) - kd * rate
+        assert tau[i.v_angle] == pytest.approx(expected, rel=1e-12)
+    # mechanical power is tau . v
+    assert out["mechanical_power"] == pytest.approx(float(tau @ v), rel=1e-12)
+
+
+def test_template_currents_from_the_jacobian_transpose():
+    g = gains()
+    q, v = state({l: 0.18 for l in LEGS}, {l: 0.0 for l in LEGS})
+    _, out = evaluate(q, v, LEGS, g)
+    kt = PARAMS.quantities["motor.torque_constant"].value
+    for l in LEGS:
+        # zero angle error on LF (theta_lo = 0): the two motors share the extension force
+        if l == "LF":
+            f = out[f"leg_force_{l}"]
+            drdm = float(actuators.extension_rate_per_opening_sx(1.6378, PARAMS))
+            assert out["current_LF_0"] == pytest.approx(0.5 * drdm * f / kt, rel=2e-3)
+            assert out["current_LF_1"] == pytest.approx(-out["current_LF_0"], rel=1e-12)
+    assert out["joule_heat"] > 0.0
+
+
+def test_voltage_calibration_is_about_eight_times_the_template():
+    """MINITAUR_FACTS: ~16.4 N per unit u (linear motor, 17.2 N with the table's first segment)
+    vs the template's mu_r / 3 = 2.06 N: a factor 8 to 8.4 at stall, unsaturated."""
+    g = gains(rest={l: 0.18 for l in LEGS}, kst=0.0, liftoff_angle={l: 0.0 for l in LEGS})
+    q, v = state({l: 0.18 - 0.001 for l in LEGS}, {l: 0.0 for l in LEGS})  # u = omega^2 * 1 mm = 0.243
+    _, tmpl = evaluate(q, v, LEGS, g, "template")
+    _, volt = evaluate(q, v, LEGS, g, "voltage")
+    u = tmpl["command_LF"]
+    assert u == pytest.approx(float(g.omega) ** 2 * 0.001, rel=1e-9)
+    assert tmpl["leg_force_LF"] / u == pytest.approx(GAIT.robot_mass_kg / 3, rel=1e-12)
+    ratio = volt["leg_force_LF"] / tmpl["leg_force_LF"]
+    assert 7.5 < ratio < 9.0, ratio
+    # saturation: a command of 7 is far from 8x the template's force (table motor: 67.6 N)
+    g7 = gains(rest={l: 0.18 for l in LEGS}, kst=7.0, liftoff_angle={l: 0.0 for l in LEGS})
+    q, v = state({l: 0.18 for l in LEGS}, {l: 1e-6 for l in LEGS})    # cos = 1: u = 7 (+ tiny damping)
+    _, volt7 = evaluate(q, v, LEGS, g7, "voltage")
+    assert volt7["leg_force_LF"] == pytest.approx(67.6, abs=1.0)
+    # back-EMF: extending at 0.5 m/s with u = 0 gives about -9 N s/m * 0.5 m/s
+    g0 = gains(rest={l: 0.18 for l in LEGS}, kst=0.0, software_damping=0.0, liftoff_angle={l: 0.0 for l in LEGS})
+    q, v = state({l: 0.18 for l in LEGS}, {l: 0.5 for l in LEGS})
+    _, emf = evaluate(q, v, LEGS, g0, "voltage")
+    assert emf["leg_force_LF"] == pytest.approx(-9.1 * 0.5, rel=0.1)
+
+
+def test_controller_function_and_bad_options():
+    fn = controller_function(MODEL, LEGS, lambda p: gains(kst=p[0]), 1)
+    q, v = state({l: 0.16 for l in LEGS}, {l: -0.2 for l in LEGS})
+    res = fn(q, v, [6.5])
+    assert np.asarray(res[0]).shape == (MODEL.nv, 1)
+    assert "leg_force_LF" in fn.name_out() and "electrical_power" in fn.name_out()
+    qs, vs = ca.SX.sym("q", MODEL.nq), ca.SX.sym("v", MODEL.nv)
+    with pytest.raises(ControllerError, match="calibration"):
+        leg_controller(MODEL, qs, vs, LEGS, gains(), calibration="bogus")
+    with pytest.raises(ControllerError, match="RF"):
+        leg_controller(MODEL, qs, vs, ["RF"], gains())
+    with pytest.raises(ControllerError, match="phase"):
+        leg_controller(MODEL, qs, vs, LEGS, gains(), phase="bogus")
