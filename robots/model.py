@@ -46,6 +46,7 @@ class Model:
     max_period: float = 10.0                             # s, a simulation limit for one return
     start: Callable[[Mapping[str, float]], np.ndarray] | None = None  # simulations start here (else initial_guess)
     notes: tuple[str, ...] = field(default_factory=tuple)
+    details: object | None = None    # the model's own object (e.g. the MinitaurHybrid), for its studies
 
     @property
     def parameter_names(self) -> list[str]:

@@ -12,6 +12,10 @@ import json
 import sys
 from pathlib import Path
 
+#: The robot's default force calibration on the command line: the SDK's Open Loop function
+#: "uses voltage control" (paper, Appendix A); under "template" the legs fold at the paper's gains.
+DEFAULT_CALIBRATION = "voltage"
+
 EXIT_BAD_INPUT = 2
 EXIT_NO_ORBIT = 3
 
@@ -24,6 +28,8 @@ examples:
   tripedal simulate hopper --set kt=5.5 --hops 20 --out out/sim
   tripedal figures --out out/figures --only kt1
   tripedal parameters hopper        (lists a model's parameters, units, defaults)
+  tripedal info minitaur --gait tripedal-vertical
+  tripedal simulate minitaur --gait tripedal-vertical --set kst=6.5 --hops 10 --out out/robot
 """
 
 
@@ -41,10 +47,31 @@ def parse_sets(items: list[str] | None) -> dict[str, str]:
     return out
 
 
+def _model_options(args) -> dict:
+    """The robot's build options from the command line (None = the model's default)."""
+    options = {"gait": getattr(args, "gait", None), "calibration": getattr(args, "calibration", None)}
+    leg = getattr(args, "missing_leg", None)
+    if leg is not None:
+        options["missing_leg"] = None if leg.lower() == "none" else leg
+    if args.model != "minitaur":
+        given = [f"--{k.replace('_', '-')}" for k, v in options.items() if v is not None]
+        if given:
+            raise UsageError(f"{', '.join(given)} only apply to the minitaur, not to {args.model!r}")
+        return {}
+    if options["calibration"] is None:
+        options["calibration"] = DEFAULT_CALIBRATION
+    return {k: v for k, v in options.items() if v is not None or (k == "missing_leg" and leg is not None)}
+
+
 def _model_and_params(args):
     from robots.registry import get_model
 
-    model = get_model(args.model)
+    try:
+        model = get_model(args.model, **_model_options(args))
+    except ValueError as exc:   # a bad gait file or option: names it
+        if isinstance(exc, UsageError):
+            raise
+        raise UsageError(str(exc)) from None
     return model, model.resolve(parse_sets(args.set))
 
 
@@ -141,11 +168,19 @@ def cmd_simulate(args) -> int:
     model, params = _model_and_params(args)
     if args.hops < 1:
         raise UsageError(f"--hops must be >= 1, got {args.hops}")
-    result = run_simulation(model, params, hops=args.hops, out_dir=args.out)
+    if model.name == "minitaur":
+        from studies.robot_simulation import run_robot_simulation
+
+        result = run_robot_simulation(model, params, hops=args.hops, out_dir=args.out)
+    else:
+        result = run_simulation(model, params, hops=args.hops, out_dir=args.out)
     if args.json:
         _print_json(result)
     else:
         print(f"{model.name}: {len(result['apex_heights'])} apexes, stopped: {result['stopped']}")
+        if model.name == "minitaur":
+            print(f"  gait {result['gait']}, calibration {result['calibration']}, fore-aft speed "
+                  f"{result['fore_aft_speed']:.4f} m/s, yaw drift {result['yaw_drift']:.4f} rad")
         for i, h in enumerate(result["apex_heights"], 1):
             print(f"  apex {i:3d}: {h:.6f} m")
         if args.out:
@@ -185,9 +220,7 @@ def cmd_info(args) -> int:
 
 
 def cmd_parameters(args) -> int:
-    from robots.registry import get_model
-
-    model = get_model(args.model)
+    model, _ = _model_and_params(argparse.Namespace(model=args.model, set=None, gait=args.gait))
     rows = [{"name": p.name, "unit": p.unit, "default": p.default, "description": p.description}
             for p in model.parameters]
     if args.json:
@@ -210,9 +243,14 @@ def build_parser() -> argparse.ArgumentParser:
     def model_command(name, help_text):
         p = sub.add_parser(name, help=help_text, description=help_text, epilog=EPILOG,
                            formatter_class=argparse.RawDescriptionHelpFormatter)
-        p.add_argument("model", metavar="MODEL", help="hopper, slip or monopod")
+        p.add_argument("model", metavar="MODEL", help="hopper, slip, monopod or minitaur")
         p.add_argument("--set", action="append", metavar="NAME=VALUE",
                        help="set a parameter (repeatable); `tripedal parameters MODEL` lists them")
+        p.add_argument("--gait", help="minitaur only: tripedal-vertical (default), tripedal-fore-aft, "
+                                      "quadrupedal-fore-aft, or a gait file")
+        p.add_argument("--calibration", choices=("voltage", "template"),
+                       help=f"minitaur only: how u_j becomes a leg force (default {DEFAULT_CALIBRATION})")
+        p.add_argument("--missing-leg", metavar="LEG", help="minitaur only: LF, LB, RF, RB or none")
         return p
 
     p = model_command("fixed-point", "find the periodic orbit (fixed point of the apex return map) and its multipliers")
@@ -250,6 +288,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("parameters", help="list a model's parameters with units and defaults")
     p.add_argument("model", metavar="MODEL")
+    p.add_argument("--gait", help="minitaur only")
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=cmd_parameters)
     return parser

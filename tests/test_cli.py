@@ -84,3 +84,28 @@ def test_info_minitaur(capsys):
 def test_info_bad_gait_exit_2(capsys):
     code, out, err = run(capsys, "info", "minitaur", "--gait", "moonwalk")
     assert code == 2 and "moonwalk" in err and out == ""
+
+
+def test_simulate_minitaur_voltage_pronks_and_writes_table_plot_animation(capsys, tmp_path):
+    code, out, _ = run(capsys, "simulate", "minitaur", "--gait", "tripedal-vertical", "--hops", "3",
+                       "--out", str(tmp_path), "--json")
+    result = json.loads(out)
+    assert code == 0 and result["status"] == "stopped" and result["calibration"] == "voltage"
+    assert len(result["apex_heights"]) == 3 and all(0.15 < h < 0.25 for h in result["apex_heights"])
+    for name in ("trajectory.csv", "trajectory.png", "animation.gif"):
+        assert (tmp_path / name).stat().st_size > 0
+    header = (tmp_path / "trajectory.csv").read_text().splitlines()[0].split(",")
+    for column in ("time_s", "mode", "z_m", "roll_rad", "LF_extension_m", "RB_force_z_N", "LB_current_0_A"):
+        assert column in header
+
+
+def test_simulate_minitaur_template_calibration_reports_the_failure(capsys):
+    # at the paper's gains the template calibration's legs are too soft: the short leg folds
+    code, out, _ = run(capsys, "simulate", "minitaur", "--calibration", "template", "--hops", "2", "--json")
+    result = json.loads(out)
+    assert code == 0 and result["status"] == "failure" and "leg" in result["stopped"]
+
+
+def test_robot_options_rejected_for_templates(capsys):
+    code, out, err = run(capsys, "simulate", "hopper", "--set", "kt=3", "--gait", "tripedal-vertical")
+    assert code == 2 and "--gait" in err and "minitaur" in err

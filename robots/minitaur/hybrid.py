@@ -422,78 +422,105 @@ def state_variables(h: MinitaurHybrid) -> tuple[Variable, ...]:
 # Section: apex in flight, reduced coordinates
 
 
-def _rotation_zyx(roll, pitch, yaw):
-    cr, sr, cp, s_p, cy, sy = ca.cos(roll), ca.sin(roll), ca.cos(pitch), ca.sin(pitch), ca.cos(yaw), ca.sin(yaw)
-    return ca.vertcat(
-        ca.horzcat(cy * cp, cy * s_p * sr - sy * cr, cy * s_p * cr + sy * sr),
-        ca.horzcat(sy * cp, sy * s_p * sr + cy * cr, sy * s_p * cr - cy * sr),
-        ca.horzcat(-s_p, cp * sr, cp * cr))
+#: Below this squared tilt [rad^2] the logarithm of the tilt uses its Taylor series (the closed form
+#: divides by |s|).
+_SMALL_TILT_SQ = 1e-6
 
 
-def _quaternion_zyx(roll, pitch, yaw):
-    """(x, y, z, w) of Rz(yaw) Ry(pitch) Rx(roll)."""
-    cr, sr = ca.cos(roll / 2), ca.sin(roll / 2)
-    cp, s_p = ca.cos(pitch / 2), ca.sin(pitch / 2)
-    cy, sy = ca.cos(yaw / 2), ca.sin(yaw / 2)
-    return ca.vertcat(sr * cp * cy - cr * s_p * sy, cr * s_p * cy + sr * cp * sy,
-                      cr * cp * sy - sr * s_p * cy, cr * cp * cy + sr * s_p * sy)
+def heading_and_tilt(quat_xyzw):
+    """Swing-twist split of the trunk's orientation: R = Rz(heading) exp([tilt]x), tilt_z = 0.
+
+    ``quat_xyzw`` need not be unit (it is normalised). The twist about the world vertical is
+    (0, 0, qz, qw) / n with n = sqrt(qz^2 + qw^2) (heading = 2 atan2(qz, qw)), and the swing
+    conj(twist) * q = ((qw qx + qz qy) / n, (qw qy - qz qx) / n, 0, n) is a rotation about a
+    horizontal axis of the heading frame; ``tilt`` is its rotation vector (x, y; the z part is 0).
+    A rotation of the world about the vertical changes the heading only: the tilt, and any vector
+    in the heading frame, are invariant. Singular only at a tilt of 180 deg (n = 0).
+    Returns (heading [rad], tilt (2,) [rad], swing rotation matrix (3x3): heading frame <- trunk).
+    """
+    quat = quat_xyzw / ca.norm_2(quat_xyzw)
+    qx, qy, qz, qw = quat[0], quat[1], quat[2], quat[3]
+    n = ca.sqrt(qz * qz + qw * qw)
+    sx, sy = (qw * qx + qz * qy) / n, (qw * qy - qz * qx) / n
+    a_sq = sx * sx + sy * sy
+    small = a_sq < _SMALL_TILT_SQ
+    safe = ca.sqrt(ca.if_else(small, _SMALL_TILT_SQ, a_sq))
+    # 2 atan2(a, n) / a, a = |s|: series 2/n (1 - a^2/(3 n^2) + a^4/(5 n^4)) below the threshold
+    t2 = a_sq / (n * n)
+    scale = ca.if_else(small, 2.0 / n * (1.0 - t2 / 3.0 + t2 * t2 / 5.0), 2.0 * ca.atan2(safe, n) / safe)
+    tilt = ca.vertcat(scale * sx, scale * sy)
+    swing = sp.quaternion_to_rotation(ca.vertcat(sx, sy, 0.0, n))
+    return 2.0 * ca.atan2(qz, qw), tilt, swing
+
+
+def tilt_quaternion(tilt):
+    """Unit quaternion (x, y, z, w) of exp([tilt_x, tilt_y, 0]x) (heading 0)."""
+    return sp.quaternion_exp(ca.vertcat(tilt[0], tilt[1], 0.0))
 
 
 def apex_section(h: MinitaurHybrid) -> Section:
-    """Apex of flight (CoM vertical velocity 0), in reduced coordinates (a first version).
+    """Apex of flight (whole-robot CoM vertical velocity 0), in reduced coordinates.
 
-    z = (trunk height, roll, pitch [ZYX angles], every leg's theta and r, trunk linear velocity
-    along the heading frame's x and y [m/s], trunk angular velocity in the trunk frame [rad/s],
-    leg rates). Removed: horizontal position and heading (the symmetry: the dynamics do not
-    depend on them; lift puts them at 0), and the world vertical trunk velocity (solved from the
-    section condition CoM z' = 0, linear in it with coefficient 1). Roll and pitch are a chart of
-    the orientation modulo heading (equal to the tangent coordinates at a level trunk to first
-    order); the trunk-frame angular velocity is already heading-invariant.
+    The dynamics are invariant under horizontal translations and rotations about the world
+    vertical, so the section drops the horizontal position and the heading; everything else is
+    expressed in the heading frame (the trunk's frame with its tilt removed, see
+    :func:`heading_and_tilt`), which that symmetry leaves unchanged:
+
+    z = (trunk height [m, hip line], tilt_x, tilt_y [rad: the trunk's tilt as a rotation vector
+    in the heading frame, tangent coordinates of the orientation modulo heading; ~ roll and
+    pitch to first order], every leg's theta and r, trunk origin velocity along the heading
+    frame's x and y [m/s], trunk angular velocity in the heading frame (x, y, z) [rad/s], leg
+    rates) - 20 coordinates for three legs (nx = 25 less x, y, heading, the quaternion's norm
+    and the vertical velocity).
+
+    Removed: horizontal position and heading (cyclic: lift puts them at 0, so the state after one
+    period carries the per-hop displacement and yaw change), and the trunk's vertical velocity,
+    which ``lift`` solves from the section condition CoM z' = 0 (linear in it, coefficient 1:
+    every body moves with the trunk's translation).
     """
     legs, model = h.legs, h.pin_model
     idx = [leg_indices(model, leg) for leg in legs]
-    coords = [Variable("z", "m", "trunk height (hip line)"), Variable("roll", "rad", "trunk roll (ZYX)"),
-              Variable("pitch", "rad", "trunk pitch (ZYX)")]
+    coords = [Variable("z", "m", "trunk height (hip line)"),
+              Variable("tilt_x", "rad", "trunk tilt, rotation vector x in the heading frame (~ roll)"),
+              Variable("tilt_y", "rad", "trunk tilt, rotation vector y in the heading frame (~ pitch)")]
     for leg in legs:
-        coords += [Variable(f"theta_{leg}", "rad"), Variable(f"r_{leg}", "m")]
+        coords += [Variable(f"theta_{leg}", "rad", f"leg angle of {leg}"),
+                   Variable(f"r_{leg}", "m", f"extension of {leg}")]
     coords += [Variable("vx_heading", "m/s", "trunk velocity forward (heading frame)"),
                Variable("vy_heading", "m/s", "trunk velocity left (heading frame)")]
-    coords += [Variable(f"w_{c}", "rad/s", f"trunk angular velocity {c} (trunk frame)") for c in "xyz"]
+    coords += [Variable(f"w{c}_heading", "rad/s", f"trunk angular velocity {c} (heading frame)") for c in "xyz"]
     for leg in legs:
-        coords += [Variable(f"theta_dot_{leg}", "rad/s"), Variable(f"r_dot_{leg}", "m/s")]
+        coords += [Variable(f"theta_dot_{leg}", "rad/s", f"leg angle rate of {leg}"),
+                   Variable(f"r_dot_{leg}", "m/s", f"extension rate of {leg}")]
     nl = 2 * len(legs)
 
     def lift(z, p):
-        roll, pitch = z[1], z[2]
+        tilt = z[1:3]
         joints_q = z[3:3 + nl]
         vxh, vyh = z[3 + nl], z[4 + nl]
-        omega = z[5 + nl:8 + nl]
+        omega_h = z[5 + nl:8 + nl]
         joints_v = z[8 + nl:8 + 2 * nl]
-        q = ca.vertcat(0.0, 0.0, z[0], _quaternion_zyx(roll, pitch, 0.0), joints_q)
-        rot = _rotation_zyx(roll, pitch, 0.0)
+        quat = tilt_quaternion(tilt)
+        q = ca.vertcat(0.0, 0.0, z[0], quat, joints_q)
+        swing = sp.quaternion_to_rotation(quat)     # heading frame (= world, heading 0) <- trunk
 
         def state(vz):
-            v_lin = rot.T @ ca.vertcat(vxh, vyh, vz)
-            return ca.vertcat(v_lin, omega, joints_v)
+            return ca.vertcat(swing.T @ ca.vertcat(vxh, vyh, vz), swing.T @ omega_h, joints_v)
         vz = -h.com_velocity(q, state(0.0))[2]
         return ca.vertcat(q, state(vz))
 
     def project(x, p):
         q, v = h.split(x)
-        rot = sp.quaternion_to_rotation(q[3:7])
-        yaw = ca.atan2(rot[1, 0], rot[0, 0])
-        pitch = ca.asin(-rot[2, 0])
-        roll = ca.atan2(rot[2, 1], rot[2, 2])
-        v_world = rot @ v[0:3]
-        c, s = ca.cos(yaw), ca.sin(yaw)
-        vxh, vyh = c * v_world[0] + s * v_world[1], -s * v_world[0] + c * v_world[1]
+        _, tilt, swing = heading_and_tilt(q[3:7])
+        v_h, w_h = swing @ v[0:3], swing @ v[3:6]
         joints_q = ca.vertcat(*[ca.vertcat(q[i.q_angle], q[i.q_extension]) for i in idx])
         joints_v = ca.vertcat(*[ca.vertcat(v[i.v_angle], v[i.v_extension]) for i in idx])
-        return ca.vertcat(q[2], roll, pitch, joints_q, vxh, vyh, v[3:6], joints_v)
+        return ca.vertcat(q[2], tilt, joints_q, v_h[0], v_h[1], w_h, joints_v)
 
     return Section(mode="flight", guard="apex", coordinates=tuple(coords), lift=lift, project=project,
-                   removed=("horizontal position x, y (cyclic)", "heading (cyclic)",
-                            "world vertical trunk velocity (solved from the apex condition CoM z' = 0)"))
+                   removed=("horizontal position x, y (cyclic)", "heading (cyclic; swing-twist about the vertical)",
+                            "trunk vertical velocity (solved from the apex condition CoM z' = 0)",
+                            "quaternion norm (tangent coordinates)"))
 
 
 # ----------------------------------------------------------------------------------------------
@@ -586,7 +613,8 @@ def model_from_hybrid(h: MinitaurHybrid) -> Model:
     )
     return Model(name="minitaur", system=h.system, section=h.section, parameters=h.parameters,
                  initial_guess=guess, start=start, apex_height=apex_height,
-                 diagnostics=lambda traj, params: diagnostics(h, traj, params), max_period=2.0, notes=notes)
+                 diagnostics=lambda traj, params: diagnostics(h, traj, params), max_period=2.0, notes=notes,
+                 details=h)
 
 
 # ----------------------------------------------------------------------------------------------
