@@ -256,10 +256,15 @@ def _integrate_mode(num, mode_name, mode, x, p, t, t_max, disarmed, rate_of,
             return _ClosedFormSolver(flow, p, t0, y0, t_max, min(max_step, CLOSED_FORM_STEP))
         return solver_cls(rhs, t0, y0, t_max, rtol=rtol, atol=atol, max_step=max_step)
 
+    all_guards = num.mode_guards[mode_name]   # every guard of the mode in one call
+
+    def offsets():
+        return np.array([off for (_, _, _, off, _) in watched])
+
     solver = new_solver(t, x)
     ts, xs = [np.array([t])], [x[None, :].copy()]
     dense_t, dense_x = [], []
-    values = [gf(x, p) - off for (_, gf, _, off, _) in watched]
+    values = all_guards(x, p) - offsets()
     while True:
         message = solver.step()
         if solver.status == "failed":
@@ -268,15 +273,16 @@ def _integrate_mode(num, mode_name, mode, x, p, t, t_max, disarmed, rate_of,
         sol = solver.dense_output()
         grid = np.linspace(t0, t1, SUBSAMPLES + 1)
         states = sol(grid).T
+        shift = offsets()
+        table = np.vstack([values] + [all_guards(y, p) - shift for y in states[1:]])   # (SUBSAMPLES+1, n)
         hit = None   # (time, index)
-        new_values = []
-        for k, (g, gf, direction, off, kind) in enumerate(watched):
-            vals = [values[k]] + [gf(y, p) - off for y in states[1:]]
-            new_values.append(vals[-1])
+        new_values = table[-1]
+        for k, (g, gf, direction, off_k, kind) in enumerate(watched):
+            vals = table[:, k]
             for j in range(SUBSAMPLES):
                 if _crossed(direction, vals[j], vals[j + 1]):
-                    root = brentq(lambda tt: gf(sol(tt), p) - off, grid[j], grid[j + 1], xtol=4 * EPS_TIME,
-                                  rtol=4 * np.finfo(float).eps)
+                    root = brentq(lambda tt, gf=gf, o=off_k: gf(sol(tt), p) - o, grid[j], grid[j + 1],
+                                  xtol=4 * EPS_TIME, rtol=4 * np.finfo(float).eps)
                     if hit is None or root < hit[0]:
                         hit = (root, k)
                     break
@@ -295,7 +301,7 @@ def _integrate_mode(num, mode_name, mode, x, p, t, t_max, disarmed, rate_of,
         # a disarmed guard left its band around zero: watch it for real from here on
         watched[k] = (g, watched[k][1], g.direction, 0.0, "fire")
         solver = new_solver(t_ev, x_ev)
-        values = [gf(x_ev, p) - off for (_, gf, _, off, _) in watched]
+        values = all_guards(x_ev, p) - offsets()
 
 
 def _record(ts, xs, dense_t, dense_x, sol, t0, t1, y1, dense_points):

@@ -251,6 +251,7 @@ class NumericSystem:
     reset_jacobians: dict = field(default_factory=dict)
     conditions: dict = field(default_factory=dict)
     flows: dict = field(default_factory=dict)        # closed-form flows: (x0, t, p) -> x(t)
+    mode_guards: dict = field(default_factory=dict)  # every guard of a mode as one vector function
 
     @classmethod
     def build(cls, system: HybridSystem) -> "NumericSystem":
@@ -260,6 +261,9 @@ class NumericSystem:
             f = mode.vector_field(x, p)
             out.vector_fields[mode.name] = _dense_function(f"f_{mode.name}", [x, p], f)
             out.jacobians[mode.name] = _dense_function(f"df_{mode.name}", [x, p], ca.jacobian(f, x), "matrix")
+            out.mode_guards[mode.name] = _dense_function(
+                f"guards_{mode.name}", [x, p], ca.vertcat(*[g.function(x, p) for g in mode.guards]) if mode.guards
+                else ca.SX.zeros(0, 1))
             if mode.flow is not None:
                 t = ca.SX.sym("t")
                 out.flows[mode.name] = _dense_function(f"phi_{mode.name}", [x, t, p], mode.flow(x, t, p))
