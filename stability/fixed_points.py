@@ -231,6 +231,10 @@ def cross_checks(pmap: PoincareMap, fp: FixedPoint, fd_step: float = 1e-5) -> di
     try:
         J_fd = finite_difference_jacobian(pmap, z, p, T, step=fd_step)
         checks["jacobian_fd_max_rel_err"] = relative_error(fp.jacobian, J_fd)
+        # the multipliers that are not near zero, exact vs FD (impact zeros are ill-conditioned)
+        pairs = match_multipliers([m.value for m in fp.multipliers if not m.impact_zero],
+                                  np.linalg.eigvals(np.atleast_2d(J_fd)))
+        checks["multipliers_fd_max_abs_diff"] = max((d["abs_diff"] for d in pairs), default=0.0)
     except MapError as exc:   # a fixed point at the edge of the sequence's domain
         checks["jacobian_fd_max_rel_err"] = None
         checks["fd_note"] = f"central differences left the mode sequence's domain: {exc}"
@@ -251,6 +255,19 @@ def cross_checks(pmap: PoincareMap, fp: FixedPoint, fd_step: float = 1e-5) -> di
     checks["simultaneous_events"] = simultaneous + short
     checks["piecewise_smooth"] = bool(simultaneous or short)
     return checks
+
+
+def match_multipliers(exact, other) -> list[dict]:
+    """Each exact multiplier paired with the nearest one of ``other`` (greedy, without reuse)."""
+    pool = list(other)
+    out = []
+    for lam in exact:
+        if not pool:
+            break
+        j = int(np.argmin([abs(lam - mu) for mu in pool]))
+        mu = pool.pop(j)
+        out.append({"exact": complex(lam), "other": complex(mu), "abs_diff": float(abs(lam - mu))})
+    return out
 
 
 def fixed_points(system: HybridSystem, section: Section, parameters, ranges, *, samples: int = 40,

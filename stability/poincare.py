@@ -26,6 +26,9 @@ class MapError(RuntimeError):
     """The map could not be evaluated along its mode sequence."""
 
 
+#: s; the event rootfinders stop once Newton's step in the event time is below this.
+EVENT_TIME_STEP = 1e-12
+
 #: CVODES settings: Adams (non-stiff) was ~4x faster than BDF on the templates at equal accuracy.
 DEFAULT_INTEGRATOR = {"abstol": 1e-12, "reltol": 1e-12, "max_num_steps": 20000,
                       "linear_multistep_method": "adams"}
@@ -99,8 +102,12 @@ class PoincareMap:
         gfun = ca.Function("g", [xs, ps], [guard.function(xs, ps)])
         residual = gfun(phi(x0, p, T), p)
         G = ca.Function(_identifier(f"G_{mode_name}_{guard_name}"), [T, xp], [residual])
+        # Stop when the guard is zero to 1e-13 in its own units, or when Newton's step in the event
+        # time is below EVENT_TIME_STEP: a guard in newtons (a contact force) stalls at ~1e-12 N of
+        # integration noise while its event time is already known to ~1e-15 s.
         rf = ca.rootfinder(_identifier(f"event_{mode_name}_{guard_name}"), "newton", G,
-                           {"abstol": 1e-13, "abstolStep": 1e-15, "max_iter": 20, "error_on_fail": True})
+                           {"abstol": 1e-13, "abstolStep": EVENT_TIME_STEP, "max_iter": 20,
+                            "error_on_fail": True})
         self._rootfinders[key] = rf
         return rf
 
@@ -216,7 +223,7 @@ _MAP_CACHE: dict = {}
 def poincare_map(system: HybridSystem, section: Section, sequence: ModeSequence,
                  integrator: str = "cvodes", integrator_options: dict | None = None) -> PoincareMap:
     """A (per-process cached) :class:`PoincareMap`; building one costs more than evaluating it."""
-    key = (id(system), id(section), sequence, integrator, tuple(sorted((integrator_options or {}).items())))
+    key = (id(system), id(section), sequence, integrator, repr(sorted((integrator_options or {}).items())))
     cached = _MAP_CACHE.get(key)
     if cached is None or cached.system is not system or cached.section is not section:
         cached = PoincareMap(system, section, sequence, integrator, integrator_options)

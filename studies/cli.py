@@ -16,6 +16,9 @@ from pathlib import Path
 #: "uses voltage control" (paper, Appendix A); under "template" the legs fold at the paper's gains.
 DEFAULT_CALIBRATION = "voltage"
 
+#: Hops the robot is simulated from its start pose before its last apex seeds Newton.
+ROBOT_SETTLING_HOPS = 20
+
 EXIT_BAD_INPUT = 2
 EXIT_NO_ORBIT = 3
 
@@ -29,6 +32,7 @@ examples:
   tripedal figures --out out/figures --only kt1
   tripedal parameters hopper        (lists a model's parameters, units, defaults)
   tripedal info minitaur --gait tripedal-vertical
+  tripedal fixed-point minitaur --gait tripedal-vertical --set kst=6.5 --json
   tripedal simulate minitaur --gait tripedal-vertical --set kst=6.5 --hops 10 --out out/robot
 """
 
@@ -63,15 +67,19 @@ def _model_options(args) -> dict:
     return {k: v for k, v in options.items() if v is not None or (k == "missing_leg" and leg is not None)}
 
 
-def _model_and_params(args):
+def _model(args):
     from robots.registry import get_model
 
     try:
-        model = get_model(args.model, **_model_options(args))
+        return get_model(args.model, **_model_options(args))
     except ValueError as exc:   # a bad gait file or option: names it
         if isinstance(exc, UsageError):
             raise
         raise UsageError(str(exc)) from None
+
+
+def _model_and_params(args):
+    model = _model(args)
     return model, model.resolve(parse_sets(args.set))
 
 
@@ -113,6 +121,19 @@ def cmd_fixed_point(args) -> int:
     from studies.orbits import find_all_orbits, find_orbit, orbit_report
 
     model, params = _model_and_params(args)
+    if model.name == "minitaur":
+        if args.all:
+            raise UsageError("--all is for the templates; the robot's orbit is found from its settled pronk")
+        from studies.robot_orbits import find_robot_orbit, format_report
+
+        print(f"tripedal: minitaur: settling {ROBOT_SETTLING_HOPS} hops, then Newton with the exact Jacobian "
+              f"and the cross-checks (a few minutes)", file=sys.stderr)
+        fp, report = find_robot_orbit(model, params, hops_to_settle=ROBOT_SETTLING_HOPS)
+        if args.json:
+            _print_json(report)
+        else:
+            print(format_report(fp, report))
+        return 0
     if args.all:
         found = find_all_orbits(model, params)
         reports = [orbit_report(model, params, fp) for fp in found]
@@ -142,9 +163,7 @@ def cmd_sweep(args) -> int:
     except ValueError as exc:
         raise UsageError(str(exc)) from None
     fixed = parse_sets(args.set)
-    from robots.registry import get_model
-
-    model = get_model(args.model)
+    model = _model(args)
     for name, _ in varies:
         model.parameter(name)
     model.resolve({**fixed, **{name: values[0] for name, values in varies}})
@@ -154,7 +173,7 @@ def cmd_sweep(args) -> int:
         raise UsageError(f"--workers must be >= 1, got {args.workers}")
     try:
         summary = run_sweep(args.model, varies, fixed, args.out, workers=args.workers, progress=not args.quiet,
-                            command=" ".join(sys.argv))
+                            command=" ".join(sys.argv), model_options=_model_options(args))
     except SweepMismatch as exc:
         raise UsageError(str(exc)) from None
     print(f"tripedal: sweep done: {summary.get('converged', '?')} converged, {summary.get('failed', '?')} failed, "
@@ -220,7 +239,7 @@ def cmd_info(args) -> int:
 
 
 def cmd_parameters(args) -> int:
-    model, _ = _model_and_params(argparse.Namespace(model=args.model, set=None, gait=args.gait))
+    model = _model(argparse.Namespace(model=args.model, gait=args.gait))
     rows = [{"name": p.name, "unit": p.unit, "default": p.default, "description": p.description}
             for p in model.parameters]
     if args.json:

@@ -116,20 +116,35 @@ class OrbitSolver:
     """``solve(values, previous) -> record`` for :func:`stability.sweep.iter_sweep`."""
 
     def __init__(self, model_name: str, fixed: Mapping[str, float], tol: float = NEWTON_TOL,
-                 check: bool = True):
+                 check: bool = True, model_options: Mapping[str, object] | None = None):
         self.model_name, self.fixed = model_name, dict(fixed)
         self.tol, self.check = tol, check
+        self.model_options = dict(model_options or {})
 
     def __call__(self, values: Mapping[str, float], previous: dict | None) -> dict:
-        model = get_model(self.model_name)
+        model = get_model(self.model_name, **self.model_options)
         params = model.resolve({**self.fixed, **values})
-        if previous is None:
+        robot = model.name == "minitaur"
+        options = {}
+        if robot:
+            from studies.robot_orbits import ROBOT_INTEGRATOR
+
+            options = {"integrator_options": ROBOT_INTEGRATOR}
+        if previous is None and robot:
+            # the robot's cold start: settle its pronk from the start pose, Newton from the last apex
+            from studies.robot_orbits import find_robot_orbit
+
+            seed, _ = find_robot_orbit(model, params, check=False, report=False, tol=self.tol)
+            fp = fixed_point(model.system, model.section, model.vector(params), seed.z, t_max=model.max_period,
+                             tol=self.tol, check=self.check, **options)
+            how = "settled pronk, then newton"
+        elif previous is None:
             fp = find_orbit(model, params, tol=self.tol, check=self.check)
             how = "find_orbit"
         else:
             z0 = [previous["section"][n] for n in model.section.coordinate_names]
             fp = fixed_point(model.system, model.section, model.vector(params), z0, t_max=model.max_period,
-                             tol=self.tol, check=self.check)
+                             tol=self.tol, check=self.check, **options)
             how = "newton from the previous point"
         diag = {}
         if model.diagnostics is not None and fp.orbit is not None:
@@ -315,8 +330,8 @@ def _load_existing(out: Path, grid: Grid, columns: list[str], names, coords) -> 
 
 
 def _signature(meta: dict) -> dict:
-    return {k: meta.get(k) for k in ("format", "model", "parameters", "varied", "tolerances", "line_length",
-                                     "check")}
+    return {k: meta.get(k) for k in ("format", "model", "model_options", "parameters", "varied", "tolerances",
+                                     "line_length", "check")}
 
 
 def _differences(old, new, prefix="") -> list[str]:
@@ -335,7 +350,7 @@ def _differences(old, new, prefix="") -> list[str]:
 def run_sweep(model_name: str, varies: Sequence[tuple[str, Sequence[float]]], fixed: Mapping[str, object] | None,
               out_dir, workers: int | None = None, progress: bool = True, *, command: str | None = None,
               line_length: int | None | str = "default", tol: float = NEWTON_TOL, check: bool = True,
-              retry_cold: bool = True) -> dict:
+              retry_cold: bool = True, model_options: Mapping[str, object] | None = None) -> dict:
     """Sweep ``model_name`` over the product grid of ``varies`` [(name, values), ...] at ``fixed``.
 
     Writes DIR/results.csv, DIR/spectra.jsonl, DIR/metadata.json (see the
@@ -349,7 +364,8 @@ def run_sweep(model_name: str, varies: Sequence[tuple[str, Sequence[float]]], fi
     another sweep.
     """
     t_start = time.perf_counter()
-    model = get_model(model_name)
+    model_options = dict(model_options or {})
+    model = get_model(model_name, **model_options)
     fixed = dict(fixed or {})
     varies = [(str(n), np.asarray(v, dtype=float).reshape(-1)) for n, v in varies]
     if not varies:
@@ -380,6 +396,7 @@ def run_sweep(model_name: str, varies: Sequence[tuple[str, Sequence[float]]], fi
     meta = {
         "format": FORMAT,
         "model": model.name,
+        "model_options": {k: (None if v is None else str(v)) for k, v in model_options.items()},
         "parameters": fixed_params,
         "varied": [{"name": n, "start": float(v[0]), "stop": float(v[-1]), "count": int(v.size),
                     "values": [float(x) for x in v]} for n, v in varies],
@@ -428,7 +445,7 @@ def run_sweep(model_name: str, varies: Sequence[tuple[str, Sequence[float]]], fi
 
     from tqdm import tqdm
 
-    solver = OrbitSolver(model.name, fixed_params, tol=tol, check=check)
+    solver = OrbitSolver(model.name, fixed_params, tol=tol, check=check, model_options=model_options)
     computed: list[PointResult] = []
     bar = tqdm(total=grid.size, initial=len(done), desc=f"sweep {model.name}", unit="pt", file=sys.stderr,
                disable=not progress, dynamic_ncols=True)

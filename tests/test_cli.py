@@ -109,3 +109,15 @@ def test_simulate_minitaur_template_calibration_reports_the_failure(capsys):
 def test_robot_options_rejected_for_templates(capsys):
     code, out, err = run(capsys, "simulate", "hopper", "--set", "kt=3", "--gait", "tripedal-vertical")
     assert code == 2 and "--gait" in err and "minitaur" in err
+
+
+def test_sweep_cli_and_resume(capsys, tmp_path):
+    argv = ["sweep", "hopper", "--vary", "kt=2:4:3", "--set", "c=11.9", "--out", str(tmp_path), "--quiet"]
+    code, _, err = run(capsys, *argv)
+    assert code == 0 and "3 converged, 0 failed" in err
+    rows = (tmp_path / "results.csv").read_text().splitlines()
+    assert len(rows) == 4 and (tmp_path / "metadata.json").exists() and (tmp_path / "spectra.jsonl").exists()
+    code, _, err = run(capsys, *argv)
+    assert code == 0 and "3 reused" in err
+    code, _, err = run(capsys, "sweep", "hopper", "--vary", "kt=2:4", "--out", str(tmp_path / "x"))
+    assert code == 2 and "kt=2:4" in err

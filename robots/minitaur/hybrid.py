@@ -33,10 +33,12 @@ Guards of a mode (names are what the event record shows):
 Simultaneous touchdowns (a symmetric drop, or the three-legged pose, whose toes are coplanar by
 construction) are resolved one toe at a time, in the order the engine finds them: the first toe
 fires, the others are then on their guard moving down and fire at once as zero-duration
-segments, and the engine marks the event ``simultaneous``. Plastic impacts applied one after the
-other are *not* the same as one simultaneous impact of all toes (the result depends on the
-order): :func:`diagnostics` counts such events so that a Poincaré map through them is not
-differentiated blindly.
+segments, and the engine marks the event ``simultaneous``. Each reset is the plastic impact of
+the whole new contact set, so the sets are nested, and plastic impacts of nested sets at one
+configuration compose to the impact of the largest set whatever the order (projections onto
+nested subspaces; tests/baselines/test_scipy_robot.py checks it to 1e-14). The map is still only
+piecewise smooth there: :func:`diagnostics` counts such events so that a Poincaré map through
+them is not differentiated blindly.
 
 Redundant contacts. Without ab/adduction, toes that coincide in the trunk's sagittal projection
 (the front or back pair of the quadruped standing symmetrically) give identical lateral
