@@ -44,7 +44,7 @@ import numpy as np
 from scipy.optimize import brentq
 
 from .fixed_points import FixedPoint, NoFixedPoint, first_return, fixed_point, newton
-from .floquet import Multiplier, floquet_multipliers
+from .floquet import Multiplier, floquet_multipliers, max_modulus
 from .poincare import MapError, PoincareMap, poincare_map
 from .simulate import SimulationError
 from .system import HybridSystem, ModeSequence, Section, as_vector
@@ -71,7 +71,7 @@ class BranchPoint:
 
     @property
     def max_abs_multiplier(self) -> float:
-        return max((m.modulus for m in self.multipliers), default=0.0)
+        return max_modulus(self.multipliers)
 
     @property
     def stable(self) -> bool:

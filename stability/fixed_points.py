@@ -15,8 +15,8 @@ from itertools import product
 import casadi as ca
 import numpy as np
 
-from .floquet import (Multiplier, finite_difference_jacobian, floquet_multipliers, relative_error,
-                      saltation_jacobian)
+from .floquet import (Multiplier, finite_difference_jacobian, floquet_multipliers, max_modulus,
+                      relative_error, saltation_jacobian)
 from .poincare import MapError, PoincareMap, poincare_map
 from .simulate import SimulationError, Trajectory, simulate
 from .system import HybridSystem, ModeSequence, Section, as_vector
@@ -64,7 +64,7 @@ class FixedPoint:
 
     @property
     def max_abs_multiplier(self) -> float:
-        return max((m.modulus for m in self.multipliers), default=0.0)
+        return max_modulus(self.multipliers)
 
     @property
     def stable(self) -> bool:

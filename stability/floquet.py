@@ -42,6 +42,11 @@ class Multiplier:
         return out
 
 
+def max_modulus(multipliers) -> float:
+    """The spectral radius of a list of multipliers (0 for none); < 1 means stable."""
+    return max((m.modulus for m in multipliers), default=0.0)
+
+
 def floquet_multipliers(jacobian: np.ndarray) -> list[Multiplier]:
     J = np.atleast_2d(np.asarray(jacobian, dtype=float))
     eig = np.linalg.eigvals(J)

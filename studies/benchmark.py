@@ -23,7 +23,8 @@ import time
 RTOL, ATOL = 1e-10, 1e-12
 
 
-def _timed(fn, repeat):
+def timed_median(fn, repeat):
+    """(median wall time of ``repeat`` calls, the last result)."""
     times, out = [], None
     for _ in range(repeat):
         t0 = time.perf_counter()
@@ -51,8 +52,8 @@ def run_case(model_name, overrides, guess, baseline, repeat):
     t0 = time.perf_counter()
     fixed_point(model.system, model.section, p, guess, **options)
     first = time.perf_counter() - t0
-    t_ours, fp = _timed(lambda: fixed_point(model.system, model.section, p, guess, **options), repeat)
-    t_base, ref = _timed(baseline, repeat)
+    t_ours, fp = timed_median(lambda: fixed_point(model.system, model.section, p, guess, **options), repeat)
+    t_base, ref = timed_median(baseline, repeat)
     ours = fp.multipliers[0].value.real
     return {
         "model": model_name, "case": overrides, "guess": list(map(float, guess)),

@@ -23,22 +23,16 @@ from __future__ import annotations
 
 import argparse
 import json
-import statistics
 import sys
 import time
 
 import numpy as np
 
+from studies.benchmark import timed_median
+
 RTOL, ATOL = 1e-10, 1e-12
 
 
-def _timed(fn, repeat):
-    times, out = [], None
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        out = fn()
-        times.append(time.perf_counter() - t0)
-    return statistics.median(times), out
 
 
 def run(hops: int = 5, repeat: int = 5, gait: str = "tripedal-vertical", calibration: str = "voltage") -> dict:
@@ -81,8 +75,8 @@ def run(hops: int = 5, repeat: int = 5, gait: str = "tripedal-vertical", calibra
     rows = []
     for n in sorted({1, hops}):
         ours(n), base(n)   # warm-up
-        t_ours, traj = _timed(lambda: ours(n), repeat)
-        t_base, ref = _timed(lambda: base(n), repeat)
+        t_ours, traj = timed_median(lambda: ours(n), repeat)
+        t_base, ref = timed_median(lambda: base(n), repeat)
         same = [(e.mode, e.guard) for e in traj.events] == [(m, g) for _, m, g in ref["events"]]
         dt = (max(abs(e.time - b[0]) for e, b in zip(traj.events, ref["events"])) if same else None)
         xa, xb = traj.events[-1].state_before, ref["apex_state"]
