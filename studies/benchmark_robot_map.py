@@ -1,0 +1,249 @@
+"""Benchmark: the robot's return map + Jacobian, tripedal (exact CasADi) vs SciPy + finite differences.
+
+    python -m studies.benchmark_robot_map [--json] [--kst K] [--gait G] [--calibration C]
+                                          [--repeat R] [--step H] [--rtol R] [--atol A]
+
+At the pronking fixed point z* of the apex return map (found as ``tripedal fixed-point`` finds it:
+``studies.robot_orbits.find_robot_orbit``, here without its cross-checks and report):
+
+(a) tripedal: ``PoincareMap.with_jacobian`` along the orbit's mode sequence with the robot's CVODES
+    options (``studies.robot_orbits.ROBOT_INTEGRATOR``: Adams, abstol = reltol = 1e-12): the map's
+    value and its exact Jacobian (forward sensitivities through the integrators, implicit function
+    theorem through the event rootfinders). Timed warm (median of ``--repeat`` calls, after the
+    Newton solve already built CasADi's derivative integrators); the first, cold call of Newton and
+    the map's build time are reported separately.
+(b) baseline: the return map evaluated with ``studies.baselines.scipy_robot`` (solve_ivp DOP853 over
+    Pinocchio calls, one hop from the lifted section point to the next apex, then the section's
+    projection; lift / project are the section's CasADi expressions as Functions, as
+    ``studies.robot_orbits`` uses them), the Jacobian by central differences with step ``--step``
+    (1e-5, the robot's FD_STEP): 2 nz hops for the Jacobian plus one for the value.
+    Tolerances ``--rtol`` / ``--atol`` (default 1e-12 / 1e-12, CVODES's values; DOP853 and CVODES
+    Adams measure error differently, so "the same tolerance" is nominal, not equal accuracy).
+(c) for reference: central differences of tripedal's own map value (2 nz map calls).
+
+The multipliers not near zero of the exact Jacobian are each matched to the nearest eigenvalue of
+the finite-difference Jacobians (``stability.fixed_points.match_multipliers``). Ratio = baseline
+time / tripedal time (> 1: tripedal faster). The issue's goal: >= 20x with multipliers agreeing
+to 1e-6.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import sys
+import time
+
+import numpy as np
+
+GOAL_RATIO = 20.0
+GOAL_MULTIPLIER_DIFF = 1e-6
+
+
+def _eigs_not_near_zero(J):
+    from stability.floquet import floquet_multipliers
+    return [m.value for m in floquet_multipliers(J) if not m.impact_zero]
+
+
+def _compare(J_exact, J_other):
+    from stability.fixed_points import match_multipliers
+    from stability.floquet import floquet_multipliers, relative_error
+    exact = _eigs_not_near_zero(J_exact)
+    pairs = match_multipliers(exact, [m.value for m in floquet_multipliers(J_other)])
+    return {
+        "jacobian_max_rel_err": float(relative_error(J_exact, J_other)),
+        "jacobian_max_abs_err": float(np.abs(J_exact - J_other).max()),
+        "multiplier_pairs": pairs,
+        "multipliers_max_abs_diff": max((q["abs_diff"] for q in pairs), default=0.0),
+    }
+
+
+def run(kst: float = 6.5, gait: str = "tripedal-vertical", calibration: str = "voltage", repeat: int = 3,
+        step: float = 1e-5, rtol: float = 1e-12, atol: float = 1e-12, tripedal_fd: bool = True,
+        log=lambda *a: None) -> dict:
+    from robots.registry import get_model
+    from stability.poincare import poincare_map
+    from studies.baselines import scipy_robot as sr
+    from studies.robot_orbits import ROBOT_INTEGRATOR, _lift_fn, _project_fn, find_robot_orbit
+
+    out: dict = {"kst": kst, "gait": gait, "calibration": calibration, "fd_step": step}
+    t0 = time.perf_counter()
+    model = get_model("minitaur", gait=gait, calibration=calibration)
+    params = model.resolve({"kst": kst})
+    p = model.vector(params)
+    sec, sys_ = model.section, model.system
+    nz = sec.nz
+    out["model_build_s"] = time.perf_counter() - t0
+
+    log("finding the fixed point (settle 20 hops + Newton with the exact Jacobian) ...")
+    t0 = time.perf_counter()
+    fp, rep = find_robot_orbit(model, params, check=False, report=False)
+    out["fixed_point_search_s"] = time.perf_counter() - t0
+    out["fixed_point"] = {"z": fp.z.tolist(), "residual": fp.residual, "newton_iterations": fp.iterations,
+                          "period_s": fp.period, "sequence": str(fp.sequence),
+                          "n_segments": len(fp.sequence), "nz": nz}
+    out["tripedal_search_timings_s"] = rep["timings_s"]
+    out["newton_map_jacobian_evaluations_s"] = rep["map_jacobian_evaluations_s"]
+
+    # (a) tripedal: map + exact Jacobian, warm
+    pmap = poincare_map(sys_, sec, fp.sequence, "cvodes", dict(ROBOT_INTEGRATOR))
+    log(f"(a) tripedal map + exact Jacobian x {repeat} ...")
+    times = []
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        mv = pmap.with_jacobian(fp.z, p, fp.durations)
+        times.append(time.perf_counter() - t0)
+    J_exact = mv.jacobian
+    t_value = []
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        pmap(fp.z, p, fp.durations)
+        t_value.append(time.perf_counter() - t0)
+    out["tripedal"] = {
+        "integrator_options": dict(ROBOT_INTEGRATOR),
+        "map_jacobian_s_median": statistics.median(times), "map_jacobian_s_all": times,
+        "map_jacobian_first_cold_s": rep["map_jacobian_evaluations_s"][0] if rep["map_jacobian_evaluations_s"] else None,
+        "map_value_s_median": statistics.median(t_value),
+        "map_build_s": rep["timings_s"].get("map_build"),
+        "residual_at_z": float(np.abs(mv.z_next - fp.z).max()),
+    }
+    exact_nonzero = _eigs_not_near_zero(J_exact)
+    out["multipliers_not_near_zero_exact"] = exact_nonzero
+
+    # (b) baseline: SciPy + Pinocchio hop, central differences
+    lift, project = _lift_fn(model), _project_fn(model)
+    t0 = time.perf_counter()
+    robot = sr.get_robot(gait, calibration)
+    out["baseline_build_s"] = time.perf_counter() - t0
+    pv = robot.parameter_vector(params)
+    expected = [(tr.mode, tr.guard) for tr in fp.sequence.transitions]
+    mismatches: list[dict] = []
+    n_rhs: list[int] = []
+
+    def base_map(z, label):
+        x0 = np.asarray(lift(z, p)).reshape(-1)
+        res = robot.simulate(x0, pv, hops=1, t_max=model.max_period, rtol=rtol, atol=atol)
+        n_rhs.append(res["n_rhs_calls"])
+        if res["status"] != "stopped":
+            raise RuntimeError(f"baseline hop from {label} ended with {res['status']}: {res['reason']}")
+        seq = [(m, g) for _, m, g in res["events"]]
+        if seq != expected:
+            mismatches.append({"point": label, "sequence": [f"{m}[{g}]" for m, g in seq]})
+        return np.asarray(project(res["apex_state"], p)).reshape(-1)
+
+    log("(b) baseline warm-up hop ...")
+    base_map(fp.z, "warm-up")          # first call: any lazy set-up of the baseline
+    n_rhs.clear()
+    mismatches.clear()
+    log(f"(b) baseline value + {2 * nz} central-difference hops (rtol {rtol:g}, atol {atol:g}) ...")
+    t0 = time.perf_counter()
+    z_base = base_map(fp.z, "z*")
+    t_base_value = time.perf_counter() - t0
+    J_fd = np.empty((nz, nz))
+    t0 = time.perf_counter()
+    for j in range(nz):
+        e = np.zeros(nz)
+        e[j] = step
+        J_fd[:, j] = (base_map(fp.z + e, f"z*+h e{j}") - base_map(fp.z - e, f"z*-h e{j}")) / (2 * step)
+    t_base_fd = time.perf_counter() - t0
+    out["baseline"] = {
+        "integrator": "scipy solve_ivp DOP853", "rtol": rtol, "atol": atol,
+        "hop_value_s": t_base_value, "fd_jacobian_s": t_base_fd, "map_jacobian_s": t_base_value + t_base_fd,
+        "hops": 1 + 2 * nz, "mean_s_per_hop": (t_base_value + t_base_fd) / (1 + 2 * nz),
+        "rhs_calls_per_hop_mean": float(np.mean(n_rhs)),
+        "map_vs_tripedal_at_z_max_abs_err": float(np.abs(z_base - mv.z_next).max()),
+        "residual_at_z": float(np.abs(z_base - fp.z).max()),
+        "mode_sequence_mismatches": mismatches,
+    }
+    out["baseline_vs_exact"] = _compare(J_exact, J_fd)
+    out["ratio_baseline_over_tripedal"] = out["baseline"]["map_jacobian_s"] / out["tripedal"]["map_jacobian_s_median"]
+
+    # (c) reference: central differences of tripedal's own map value
+    if tripedal_fd:
+        log(f"(c) tripedal map value, {2 * nz} central-difference calls ...")
+        J_tfd = np.empty((nz, nz))
+        t0 = time.perf_counter()
+        for j in range(nz):
+            e = np.zeros(nz)
+            e[j] = step
+            J_tfd[:, j] = (pmap(fp.z + e, p, fp.durations).z_next - pmap(fp.z - e, p, fp.durations).z_next) / (2 * step)
+        out["tripedal_fd"] = {"fd_jacobian_s": time.perf_counter() - t0, **_compare(J_exact, J_tfd)}
+
+    diff = out["baseline_vs_exact"]["multipliers_max_abs_diff"]
+    out["goal"] = {"ratio_at_least": GOAL_RATIO, "multiplier_diff_at_most": GOAL_MULTIPLIER_DIFF,
+                   "ratio_met": out["ratio_baseline_over_tripedal"] >= GOAL_RATIO,
+                   "multipliers_met": diff <= GOAL_MULTIPLIER_DIFF}
+    return out
+
+
+def _complex(v) -> complex:
+    """A multiplier as stored in memory (complex) or in JSON ({"re", "im"})."""
+    return complex(v["re"], v["im"]) if isinstance(v, dict) else complex(v)
+
+
+def format_table(r: dict) -> str:
+    t, b = r["tripedal"], r["baseline"]
+    fpd = r["fixed_point"]
+    lines = [f"minitaur {r['gait']} / {r['calibration']}, kst = {r['kst']}: fixed point along {fpd['n_segments']} segments, "
+             f"period {fpd['period_s']:.6f} s, nz = {fpd['nz']}, Newton residual {fpd['residual']:.2e}",
+             "",
+             f"{'method':58s} {'time [s]':>10s}",
+             f"{'(a) tripedal map + exact Jacobian (CVODES Adams 1e-12), warm':58s} {t['map_jacobian_s_median']:10.3f}",
+             f"{'    first (cold) call in Newton':58s} {t['map_jacobian_first_cold_s'] or float('nan'):10.3f}",
+             f"{'    map value only':58s} {t['map_value_s_median']:10.3f}",
+             f"{'    map build (one-off)':58s} {t['map_build_s'] or float('nan'):10.3f}",
+             f"{'(b) SciPy DOP853 + Pinocchio, value + %d-hop central FD' % (b['hops'] - 1):58s} {b['map_jacobian_s']:10.3f}",
+             f"{'    per hop (rtol %g, atol %g)' % (b['rtol'], b['atol']):58s} {b['mean_s_per_hop']:10.3f}"]
+    if "tripedal_fd" in r:
+        lines.append(f"{'(c) tripedal map value, central FD (reference)':58s} {r['tripedal_fd']['fd_jacobian_s']:10.3f}")
+    lines += ["", f"ratio (b) / (a) = {r['ratio_baseline_over_tripedal']:.2f}  (goal >= {GOAL_RATIO:g}: "
+              f"{'met' if r['goal']['ratio_met'] else 'NOT met'})",
+              f"baseline map vs tripedal map at z*: {b['map_vs_tripedal_at_z_max_abs_err']:.2e}; "
+              f"mode-sequence mismatches in FD hops: {len(b['mode_sequence_mismatches'])}",
+              "", "multipliers not near zero (exact)  vs nearest FD eigenvalue (SciPy)      |diff|"]
+    for q in r["baseline_vs_exact"]["multiplier_pairs"]:
+        e, o = _complex(q["exact"]), _complex(q["other"])
+        lines.append(f"  {e.real: .9f}{e.imag:+.9f}i   {o.real: .9f}{o.imag:+.9f}i   {q['abs_diff']:.2e}")
+    bv = r["baseline_vs_exact"]
+    lines.append(f"max |diff| {bv['multipliers_max_abs_diff']:.2e} (goal <= {GOAL_MULTIPLIER_DIFF:g}: "
+                 f"{'met' if r['goal']['multipliers_met'] else 'NOT met'}); Jacobian max rel err {bv['jacobian_max_rel_err']:.2e}")
+    if "tripedal_fd" in r:
+        c = r["tripedal_fd"]
+        lines.append(f"reference, tripedal FD vs exact: multipliers max |diff| {c['multipliers_max_abs_diff']:.2e}, "
+                     f"Jacobian max rel err {c['jacobian_max_rel_err']:.2e}")
+    return "\n".join(lines)
+
+
+def _json_default(o):
+    if isinstance(o, complex):
+        return {"re": o.real, "im": o.imag}
+    if isinstance(o, np.generic):
+        return o.item()
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    return str(o)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--kst", type=float, default=6.5)
+    ap.add_argument("--gait", default="tripedal-vertical")
+    ap.add_argument("--calibration", default="voltage")
+    ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--step", type=float, default=1e-5)
+    ap.add_argument("--rtol", type=float, default=1e-12)
+    ap.add_argument("--atol", type=float, default=1e-12)
+    ap.add_argument("--no-tripedal-fd", action="store_true", help="skip the reference FD of tripedal's map")
+    ap.add_argument("--json", action="store_true")
+    args = ap.parse_args(argv)
+    r = run(args.kst, args.gait, args.calibration, args.repeat, args.step, args.rtol, args.atol,
+            tripedal_fd=not args.no_tripedal_fd, log=lambda *a: print("benchmark_robot_map:", *a, file=sys.stderr, flush=True))
+    if args.json:
+        print(json.dumps(r, indent=2, default=_json_default))
+    else:
+        print(format_table(r))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
