@@ -36,6 +36,7 @@ import numpy as np
 from stability.system import FALLING, RISING, Guard, HybridSystem, Mode, Section, Variable
 
 from ..model import Model, Parameter
+from .point_mass import ballistic_field, ballistic_flow
 
 PARAMETERS = (
     Parameter("mass", "kg", 80.0, "body mass m (Seyfarth et al. 2002)", positive=True),
@@ -95,12 +96,11 @@ def stance_field(x, p):
 
 
 def flight_field(x, p):
-    return ca.vertcat(x[2], x[3], 0.0, -p[G], 0.0)
+    return ballistic_field(x, p[G])
 
 
 def flight_flow(x0, t, p):
-    g = p[G]
-    return ca.vertcat(x0[0] + x0[2] * t, x0[1] + x0[3] * t - 0.5 * g * t**2, x0[2], x0[3] - g * t, x0[4])
+    return ballistic_flow(x0, t, p[G])
 
 
 def place_foot(x, p):
