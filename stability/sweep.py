@@ -185,8 +185,9 @@ class PointResult:
     """The outcome of one grid point.
 
     ``start`` is "warm" (seeded from the previous converged point of the
-    line), "cold", or "cold-retry" (a warm start failed, then a cold one was
-    tried; the warm failure is in ``notes``).  ``elapsed`` (s) is the only
+    line), "cold", "cold-retry" (a warm start failed, then a cold one was
+    tried; the warm failure is in ``notes``), or "warm-backward" (the cold
+    start failed; solved warm from the next converged point of the line).  ``elapsed`` (s) is the only
     field that depends on the machine.
     """
 
@@ -230,14 +231,24 @@ def _solve_point(solve: SolveFn, values: dict, previous: dict | None, retry_cold
 def iter_line(solve: SolveFn, grid: Grid, line_no: int, line: Sequence[tuple[int, ...]],
               done: Mapping[tuple[int, ...], PointResult] | None = None,
               retry_cold: bool = True) -> Iterator[PointResult]:
-    """Solve one line in order, yielding each new result; ``done`` points are skipped but seed the next."""
+    """Solve one line in order, yielding each new result; ``done`` points are skipped but seed the next.
+
+    A point whose *cold* start fails is held back until a later point of the line converges; it
+    is then retried warm from that neighbour, walking backwards (start "warm-backward"), so a
+    region that the cold start cannot reach (a transient that trips a failure guard) is still
+    reached from where the branch exists. The order depends on the line only: deterministic.
+    """
     done = done or {}
     previous: dict | None = None
+    pending: list[PointResult] = []   # failed cold starts, waiting for a converged neighbour
     for index in line:
         index = tuple(int(i) for i in index)
         if index in done:
             old = done[index]
             previous = old.record if old.converged else None
+            if previous is not None:
+                yield from _backtrack(solve, grid, pending, previous)
+                pending = []
             continue
         values = grid.values(index)
         t0 = time.perf_counter()
@@ -245,7 +256,31 @@ def iter_line(solve: SolveFn, grid: Grid, line_no: int, line: Sequence[tuple[int
         res = PointResult(index, grid.flat(index), values, error is None, record, error, start, line_no,
                           notes, time.perf_counter() - t0)
         previous = record if error is None else None
-        yield res
+        if error is None:
+            yield res
+            yield from _backtrack(solve, grid, pending, record)
+            pending = []
+        elif start == "cold":
+            pending.append(res)
+        else:
+            yield res
+    yield from pending
+
+
+def _backtrack(solve: SolveFn, grid: Grid, pending: list[PointResult], seed: dict) -> Iterator[PointResult]:
+    """Retry held-back failures warm from their converged neighbour, nearest first."""
+    for res in reversed(pending):
+        t0 = time.perf_counter()
+        try:
+            record = solve(dict(res.values), seed)
+        except Exception as exc:  # noqa: BLE001 - recorded, the sweep goes on
+            res.notes.append(f"backward warm start failed too: {describe_error(exc)}")
+            yield res
+            continue
+        notes = res.notes + [f"cold start failed ({res.error}); solved warm from the next point"]
+        seed = record
+        yield PointResult(res.index, res.point, res.values, True, record, None, "warm-backward", res.line,
+                          notes, res.elapsed + time.perf_counter() - t0)
 
 
 def run_line(solve: SolveFn, grid: Grid, line_no: int, line: Sequence[tuple[int, ...]],

@@ -7,7 +7,7 @@ runs :func:`run_sweep`, which writes into DIR
   first axis fastest), ``i_<name>`` (index on each axis), the varied
   parameters, ``converged``, ``apex_height``, ``period``,
   ``max_abs_multiplier``, ``stable``, ``n_unstable``, ``section_<coord>``
-  (the fixed point's section coordinates), ``start`` (warm/cold/cold-retry),
+  (the fixed point's section coordinates), ``start`` (warm/cold/cold-retry/warm-backward),
   ``flags`` (the model's true physical flags, ``;``-separated, e.g.
   ``unphysical``), ``jacobian_fd_max_rel_err`` (the exact Jacobian against
   central differences), ``error`` (the reason a point failed) and

@@ -143,9 +143,9 @@ def test_a_point_without_orbit_is_recorded_and_the_sweep_goes_on(tmp_path):
     assert summary["failed"] == 1 and summary["converged"] == 2
     (failure,) = summary["failures"]
     assert failure["values"] == {"kt": 0.0} and "no periodic orbit" in failure["error"]
-    table = rows(out)
-    assert table[0]["converged"] == "false" and "NoFixedPoint" in table[0]["error"]
-    assert table[0]["section_chi"] == "" and table[1]["start"] == "cold" and table[2]["start"] == "warm"
+    by_kt = {float(r["kt"]): r for r in rows(out)}   # rows come in the order points finish
+    assert by_kt[0.0]["converged"] == "false" and "NoFixedPoint" in by_kt[0.0]["error"]
+    assert by_kt[0.0]["section_chi"] == "" and by_kt[2.0]["start"] == "cold" and by_kt[3.0]["start"] == "warm"
     assert any(e["kind"] == "existence" and e["change"] == "begins" for e in summary["events"])
 
 
@@ -214,3 +214,24 @@ def test_engine_runs_on_a_given_executor():
     with ThreadPoolExecutor(2) as ex:
         got = sweep(toy_solve, g, executor=ex)
     assert [(r.index, r.record) for r in got] == [(r.index, r.record) for r in sweep(toy_solve, g)]
+
+
+def _cold_fails_below_one(values, previous):
+    """A toy point solver: cold starts fail for x < 1 (a transient that trips), warm ones work."""
+    if previous is None and values["x"] < 1.0:
+        raise RuntimeError(f"cold start cannot reach x = {values['x']}")
+    return {"x": values["x"], "seeded_by": None if previous is None else previous["x"]}
+
+
+def test_failed_cold_starts_are_retried_backwards_from_the_first_converged_point():
+    from stability.sweep import Grid, sweep
+
+    grid = Grid.from_axes([("x", [0.0, 0.5, 1.0, 1.5])])
+    results = {r.values["x"]: r for r in sweep(_cold_fails_below_one, grid, workers=1)}
+    assert all(r.converged for r in results.values())
+    assert results[1.0].start == "cold" and results[1.5].start == "warm"
+    # walked backwards, nearest first: 0.5 from 1.0, then 0.0 from 0.5
+    assert results[0.5].start == "warm-backward" and results[0.5].record["seeded_by"] == 1.0
+    assert results[0.0].record["seeded_by"] == 0.5 and "cold start failed" in results[0.0].notes[-1]
+    again = {r.values["x"]: r.record for r in sweep(_cold_fails_below_one, grid, workers=2)}
+    assert again == {x: r.record for x, r in results.items()}   # the same whatever the workers
