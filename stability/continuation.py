@@ -44,7 +44,7 @@ import numpy as np
 from scipy.optimize import brentq
 
 from .fixed_points import FixedPoint, NoFixedPoint, first_return, fixed_point, newton
-from .floquet import Multiplier, floquet_multipliers, max_modulus
+from .floquet import Multiplier, floquet_multipliers, is_stable, max_modulus
 from .poincare import MapError, PoincareMap, poincare_map
 from .simulate import SimulationError
 from .system import HybridSystem, ModeSequence, Section, as_vector
@@ -75,7 +75,7 @@ class BranchPoint:
 
     @property
     def stable(self) -> bool:
-        return self.max_abs_multiplier < 1.0
+        return is_stable(self.multipliers)
 
     @property
     def unstable_count(self) -> int:

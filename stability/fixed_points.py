@@ -15,7 +15,7 @@ from itertools import product
 import casadi as ca
 import numpy as np
 
-from .floquet import (Multiplier, finite_difference_jacobian, floquet_multipliers, max_modulus,
+from .floquet import (Multiplier, finite_difference_jacobian, floquet_multipliers, is_stable, max_modulus,
                       relative_error, saltation_jacobian)
 from .poincare import MapError, PoincareMap, poincare_map
 from .simulate import SimulationError, Trajectory, simulate
@@ -68,7 +68,7 @@ class FixedPoint:
 
     @property
     def stable(self) -> bool:
-        return self.max_abs_multiplier < 1.0
+        return is_stable(self.multipliers)
 
     @property
     def section_dict(self) -> dict[str, float]:

@@ -47,6 +47,11 @@ def max_modulus(multipliers) -> float:
     return max((m.modulus for m in multipliers), default=0.0)
 
 
+def is_stable(multipliers) -> bool:
+    """Every multiplier strictly inside the unit circle."""
+    return max_modulus(multipliers) < 1.0
+
+
 def floquet_multipliers(jacobian: np.ndarray) -> list[Multiplier]:
     J = np.atleast_2d(np.asarray(jacobian, dtype=float))
     eig = np.linalg.eigvals(J)

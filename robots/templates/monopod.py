@@ -54,10 +54,10 @@ import math
 import casadi as ca
 import numpy as np
 
-from stability.system import FALLING, RISING, Guard, HybridSystem, Mode, Section, Variable
+from stability.system import HybridSystem, Section, Variable
 
 from ..model import Model, Parameter
-from .point_mass import ballistic_field, ballistic_flow
+from .point_mass import flight_mode, leg_length, leg_vector, stance_mode
 
 PARAMETERS = (
     Parameter("kt", "m/s^2", None, "AD gain k_t (mass-normalised), eq. controller, along the leg", nonnegative=True),
@@ -86,15 +86,6 @@ KT, C, K, MASS, L0, G, THETA = range(7)
 START_HEIGHT = 0.28
 
 
-def leg_vector(x):
-    return x[0] - x[4], x[1]
-
-
-def leg_length(x):
-    dx, dy = leg_vector(x)
-    return ca.sqrt(dx**2 + dy**2)
-
-
 def leg_rate(x):
     """r' = e_leg . v (m/s)."""
     dx, dy = leg_vector(x)
@@ -121,14 +112,6 @@ def stance_field(x, p):
     return ca.vertcat(x[2], x[3], a * dx, a * dy - p[G], 0.0)
 
 
-def flight_field(x, p):
-    return ballistic_field(x, p[G])
-
-
-def flight_flow(x0, t, p):
-    return ballistic_flow(x0, t, p[G])
-
-
 def touchdown_height(p):
     return p[L0] * ca.cos(p[THETA])
 
@@ -139,28 +122,8 @@ def place_foot(x, p):
 
 
 def build_system() -> HybridSystem:
-    flight = Mode(
-        "flight",
-        flight_field,
-        (
-            Guard("touchdown", lambda x, p: x[1] - touchdown_height(p), FALLING, next_mode="stance",
-                  reset=place_foot),
-            Guard("apex", lambda x, p: x[3], FALLING, next_mode="flight"),
-            Guard("ground", lambda x, p: x[1], FALLING,
-                  failure="the mass reached the ground in flight without a touchdown "
-                          "(apex below the touchdown height L0 cos theta_td)"),
-        ),
-        flow=flight_flow,
-    )
-    stance = Mode(
-        "stance",
-        stance_field,
-        (
-            Guard("liftoff", lambda x, p: leg_length(x) - p[L0], RISING, next_mode="flight"),
-            Guard("ground", lambda x, p: x[1], FALLING,
-                  failure="the mass reached the ground (y = 0) in stance: the leg collapsed"),
-        ),
-    )
+    flight = flight_mode(G, touchdown_height, place_foot, "apex below the touchdown height L0 cos theta_td")
+    stance = stance_mode(stance_field, L0, ())
     return HybridSystem(
         "monopod",
         states=STATES,

@@ -33,10 +33,10 @@ import math
 import casadi as ca
 import numpy as np
 
-from stability.system import FALLING, RISING, Guard, HybridSystem, Mode, Section, Variable
+from stability.system import HybridSystem, Section, Variable
 
 from ..model import Model, Parameter
-from .point_mass import ballistic_field, ballistic_flow
+from .point_mass import flight_mode, leg_length, leg_vector, stance_mode
 
 PARAMETERS = (
     Parameter("mass", "kg", 80.0, "body mass m (Seyfarth et al. 2002)", positive=True),
@@ -73,16 +73,6 @@ def touchdown_height(p):
     return p[L0] * ca.sin(alpha_rad(p))
 
 
-def leg_vector(x):
-    """(x - x_foot, y): from the foot to the mass."""
-    return x[0] - x[4], x[1]
-
-
-def leg_length(x):
-    dx, dy = leg_vector(x)
-    return ca.sqrt(dx**2 + dy**2)
-
-
 def spring_force(x, p):
     """Axial spring force k (L0 - r) on the mass (N, positive = pushing)."""
     return p[K] * (p[L0] - leg_length(x))
@@ -93,14 +83,6 @@ def stance_field(x, p):
     r = leg_length(x)
     a = spring_force(x, p) / (p[MASS] * r)
     return ca.vertcat(x[2], x[3], a * dx, a * dy - p[G], 0.0)
-
-
-def flight_field(x, p):
-    return ballistic_field(x, p[G])
-
-
-def flight_flow(x0, t, p):
-    return ballistic_flow(x0, t, p[G])
 
 
 def place_foot(x, p):
@@ -125,29 +107,8 @@ BACKWARD_LIFTOFF = "forward_liftoff_velocity"
 
 
 def build_system() -> HybridSystem:
-    flight = Mode(
-        "flight",
-        flight_field,
-        (
-            Guard("touchdown", lambda x, p: x[1] - touchdown_height(p), FALLING, next_mode="stance",
-                  reset=place_foot),
-            Guard("apex", lambda x, p: x[3], FALLING, next_mode="flight"),
-            Guard("ground", lambda x, p: x[1], FALLING,
-                  failure="the mass reached the ground in flight without a touchdown "
-                          "(apex below the touchdown height L0 sin alpha0)"),
-        ),
-        flow=flight_flow,
-    )
-    stance = Mode(
-        "stance",
-        stance_field,
-        (
-            Guard("liftoff", lambda x, p: leg_length(x) - p[L0], RISING, next_mode="flight",
-                  conditions=((BACKWARD_LIFTOFF, lambda x, p: x[2]),)),
-            Guard("ground", lambda x, p: x[1], FALLING,
-                  failure="the mass reached the ground (y = 0) in stance: the leg collapsed"),
-        ),
-    )
+    flight = flight_mode(G, touchdown_height, place_foot, "apex below the touchdown height L0 sin alpha0")
+    stance = stance_mode(stance_field, L0, ((BACKWARD_LIFTOFF, lambda x, p: x[2]),))
     return HybridSystem(
         "slip",
         states=STATES,
