@@ -14,6 +14,6 @@ from .floquet import (Multiplier, finite_difference_jacobian, floquet_multiplier
 from .fixed_points import (FixedPoint, NoFixedPoint, SequenceChanged, first_return, fixed_point,
                            fixed_points, simulated_map)
 from .sweep import Grid, PointResult, iter_sweep, sweep
-from .continuation import Branch, BranchPoint, continuation
+from .continuation import Branch, BranchPoint, HomotopyFailed, HomotopyStep, continuation, homotopy
 
 __all__ = [name for name in dir() if not name.startswith("_")]

@@ -509,3 +509,74 @@ def event_as_json(event: dict) -> dict:
     if isinstance(m, complex):
         out["multiplier"] = {"re": m.real, "im": m.imag, "abs": abs(m)}
     return out
+
+
+# -- homotopy between two parameter vectors --------------------------------------------------------
+
+@dataclass
+class HomotopyStep:
+    """One attempted step of :func:`homotopy`: s in [0, 1], whether Newton converged there."""
+
+    s: float
+    converged: bool
+    z: np.ndarray | None = None
+    max_abs_multiplier: float | None = None
+    stable: bool | None = None
+    sequence: str | None = None
+    error: str | None = None
+
+    def as_dict(self) -> dict:
+        return {"s": self.s, "converged": self.converged,
+                "z": None if self.z is None else [float(v) for v in self.z],
+                "max_abs_multiplier": self.max_abs_multiplier, "stable": self.stable,
+                "sequence": self.sequence, "error": self.error}
+
+
+class HomotopyFailed(NoFixedPoint):
+    """The homotopy stalled before s = 1; ``steps`` records every attempt."""
+
+    def __init__(self, message: str, steps: list[HomotopyStep]):
+        super().__init__(message)
+        self.steps = steps
+
+
+def homotopy(system: HybridSystem, section: Section, p_start, p_end, z_start, *, steps: int = 8,
+             min_step: float = 1.0 / 256, check_end: bool = True, **fixed_point_options):
+    """Carry a fixed point from parameters ``p_start`` to ``p_end`` along the straight line
+    p(s) = (1 - s) p_start + s p_end, s from 0 to 1 (natural continuation in s).
+
+    Every step is a Newton solve (:func:`fixed_point`, which follows mode-sequence changes and
+    says so in its notes) warm-started from the previous converged point; a failed step is
+    halved, down to ``min_step``, and a step that converges lets the next grow back (at most
+    1/``steps``).  Stability is not required along the way: the path may cross unstable
+    orbits.  Returns ``(fixed point at p_end, [HomotopyStep, ...])``; raises
+    :class:`HomotopyFailed` (with the steps) when the step falls below ``min_step``.
+    """
+    p0 = as_vector(p_start, system.np, "p_start")
+    p1 = as_vector(p_end, system.np, "p_end")
+    if steps < 1:
+        raise ValueError(f"steps = {steps!r} must be >= 1")
+    if not 0.0 < min_step <= 1.0:
+        raise ValueError(f"min_step = {min_step!r} must be in (0, 1]")
+    z = as_vector(z_start, section.nz, "z_start")
+    s, h_max = 0.0, 1.0 / steps
+    h = h_max
+    record: list[HomotopyStep] = []
+    fp: FixedPoint | None = None
+    while s < 1.0:
+        s_try = min(1.0, s + h)
+        last = s_try >= 1.0
+        try:
+            fp = fixed_point(system, section, (1.0 - s_try) * p0 + s_try * p1, z,
+                             check=check_end and last, **fixed_point_options)
+        except (NoFixedPoint, MapError, SimulationError) as exc:
+            record.append(HomotopyStep(s_try, False, error=f"{type(exc).__name__}: {exc}"))
+            h /= 2.0
+            if h < min_step:
+                raise HomotopyFailed(f"homotopy stalled at s = {s:.6g} (step {h:.3g} < min_step {min_step:.3g}); "
+                                     f"last error: {record[-1].error}", record) from None
+            continue
+        record.append(HomotopyStep(s_try, True, fp.z.copy(), fp.max_abs_multiplier, fp.stable, str(fp.sequence)))
+        s, z = s_try, fp.z
+        h = min(h_max, 2.0 * h)
+    return fp, record

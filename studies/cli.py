@@ -121,14 +121,37 @@ def cmd_fixed_point(args) -> int:
     from studies.orbits import find_all_orbits, find_orbit, orbit_report
 
     model, params = _model_and_params(args)
+    if args.from_gait and model.name != "minitaur":
+        raise UsageError(f"--from-gait applies to the minitaur only, not to {model.name!r}")
     if model.name == "minitaur":
         if args.all:
             raise UsageError("--all is for the templates; the robot's orbit is found from its settled pronk")
         from studies.robot_orbits import find_robot_orbit, format_report
 
-        print(f"tripedal: minitaur: settling {ROBOT_SETTLING_HOPS} hops, then Newton with the exact Jacobian "
-              f"and the cross-checks (a few minutes)", file=sys.stderr)
-        fp, report = find_robot_orbit(model, params, hops_to_settle=ROBOT_SETTLING_HOPS)
+        if args.from_gait:
+            from robots.model import ParameterError
+            from robots.registry import get_model
+            from studies.robot_orbits import reach_by_homotopy
+
+            options = {**_model_options(args), "gait": args.from_gait}
+            try:
+                source = get_model("minitaur", **options)
+            except ValueError as exc:
+                raise UsageError(f"--from-gait {args.from_gait!r}: {exc}") from None
+            print(f"tripedal: minitaur: the {args.from_gait} orbit (settled pronk + Newton), carried to "
+                  f"{args.gait or 'the default gait'} by homotopy, then the cross-checks (several minutes)",
+                  file=sys.stderr)
+            try:
+                fp, report = reach_by_homotopy(model, params, source, source.resolve(parse_sets(args.set)),
+                                               source_label=args.from_gait, hops_to_settle=ROBOT_SETTLING_HOPS)
+            except ValueError as exc:
+                if isinstance(exc, ParameterError):
+                    raise
+                raise UsageError(str(exc)) from None
+        else:
+            print(f"tripedal: minitaur: settling {ROBOT_SETTLING_HOPS} hops, then Newton with the exact Jacobian "
+                  f"and the cross-checks (a few minutes)", file=sys.stderr)
+            fp, report = find_robot_orbit(model, params, hops_to_settle=ROBOT_SETTLING_HOPS)
         if args.json:
             _print_json(report)
         else:
@@ -275,6 +298,9 @@ def build_parser() -> argparse.ArgumentParser:
     p = model_command("fixed-point", "find the periodic orbit (fixed point of the apex return map) and its multipliers")
     p.add_argument("--all", action="store_true", help="find every fixed point over the model's search range")
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
+    p.add_argument("--from-gait", metavar="GAIT",
+                   help="minitaur only: reach the orbit from GAIT's settled orbit by homotopy in the parameters "
+                        "(for a gait whose pronk does not settle from its start pose; same missing leg)")
     p.set_defaults(func=cmd_fixed_point)
 
     p = model_command("sweep", "fixed points and spectra over a 1-D or 2-D parameter grid (resumable)")

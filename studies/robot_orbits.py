@@ -109,8 +109,11 @@ def find_robot_orbit(model: Model, params: Mapping[str, float], hops_to_settle: 
                      integrator_options: dict | None = None, fd_step: float = FD_STEP,
                      check: bool = True, decay_hops: int = DECAY_HOPS,
                      decay_perturbation: float = DECAY_PERTURBATION, tol: float = 1e-11,
-                     report: bool = True) -> tuple[FixedPoint, dict]:
+                     report: bool = True, seed=None) -> tuple[FixedPoint, dict]:
     """The robot's pronking orbit at ``params``: (FixedPoint, report dict).
+
+    ``seed`` (section coordinates) replaces the settling simulation as Newton's start, e.g. a
+    point carried over from another gait by :func:`reach_by_homotopy`.
 
     Raises ``stability.NoFixedPoint`` / ``SimulationError`` (with the engine's message) if the
     settling simulation fails or Newton does not converge: no parameter is changed to make an
@@ -122,14 +125,17 @@ def find_robot_orbit(model: Model, params: Mapping[str, float], hops_to_settle: 
     p = model.vector(params)
     names = sec.coordinate_names
 
-    # 1. settle: hop from the model's start, seed = the last apex
-    with timer("settle_simulation"):
-        z_settle, settle_traj = apex_points(model, params, model.start_point(params), hops_to_settle, rtol=1e-8)
-    if settle_traj.status != "stopped" or len(z_settle) < hops_to_settle:
-        from stability import FailureEvent
-        raise FailureEvent(f"the settling simulation from the start pose stopped after {len(z_settle)} apexes: "
-                           f"{settle_traj.reason or settle_traj.status}")
-    z_seed = z_settle[-1]
+    # 1. settle: hop from the model's start, seed = the last apex (unless a seed is given)
+    if seed is None:
+        with timer("settle_simulation"):
+            z_settle, settle_traj = apex_points(model, params, model.start_point(params), hops_to_settle, rtol=1e-8)
+        if settle_traj.status != "stopped" or len(z_settle) < hops_to_settle:
+            from stability import FailureEvent
+            raise FailureEvent(f"the settling simulation from the start pose stopped after {len(z_settle)} apexes: "
+                               f"{settle_traj.reason or settle_traj.status}")
+        z_seed = z_settle[-1]
+    else:
+        z_settle, z_seed = None, np.asarray(seed, dtype=float).reshape(-1)
 
     # 2. the map along the seed's mode sequence (fixed_point builds the same cached map)
     with timer("seed_first_return"):
@@ -163,7 +169,7 @@ def find_robot_orbit(model: Model, params: Mapping[str, float], hops_to_settle: 
 
     out: dict = {
         "seed": dict(zip(names, map(float, z_seed))),
-        "seed_residual": float(np.abs(z_settle[-1] - z_settle[-2]).max()),
+        "seed_residual": float(np.abs(z_settle[-1] - z_settle[-2]).max()) if z_settle is not None else None,
         "mode_sequence_str": str(fp.sequence),
         "newton_iterations": fp.iterations,
         "residual": fp.residual,
@@ -227,9 +233,10 @@ def find_robot_orbit(model: Model, params: Mapping[str, float], hops_to_settle: 
             "slowest_component_ratio_median_hops_1_15": complex(np.median(ratios[:15].real), np.median(ratios[:15].imag)),
             "slowest_multiplier": lam1,
         }
-        settle_dev = np.abs(z_settle - fp.z).max(axis=1)
-        checks["decay"]["settling_deviation_max_abs_per_hop"] = settle_dev
-        checks["decay"]["settling_fitted_rate_last_10_hops"] = decay_rate(settle_dev, skip=len(settle_dev) - 10)
+        if z_settle is not None:
+            settle_dev = np.abs(z_settle - fp.z).max(axis=1)
+            checks["decay"]["settling_deviation_max_abs_per_hop"] = settle_dev
+            checks["decay"]["settling_fitted_rate_last_10_hops"] = decay_rate(settle_dev, skip=len(settle_dev) - 10)
         fp.checks = checks
         out["checks"] = checks
 
@@ -263,6 +270,41 @@ def find_robot_orbit(model: Model, params: Mapping[str, float], hops_to_settle: 
     out["timings_s"] = dict(timer.stages)
     out["integrator_options"] = opts
     return fp, json_safe(out)
+
+
+def reach_by_homotopy(model: Model, params: Mapping[str, float], source: Model,
+                      source_params: Mapping[str, float], *, source_label: str = "source model",
+                      steps: int = 8, hops_to_settle: int = 20,
+                      tol: float = 1e-11, **options) -> tuple[FixedPoint, dict]:
+    """The orbit of ``model`` at ``params`` reached from the settled orbit of ``source``.
+
+    For a gait whose pronk does not settle from its start pose (e.g. the tripedal fore-aft one):
+    find ``source``'s orbit (settled pronk + Newton), then carry it along the straight line of
+    parameters from ``source_params`` to ``params`` (:func:`stability.continuation.homotopy`,
+    Newton at every step, steps halved on failure), then run :func:`find_robot_orbit` from the
+    point reached, with every cross-check.  The two models must be the same robot (same
+    parameter names, same section): e.g. two gaits with the same missing leg.  The path's
+    steps are in the report under ``homotopy``.
+    """
+    from stability.continuation import homotopy
+
+    if list(source.system.parameter_names) != list(model.system.parameter_names) or \
+            source.section.coordinate_names != model.section.coordinate_names:
+        raise ValueError(f"source model {source.name!r} and target model {model.name!r} differ in their "
+                         "parameters or section coordinates: homotopy needs the same robot (same missing leg)")
+    opts = dict(ROBOT_INTEGRATOR)
+    t0 = time.perf_counter()
+    src_fp, _ = find_robot_orbit(source, source_params, hops_to_settle, check=False, report=False, tol=tol)
+    p0, p1 = source.vector(source_params), model.vector(params)
+    fp_end, path = homotopy(model.system, model.section, p0, p1, src_fp.z, steps=steps, check_end=False,
+                            tol=tol, t_max=model.max_period, integrator="cvodes", integrator_options=opts)
+    t_path = time.perf_counter() - t0
+    fp, rep = find_robot_orbit(model, params, hops_to_settle, seed=fp_end.z, tol=tol, **options)
+    changed = {n: (float(a), float(b)) for n, a, b in zip(model.system.parameter_names, p0, p1) if a != b}
+    rep["homotopy"] = json_safe({"from": source_label, "parameters_changed": changed,
+                                 "source_orbit_z": src_fp.z, "source_max_abs_multiplier": src_fp.max_abs_multiplier,
+                                 "steps": [s.as_dict() for s in path], "elapsed_s": t_path})
+    return fp, rep
 
 
 def format_report(fp: FixedPoint, rep: dict) -> str:

@@ -198,3 +198,27 @@ def test_slip_fold_and_period_doubling_in_touchdown_angle():
     # the flip by Brent on lambda + 1 over independent Newton solves
     assert fold["value"] == pytest.approx(slip.fold_angle(), abs=1e-6)
     assert pd["value"] == pytest.approx(slip.flip_angle(), abs=1e-8)
+
+
+def test_homotopy_carries_a_hopper_orbit_between_two_parameter_vectors():
+    """Two parameters change at once (kt and c); the end point equals a cold solve there."""
+    from robots.registry import get_model
+    from stability.continuation import HomotopyFailed, homotopy
+    from studies.orbits import find_orbit
+
+    m = get_model("hopper")
+    a, b = m.resolve({"kt": 2.0, "c": 11.9}), m.resolve({"kt": 6.0, "c": 8.0})
+    start = find_orbit(m, a, check=False)
+    fp, steps = homotopy(m.system, m.section, m.vector(a), m.vector(b), start.z, steps=4, t_max=m.max_period)
+    assert [s.s for s in steps if s.converged] == [0.25, 0.5, 0.75, 1.0]
+    ref = find_orbit(m, b, check=False)
+    assert fp.z[0] == pytest.approx(ref.z[0], abs=1e-10)
+    assert fp.checks["residual"] < 1e-10          # the end point is checked
+    # a target without an orbit (kt = 0: the hopper dies out) stalls and says where
+    dead = m.resolve({"kt": 0.0, "c": 11.9})
+    with pytest.raises(HomotopyFailed) as err:
+        homotopy(m.system, m.section, m.vector(a), m.vector(dead), start.z, steps=2, min_step=1 / 16,
+                 t_max=m.max_period)
+    assert "stalled at s =" in str(err.value) and not err.value.steps[-1].converged
+    with pytest.raises(ValueError, match="steps = 0"):
+        homotopy(m.system, m.section, m.vector(a), m.vector(b), start.z, steps=0)
