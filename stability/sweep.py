@@ -23,7 +23,9 @@ bit-identical records.
 
 **Parallelism.**  ``workers > 1`` runs the lines in a
 :class:`concurrent.futures.ProcessPoolExecutor` (one line per task);
-``workers=1`` runs in-process.  The solve function is pickled to the
+``workers=1`` runs in-process; ``scheduler="tcp://HOST:PORT"`` runs them on
+an existing dask.distributed cluster (:mod:`stability.sweep_dask`, the
+optional extra ``tripedal[dask]``), with the same results.  The solve function is pickled to the
 workers: pass a top-level function or an instance of a top-level class
 (e.g. one that holds a model *name* and builds the model in the worker),
 not a lambda.
@@ -186,9 +188,10 @@ class PointResult:
 
     ``start`` is "warm" (seeded from the previous converged point of the
     line), "cold", "cold-retry" (a warm start failed, then a cold one was
-    tried; the warm failure is in ``notes``), or "warm-backward" (the cold
-    start failed; solved warm from the next converged point of the line).  ``elapsed`` (s) is the only
-    field that depends on the machine.
+    tried; the warm failure is in ``notes``), "warm-backward" (the cold
+    start failed; solved warm from the next converged point of the line), or "worker-lost" (never
+    solved: the cluster workers running its line kept dying, see :mod:`stability.sweep_dask`).
+    ``elapsed`` (s) is the only field that depends on the machine.
     """
 
     index: tuple[int, ...]
@@ -328,23 +331,34 @@ def _context(mp_context):
 
 def iter_sweep(solve: SolveFn, grid: Grid, *, workers: int | None = 1, line_length: int | None = "default",
                done: Mapping[tuple[int, ...], PointResult] | None = None, retry_cold: bool = True,
-               mp_context=None, executor=None) -> Iterator[PointResult]:
+               mp_context=None, executor=None, scheduler: str | None = None) -> Iterator[PointResult]:
     """Yield a :class:`PointResult` for every grid point not in ``done``, as each is solved.
 
     The order of arrival depends on scheduling; the records do not.
     ``workers=None`` means :func:`default_workers`; ``mp_context`` is a
     start method name or context (default: "fork" where available - a
     solve function defined in a notebook then works - else "spawn").
-    ``executor``: any :class:`concurrent.futures.Executor` to run the lines
-    on instead (e.g. ``dask.distributed.Client(address).get_executor()`` for
-    a cluster); it is not shut down here, and its results arrive a whole
-    line at a time.
+    ``scheduler``: the address of a running dask.distributed scheduler
+    (``tcp://HOST:PORT``); the lines then run on its workers and ``workers``
+    is ignored (see :mod:`stability.sweep_dask`: points stream back one by
+    one, a dead worker's line is rerun, a line lost for good is recorded as
+    failed).  ``executor``: any :class:`concurrent.futures.Executor` to run
+    the lines on instead; it is not shut down here, and its results arrive
+    a whole line at a time.
     """
     if not isinstance(grid, Grid):
         raise TypeError(f"grid must be a stability.sweep.Grid, got {type(grid).__name__}")
+    if scheduler is not None and executor is not None:
+        raise ValueError(f"give a scheduler ({scheduler!r}) or an executor ({executor!r}), not both")
     done = {tuple(k): v for k, v in (done or {}).items()}
     lines = grid.lines(line_length)
     todo = [(no, line) for no, line in enumerate(lines) if any(tuple(i) not in done for i in line)]
+    if scheduler is not None:
+        from stability.sweep_dask import iter_lines_on_cluster
+
+        if todo:
+            yield from iter_lines_on_cluster(solve, grid, todo, done, retry_cold, scheduler)
+        return
     if executor is not None:
         futures = [executor.submit(_line_task, solve, grid, no, line,
                                    {tuple(i): done[tuple(i)] for i in line if tuple(i) in done}, retry_cold)
@@ -408,11 +422,12 @@ def iter_sweep(solve: SolveFn, grid: Grid, *, workers: int | None = 1, line_leng
 def sweep(solve: SolveFn, grid: Grid, *, workers: int | None = 1, line_length: int | None = "default",
           done: Mapping[tuple[int, ...], PointResult] | None = None, retry_cold: bool = True,
           on_result: Callable[[PointResult], None] | None = None, mp_context=None,
-          executor=None) -> list[PointResult]:
+          executor=None, scheduler: str | None = None) -> list[PointResult]:
     """Run a whole sweep; returns the new results sorted by flat index (``on_result`` sees each as it comes)."""
     out = []
     for res in iter_sweep(solve, grid, workers=workers, line_length=line_length, done=done,
-                          retry_cold=retry_cold, mp_context=mp_context, executor=executor):
+                          retry_cold=retry_cold, mp_context=mp_context, executor=executor,
+                          scheduler=scheduler):
         if on_result is not None:
             on_result(res)
         out.append(res)

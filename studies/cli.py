@@ -194,10 +194,21 @@ def cmd_sweep(args) -> int:
 
     if args.workers is not None and args.workers < 1:
         raise UsageError(f"--workers must be >= 1, got {args.workers}")
+    if args.scheduler is not None:
+        from stability.sweep_dask import check_address
+
+        if args.workers is not None:
+            raise UsageError(f"--workers {args.workers} and --scheduler {args.scheduler}: give one "
+                             f"(on a scheduler the cluster's workers run the sweep)")
+        try:
+            check_address(args.scheduler, label="--scheduler")
+        except ValueError as exc:
+            raise UsageError(str(exc)) from None
     try:
         summary = run_sweep(args.model, varies, fixed, args.out, workers=args.workers, progress=not args.quiet,
-                            command=" ".join(sys.argv), model_options=_model_options(args))
-    except SweepMismatch as exc:
+                            command=" ".join(sys.argv), model_options=_model_options(args),
+                            scheduler=args.scheduler)
+    except (SweepMismatch, ConnectionError, ModuleNotFoundError) as exc:   # ...or no dask / no scheduler
         raise UsageError(str(exc)) from None
     print(f"tripedal: sweep done: {summary.get('converged', '?')} converged, {summary.get('failed', '?')} failed, "
           f"{summary.get('reused', 0)} reused from a previous run -> {args.out}", file=sys.stderr)
@@ -308,6 +319,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="a swept parameter; START and STOP included (like numpy.linspace); repeat for 2-D")
     p.add_argument("--out", required=True, metavar="DIR", help="results.csv, spectra and metadata.json go here")
     p.add_argument("--workers", type=int, default=None, help="processes (default: min(2, cores))")
+    p.add_argument("--scheduler", metavar="tcp://HOST:PORT",
+                   help="run on this dask.distributed cluster instead (pip install tripedal[dask])")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=cmd_sweep)
 

@@ -1,13 +1,14 @@
 """The sweep job: fixed points and full multiplier spectra over a parameter grid.
 
 ``tripedal sweep MODEL --vary NAME=START:STOP:COUNT [--vary ...] [--set NAME=VALUE ...] --out DIR``
+(on local processes, ``--workers N``, or on a dask cluster, ``--scheduler tcp://HOST:PORT``)
 runs :func:`run_sweep`, which writes into DIR
 
 * ``results.csv`` - one tidy row per grid point: ``point`` (flat grid index,
   first axis fastest), ``i_<name>`` (index on each axis), the varied
   parameters, ``converged``, ``apex_height``, ``period``,
   ``max_abs_multiplier``, ``stable``, ``n_unstable``, ``section_<coord>``
-  (the fixed point's section coordinates), ``start`` (warm/cold/cold-retry/warm-backward),
+  (the fixed point's section coordinates), ``start`` (warm/cold/cold-retry/warm-backward/worker-lost),
   ``flags`` (the model's true physical flags, ``;``-separated, e.g.
   ``unphysical``), ``jacobian_fd_max_rel_err`` (the exact Jacobian against
   central differences), ``error`` (the reason a point failed) and
@@ -21,7 +22,8 @@ runs :func:`run_sweep`, which writes into DIR
 Every point is written as it arrives: first its spectra line, then its CSV
 row (write, flush, fsync each), so the CSV row is the commit mark of a
 point.  Re-running the same command resumes: points with a complete row
-are not recomputed, a half-written last line is dropped, and a directory
+are not recomputed (except ``worker-lost`` ones, never solved), a
+half-written last line is dropped, and a directory
 whose metadata disagrees with the command (another model, parameter value,
 axis or tolerance) is refused with a message that names the difference.
 
@@ -54,6 +56,7 @@ from stability.floquet import Multiplier
 from stability.poincare import DEFAULT_INTEGRATOR
 from stability.simulate import ZERO_BAND
 from stability.sweep import Grid, PointResult, default_workers, iter_sweep
+from stability.sweep_dask import WORKER_LOST, check_address
 from studies.jsonio import json_safe
 from studies.orbits import find_orbit, versions
 
@@ -258,16 +261,17 @@ def _complete_lines(path: Path) -> tuple[list[str], int]:
 def _load_existing(out: Path, grid: Grid, columns: list[str], names, coords) -> tuple[dict, dict]:
     """The done points (index -> PointResult) from results.csv + spectra.jsonl, and a repair report."""
     csv_path, spec_path = out / "results.csv", out / "spectra.jsonl"
-    report = {"dropped_half_lines": 0, "dropped_bad_rows": 0, "dropped_orphan_spectra": 0}
+    report = {"dropped_half_lines": 0, "dropped_bad_rows": 0, "dropped_orphan_spectra": 0, "retried_worker_lost": 0}
     spec_lines, d = _complete_lines(spec_path)
     report["dropped_half_lines"] += d
-    spectra: dict[int, dict] = {}
+    spectra: dict[int, dict] = {}     # what resuming needs of each spectra line (the rest stays on disk)
     for ln in spec_lines:
         if not ln.strip():
             continue
         try:
             obj = json.loads(ln)
-            spectra.setdefault(int(obj["point"]), obj)
+            spectra.setdefault(int(obj["point"]), {k: obj[k] for k in LIGHT_RECORD + ("error", "start", "line")
+                                                   if k in obj})
         except (ValueError, KeyError, TypeError):
             report["dropped_bad_rows"] += 1
     csv_lines, d = _complete_lines(csv_path)
@@ -300,16 +304,18 @@ def _load_existing(out: Path, grid: Grid, columns: list[str], names, coords) -> 
             except (ValueError, KeyError, StopIteration):
                 report["dropped_bad_rows"] += 1
                 continue
+            if rec["start"] == WORKER_LOST:          # never solved: its workers died; solve it now
+                report["retried_worker_lost"] += 1
+                continue
             converged = rec["converged"] == "true"
             record = None
             if converged:
-                record = {k: obj[k] for k in obj if k not in ("point", "index", "values", "converged",
-                                                              "start", "line", "error")}
+                record = {k: obj[k] for k in LIGHT_RECORD if k in obj}
                 # the seed of the next point: the exact section coordinates of the CSV row
                 record["section"] = {c: float(rec[f"section_{c}"]) for c in coords}
             done[index] = PointResult(index, point, values, converged, record, obj.get("error"),
                                       obj.get("start", rec["start"]), int(obj.get("line", -1)),
-                                      list(obj.get("notes", [])), float(rec["elapsed_s"] or 0.0))
+                                      [], float(rec["elapsed_s"] or 0.0))
             kept_rows.append(ln)
     kept_points = {r.point for r in done.values()}
     uniq, seen, valid = [], set(), 0
@@ -322,11 +328,23 @@ def _load_existing(out: Path, grid: Grid, columns: list[str], names, coords) -> 
         if p in kept_points and p not in seen:
             seen.add(p)
             uniq.append(ln)
-    report["dropped_orphan_spectra"] = valid - len(uniq)
+    report["dropped_orphan_spectra"] = valid - len(uniq) - report["retried_worker_lost"]
     # rewrite both files with exactly the committed points, each once
     _atomic_write(csv_path, _csv_line(columns) + "".join(ln + "\n" for ln in kept_rows))
     _atomic_write(spec_path, "".join(ln + "\n" for ln in uniq))
     return done, report
+
+
+#: What a sweep keeps of a point's record once it is written: the seed of the next point of its line
+#: (``section``, all that :class:`OrbitSolver` reads of ``previous``) and what the summary and
+#: :func:`sweep_events` read; the rest is on disk.  So memory grows by a few hundred bytes a point.
+LIGHT_RECORD = ("section", "multipliers", "flags", "stable")
+
+
+def _light(res: PointResult) -> PointResult:
+    record = None if res.record is None else {k: res.record[k] for k in LIGHT_RECORD if k in res.record}
+    return PointResult(res.index, res.point, res.values, res.converged, record, res.error, res.start, res.line,
+                       [], res.elapsed)
 
 
 def _signature(meta: dict) -> dict:
@@ -350,7 +368,8 @@ def _differences(old, new, prefix="") -> list[str]:
 def run_sweep(model_name: str, varies: Sequence[tuple[str, Sequence[float]]], fixed: Mapping[str, object] | None,
               out_dir, workers: int | None = None, progress: bool = True, *, command: str | None = None,
               line_length: int | None | str = "default", tol: float = NEWTON_TOL, check: bool = True,
-              retry_cold: bool = True, model_options: Mapping[str, object] | None = None) -> dict:
+              retry_cold: bool = True, model_options: Mapping[str, object] | None = None,
+              scheduler: str | None = None) -> dict:
     """Sweep ``model_name`` over the product grid of ``varies`` [(name, values), ...] at ``fixed``.
 
     Writes DIR/results.csv, DIR/spectra.jsonl, DIR/metadata.json (see the
@@ -359,9 +378,10 @@ def run_sweep(model_name: str, varies: Sequence[tuple[str, Sequence[float]]], fi
     ``stable``, ``failures`` (point, values, error; the first 20),
     ``events`` (stability changes and existence boundaries between
     neighbours along the first axis), ``elapsed_s``, ``points_per_s``,
-    ``computed_points`` and the file paths.  Raises ValueError (or
-    ParameterError) for bad input, SweepMismatch for a directory holding
-    another sweep.
+    ``computed_points`` and the file paths.  ``scheduler`` (``tcp://HOST:PORT``)
+    runs the lines on that dask.distributed cluster instead of ``workers``
+    local processes.  Raises ValueError (or ParameterError) for bad input,
+    SweepMismatch for a directory holding another sweep.
     """
     t_start = time.perf_counter()
     model_options = dict(model_options or {})
@@ -389,9 +409,15 @@ def run_sweep(model_name: str, varies: Sequence[tuple[str, Sequence[float]]], fi
     coords = model.section.coordinate_names
     columns = _columns(names, coords, len(grid.shape))
     lines_len = grid.default_line_length() if line_length == "default" else line_length
-    workers = default_workers() if workers is None else int(workers)
-    if workers < 1:
-        raise ValueError(f"--workers must be >= 1, got {workers}")
+    if scheduler is not None:
+        if workers is not None:
+            raise ValueError(f"--workers {workers} and --scheduler {scheduler}: give one (the cluster's "
+                             f"workers run a sweep on a scheduler)")
+        scheduler = check_address(scheduler, label="--scheduler")
+    else:
+        workers = default_workers() if workers is None else int(workers)
+        if workers < 1:
+            raise ValueError(f"--workers must be >= 1, got {workers}")
     fixed_params = {k: float(v) for k, v in base.items() if k not in names}
     meta = {
         "format": FORMAT,
@@ -432,7 +458,7 @@ def run_sweep(model_name: str, varies: Sequence[tuple[str, Sequence[float]]], fi
                             f"use another --out directory")
     out.mkdir(parents=True, exist_ok=True)
     run_info = {"started": time.strftime("%Y-%m-%dT%H:%M:%S%z"), "command": command, "versions": versions(),
-                "workers": workers, "reused": len(done)}
+                "workers": workers, "scheduler": scheduler, "reused": len(done)}
     meta.update({"parameter_units": parameter_units, "section_coordinates": coords, "versions": versions(),
                  "command": command, "grid_shape": list(grid.shape), "points": grid.size,
                  "files": {"results": "results.csv", "spectra": "spectra.jsonl"},
@@ -446,7 +472,8 @@ def run_sweep(model_name: str, varies: Sequence[tuple[str, Sequence[float]]], fi
     from tqdm import tqdm
 
     solver = OrbitSolver(model.name, fixed_params, tol=tol, check=check, model_options=model_options)
-    computed: list[PointResult] = []
+    computed: list[PointResult] = []     # what the summary needs of each point, not its whole record
+    n_failed = 0
     bar = tqdm(total=grid.size, initial=len(done), desc=f"sweep {model.name}", unit="pt", file=sys.stderr,
                disable=not progress, dynamic_ncols=True)
     status = "incomplete"
@@ -454,13 +481,14 @@ def run_sweep(model_name: str, varies: Sequence[tuple[str, Sequence[float]]], fi
         with open(spec_path, "a", encoding="utf-8", newline="") as fs, \
                 open(csv_path, "a", encoding="utf-8", newline="") as fc:
             for res in iter_sweep(solver, grid, workers=workers, line_length=lines_len, done=done,
-                                  retry_cold=retry_cold):
+                                  retry_cold=retry_cold, scheduler=scheduler):
                 _append(fs, _spectra_line(res))
                 _append(fc, _csv_line(_row(res, names, coords, len(grid.shape))))
-                computed.append(res)
+                computed.append(_light(res))
                 bar.update(1)
                 if not res.converged:
-                    bar.set_postfix(failed=sum(1 for r in computed if not r.converged), refresh=False)
+                    n_failed += 1
+                    bar.set_postfix(failed=n_failed, refresh=False)
         status = "complete"
     finally:
         bar.close()
