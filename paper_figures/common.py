@@ -15,8 +15,8 @@ import sys
 from pathlib import Path
 from typing import Callable
 
-import numpy as np
 
+from studies.fits import affine_fit  # noqa: F401 - re-exported for the figure scripts
 from studies.jsonio import json_safe
 
 #: Bumped whenever the content of a data file changes meaning; a file with
@@ -133,18 +133,3 @@ class _Quiet:
 
     def __exit__(self, *exc):
         return False
-
-
-def affine_fit(x, y) -> dict:
-    """Least-squares y ~ a + b x with its residual (max |r| and RMS), r = y - (a + b x)."""
-    x, y = np.asarray(x, float), np.asarray(y, float)
-    if x.size < 2:
-        return {"a": None, "b": None, "max_abs_residual": None, "rms_residual": None, "n": int(x.size),
-                "relative_max_residual": None}
-    b, a = np.polyfit(x, y, 1)
-    r = y - (a + b * x)
-    span = float(y.max() - y.min())
-    return {"a": float(a), "b": float(b), "max_abs_residual": float(np.abs(r).max()),
-            "rms_residual": float(np.sqrt(np.mean(r**2))), "n": int(x.size),
-            "relative_max_residual": float(np.abs(r).max() / span) if span > 0 else None,
-            "x_range": [float(x.min()), float(x.max())]}

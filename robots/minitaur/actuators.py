@@ -384,3 +384,24 @@ def sdk_pd_to_physical(P: float, D: float, act: Actuator, params: MinitaurParame
     stiffness = n * kt * volt * P / res
     damping = n * kt * volt * D / res + n * kt**2 / res
     return float(stiffness), float(damping)
+
+
+def linearised_leg_force(act: Actuator, params: MinitaurParameters, extension_m: float) -> tuple[float, float]:
+    """The "voltage" leg force linearised at stall, unsaturated and unclipped, at ``extension_m``.
+
+    f_r ~ gain * u_ext - damping * r_dot: gain = 2 S'(0) V / R [N per unit u_ext] (S'(0) the
+    torque per ampere of the first segment of the saturation table, or K_t for the linear motor;
+    both motors push: the factor 2) and damping = 2 K_t S'(0) / (R r'^2) [N s/m], the back-EMF
+    (r' = dr/dm at this extension).  Valid for small duties only: at the orbit's peak commands
+    the currents pass the table's first segment and the true force is smaller (see the module
+    docstring).  Returns (gain, damping).
+    """
+    from robots.minitaur.geometry import extension_rate_per_opening, opening_from_extension
+
+    if not (isinstance(extension_m, (int, float)) and math.isfinite(extension_m) and extension_m > 0):
+        raise ActuatorError(f"extension_m = {extension_m!r} must be a finite number > 0")
+    slope = _table_slopes(act)[1][0] if act.torque_model == "table" else act.torque_constant_Nm_per_A
+    dr_dm = float(extension_rate_per_opening(opening_from_extension(extension_m, params), params))
+    gain = 2.0 * slope * act.battery_voltage_V / act.resistance_ohm
+    damping = 2.0 * act.torque_constant_Nm_per_A * slope / (act.resistance_ohm * dr_dm**2)
+    return float(gain), float(damping)

@@ -1,0 +1,133 @@
+"""One period of the robot's pronking orbit, sampled: what the anchoring test and the cost of
+transport are computed from.
+
+:func:`sample_orbit` simulates one return from a fixed point of the apex map with each segment
+sampled on ``points`` instants (the engine's event-driven simulation, the same flow the map
+differentiates) and tabulates per sample: the legs in stance, every leg's extension chi_j [m]
+and rate [m/s], the centre of mass height [m] and vertical velocity [m/s], trunk roll and pitch
+[rad], the fore-aft position of the trunk [m, in the heading frame of the apex], each motor's
+current [A], and the Joule, battery (electrical) and joint mechanical powers [W] of the
+actuator model (:mod:`robots.minitaur.controller`).  :func:`time_average` integrates a sampled
+signal over the period by the trapezoidal rule segment by segment (so the jumps at impacts are
+not smeared across an event).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Mapping
+
+import numpy as np
+import pinocchio as pin
+
+from robots.minitaur.hybrid import mode_legs
+from robots.minitaur.model import leg_indices
+from robots.model import Model
+from stability import first_return
+
+#: Samples per segment (the orbit of the vertical gait has 6-10 segments over ~0.25 s).
+CYCLE_POINTS = 200
+
+
+@dataclass
+class OrbitSamples:
+    """Arrays over one period; ``segment[i]`` numbers the segment sample i belongs to."""
+
+    t: np.ndarray                      # s, from the apex
+    segment: np.ndarray                # int
+    legs: tuple[str, ...]
+    in_stance: dict[str, np.ndarray]   # bool per leg
+    extension: dict[str, np.ndarray]   # m, chi_j
+    extension_rate: dict[str, np.ndarray]  # m/s
+    com_height: np.ndarray             # m
+    com_vertical_velocity: np.ndarray  # m/s
+    roll: np.ndarray                   # rad
+    pitch: np.ndarray                  # rad
+    forward: np.ndarray                # m, trunk position along the apex heading
+    currents: dict[str, np.ndarray]    # A, shape (n, 2) per leg (motor 0, motor 1)
+    joule_heat: np.ndarray             # W, sum over motors of R I^2
+    electrical_power: np.ndarray       # W, battery power (negative: regenerating)
+    mechanical_power: np.ndarray       # W, tau . v over the leg joints
+    period: float                      # s
+    forward_per_hop: float             # m
+
+    @property
+    def any_stance(self) -> np.ndarray:
+        return np.any(np.vstack([self.in_stance[l] for l in self.legs]), axis=0)
+
+
+def _rpy(q) -> tuple[float, float, float]:
+    quat = np.asarray(q[3:7]) / np.linalg.norm(q[3:7])
+    r, p, y = pin.rpy.matrixToRpy(pin.Quaternion(quat).toRotationMatrix())
+    return float(r), float(p), float(y)
+
+
+def sample_orbit(model: Model, params: Mapping[str, float], z, points: int = CYCLE_POINTS) -> OrbitSamples:
+    """Sample one period of the orbit through the apex point ``z`` of the robot ``model``."""
+    h = model.details
+    if h is None or not hasattr(h, "mode_outputs"):
+        raise ValueError(f"model {model.name!r} is not the robot: sample_orbit needs the Minitaur's hybrid model")
+    if points < 2:
+        raise ValueError(f"points = {points!r} must be >= 2")
+    p = model.vector(params)
+    traj = first_return(model.system, model.section, np.asarray(z, float), p, t_max=model.max_period,
+                        dense_points=points, rtol=1e-10)
+    legs = tuple(h.legs)
+    idx = {leg: leg_indices(h.pin_model, leg) for leg in legs}
+    data = h.pin_model.createData()
+    rows, seg_ids, stance_rows, out_rows = [], [], [], []
+    for k, seg in enumerate(traj.segments):
+        stance = mode_legs(seg.mode)
+        fn = h.mode_outputs(seg.mode)
+        for t, x in zip(seg.t, seg.x):
+            rows.append((t, x))
+            seg_ids.append(k)
+            stance_rows.append(tuple(leg in stance for leg in legs))
+            out_rows.append(h.unpack_outputs(seg.mode, fn(x, p)))
+    t = np.array([r[0] for r in rows])
+    X = np.array([r[1] for r in rows])
+    nq = h.nq
+    com_z, com_vz, roll, pitch = [], [], [], []
+    for x in X:
+        q = np.array(x[:nq]); q[3:7] /= np.linalg.norm(q[3:7])
+        v = np.array(x[nq:])
+        pin.centerOfMass(h.pin_model, data, q, v)
+        com_z.append(float(data.com[0][2])); com_vz.append(float(data.vcom[0][2]))
+        r_, p_, _ = _rpy(q)
+        roll.append(r_); pitch.append(p_)
+    yaw0 = _rpy(X[0, :nq])[2]
+    heading = np.array([math.cos(yaw0), math.sin(yaw0)])
+    forward = (X[:, :2] - X[0, :2]) @ heading
+    return OrbitSamples(
+        t=t - t[0], segment=np.array(seg_ids), legs=legs,
+        in_stance={leg: np.array([s[j] for s in stance_rows]) for j, leg in enumerate(legs)},
+        extension={leg: X[:, idx[leg].q_extension].copy() for leg in legs},
+        extension_rate={leg: X[:, nq + idx[leg].v_extension].copy() for leg in legs},
+        com_height=np.array(com_z), com_vertical_velocity=np.array(com_vz),
+        roll=np.array(roll), pitch=np.array(pitch), forward=forward,
+        currents={leg: np.array([np.asarray(o["currents"][leg], float) for o in out_rows]) for leg in legs},
+        joule_heat=np.array([float(o["joule_heat"]) for o in out_rows]),
+        electrical_power=np.array([float(o["electrical_power"]) for o in out_rows]),
+        mechanical_power=np.array([float(o["mechanical_power"]) for o in out_rows]),
+        period=float(traj.t[-1] - traj.t[0]), forward_per_hop=float(forward[-1]),
+    )
+
+
+def time_average(samples: OrbitSamples, values: np.ndarray, mask: np.ndarray | None = None) -> float:
+    """(1/T) * integral of ``values`` over the period (trapezoid within each segment).
+
+    ``mask`` (bool per sample) restricts the integral to the segments where it holds (e.g. a
+    leg's stance) and divides by their total duration instead of the period.
+    """
+    values = np.asarray(values, float)
+    total, duration = 0.0, 0.0
+    for k in np.unique(samples.segment):
+        sel = samples.segment == k
+        if mask is not None and not np.all(mask[sel]):
+            continue
+        ts = samples.t[sel]
+        total += float(np.trapezoid(values[sel], ts)) if hasattr(np, "trapezoid") else float(np.trapz(values[sel], ts))
+        duration += float(ts[-1] - ts[0])
+    if duration <= 0.0:
+        raise ValueError("time_average: the mask selects no segment of positive duration")
+    return total / duration
