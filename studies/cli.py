@@ -34,6 +34,7 @@ examples:
   tripedal info minitaur --gait tripedal-vertical
   tripedal fixed-point minitaur --gait tripedal-vertical --set kst=6.5 --json
   tripedal simulate minitaur --gait tripedal-vertical --set kst=6.5 --hops 10 --out out/robot
+  tripedal anchor --gait tripedal-vertical --kst 5.5:7.5:5 --out out/anchor
 """
 
 
@@ -215,6 +216,40 @@ def cmd_sweep(args) -> int:
     return 0
 
 
+def cmd_anchor(args) -> int:
+    from studies.anchor import anchor_study, format_anchor
+    from studies.sweeps import parse_vary
+
+    try:
+        _, kst = parse_vary(f"kst={args.kst}")
+    except ValueError as exc:
+        raise UsageError(f"--kst {args.kst!r}: {exc}") from None
+    calibrations = ("voltage", "template") if args.calibration == "both" else (args.calibration,)
+    if args.workers < 1:
+        raise UsageError(f"--workers must be >= 1, got {args.workers}")
+    try:
+        from robots.registry import get_model
+
+        get_model("minitaur", gait=args.gait, calibration=calibrations[0])
+    except ValueError as exc:
+        raise UsageError(f"--gait {args.gait!r}: {exc}") from None
+    print(f"tripedal: anchor: robot orbits at {len(kst)} gains x {len(calibrations)} calibration(s) "
+          f"(minutes each; resumable in {args.out})", file=sys.stderr)
+    result = anchor_study(args.gait, kst, args.out, calibrations, workers=args.workers, progress=not args.quiet)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "anchor.json").write_text(json.dumps(result, indent=1, allow_nan=False) + "\n")
+    from paper_figures.anchor import draw_anchor
+
+    files = draw_anchor(result, out / "anchor")
+    if args.json:
+        _print_json(result)
+    else:
+        print(format_anchor(result))
+    print(f"tripedal: anchor: {out / 'anchor.json'}, {', '.join(str(f) for f in files)}", file=sys.stderr)
+    return 0
+
+
 def cmd_simulate(args) -> int:
     from studies.simulation import run_simulation
 
@@ -323,6 +358,22 @@ def build_parser() -> argparse.ArgumentParser:
                    help="run on this dask.distributed cluster instead (pip install tripedal[dask])")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=cmd_sweep)
+
+    p = sub.add_parser("anchor", help="the anchoring test: does the robot's pronk anchor the AD template?",
+                       description="Robot orbits over k_st vs the AD template at matched parameters: apex slopes, "
+                                   "spectra, projected limit cycles, trunk tilt, a verdict per gain; writes "
+                                   "DIR/anchor.json and DIR/anchor.png/.pdf (the robot orbits are resumable).")
+    p.add_argument("--gait", default="tripedal-vertical",
+                   help="tripedal-vertical (default), tripedal-fore-aft, quadrupedal-fore-aft, or a gait file")
+    p.add_argument("--kst", default="5.5:7.5:5", metavar="START:STOP:COUNT",
+                   help="the gains (default 5.5:7.5:5, the paper's vertical range)")
+    p.add_argument("--calibration", choices=("both", "voltage", "template"), default="both",
+                   help="force calibration(s) (default both)")
+    p.add_argument("--out", default="anchor", metavar="DIR", help="results go here (default ./anchor)")
+    p.add_argument("--workers", type=int, default=1, help="processes for the robot orbits (default 1)")
+    p.add_argument("--json", action="store_true", help="print the whole result as JSON on stdout")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=cmd_anchor)
 
     p = model_command("simulate", "event-driven simulation from the model's starting state")
     p.add_argument("--hops", type=int, default=10, help="number of apexes to simulate (default 10)")
