@@ -240,12 +240,22 @@ def _append(f, text: str) -> None:
 
 
 def _atomic_write(path: Path, text: str) -> None:
+    """Readers (and a resumed run) see the old file or the new one, never a mix; the rename itself is
+    made durable too (the directory is synced), so a power cut cannot bring the old file back."""
     tmp = path.with_name(path.name + ".tmp")
     with open(tmp, "w", encoding="utf-8", newline="") as f:
         f.write(text)
         f.flush()
         os.fsync(f.fileno())
     os.replace(tmp, path)
+    try:
+        fd = os.open(path.parent, os.O_RDONLY)
+        try:
+            os.fsync(fd)
+        finally:
+            os.close(fd)
+    except OSError:          # no directory handles (Windows) or no fsync on them: the rename is atomic anyway
+        pass
 
 
 def _complete_lines(path: Path) -> tuple[list[str], int]:
