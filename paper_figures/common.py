@@ -16,7 +16,6 @@ from pathlib import Path
 from typing import Callable
 
 
-from studies.fits import affine_fit  # noqa: F401 - re-exported for the figure scripts
 from studies.jsonio import json_safe
 
 #: Bumped whenever the content of a data file changes meaning; a file with

@@ -37,7 +37,9 @@ from pathlib import Path
 
 import numpy as np
 
-from .common import affine_fit, load_or_compute, metadata, progress_bar, pyplot, save
+from studies.fits import affine_fit
+
+from .common import load_or_compute, metadata, progress_bar, pyplot, save
 
 NAME = "kt1"
 DESCRIPTION = ("fixed point (apex height, liftoff speed) of the AD hopper vs k_t at c = 11.9, "

@@ -51,7 +51,7 @@ def kt1_section(d) -> list[str]:
         if s.get("closed_form_max_rel_err") is not None:
             lines.append(f"- closed form chi* = (mu k_t / c)^2 / (2 gamma): max relative error "
                          f"{s['closed_form_max_rel_err']:.2e}")
-        lines.append(f"- unphysical (mass reaches the ground, chi <= -rho) above k_t = "
+        lines.append("- unphysical (mass reaches the ground, chi <= -rho) above k_t = "
                      + (f"{s['unphysical_above_kt']:.4f}" if s["unphysical_above_kt"] is not None else "(not in range)"))
         if s["orbit_exists_above_kt"] is not None:
             lines.append(f"- no orbit below k_t ~ {s['orbit_exists_above_kt']:.3f} (the hop dies out; "
@@ -85,12 +85,132 @@ def limit_cycle_section(name, d) -> list[str]:
     return lines
 
 
-def write_report(out_dir) -> Path:
+def _study(robot_data, part):
+    if robot_data is None:
+        return None
+    path = Path(robot_data) / f"{part}.json"
+    try:
+        return json.loads(path.read_text()) if path.exists() else None
+    except (OSError, json.JSONDecodeError):
+        return None
+
+
+def _claim(rows, claim, paper, model, verdict):
+    rows.append(f"| {claim} | {paper} | {model} | **{verdict}** |")
+
+
+def claims_section(out_dir: Path, robot_data) -> list[str]:
+    """One row per quantitative claim of the paper: the paper's words, the model's number, a verdict."""
+    from .kt1 import affine_verdict
+
+    rows = ["## The paper's claims, checked", "",
+            "| claim | paper | model | verdict |", "|---|---|---|---|"]
+    kt1 = _load(out_dir, "kt1")
+    if kt1:
+        s = next(iter(kt1["series"].values()))
+        f = s["fits"]["apex_height"]
+        v = affine_verdict(f)
+        _claim(rows, "template apex height affine in k_t (fig:kt1)", "affine (De & Koditschek 2015)",
+               f"{s['label']}: max residual {f['relative_max_residual']:.2e} of the span; liftoff speed: "
+               f"{affine_verdict(s['fits']['liftoff_speed'])}", "agree" if v.startswith("affine") else "disagree")
+    else:
+        _claim(rows, "template apex height affine in k_t (fig:kt1)", "affine", "kt1 not generated", "not checked")
+    try:
+        from studies.robot_info import robot_info
+
+        info = robot_info()
+        steps = {s["step"]: s for s in info["start_procedure"]}
+        retract = steps["retract_missing_leg"]["support_margin_m"]
+        pose = steps["shift_to_three_legged_pose"]["support_margin_m"]
+        _claim(rows, "retracting a leg puts the CoM outside the support polygon; the re-balanced pose "
+               "(short diagonal leg) brings it inside", "falls onto the retracted leg; statically stable pose",
+               f"margin {retract * 1e3:+.1f} mm retracted, {pose * 1e3:+.1f} mm in the vertical gait's pose",
+               "agree" if retract < 0 < pose else "disagree")
+    except Exception as exc:   # noqa: BLE001 - the report never fails on one row
+        _claim(rows, "static re-balancing", "", f"not computed: {exc}", "not checked")
+    anchor = _study(robot_data, "anchor")
+    if anchor:
+        e = anchor["calibrations"]["voltage"]
+        rob = [r for r in e["robot"] if r["converged"]]
+        stable = [r for r in rob if r["stable"]]
+        _claim(rows, "stable vertical tripedal pronking at k_st 5.5 ... 7.5", "stable limit cycles (mocap, 20 pronks)",
+               f"voltage calibration: orbits at {len(rob)} of {len(e['robot'])} gains, stable at {len(stable)}, "
+               f"max |multiplier| {min(r['max_abs_multiplier'] for r in rob):.3f} to "
+               f"{max(r['max_abs_multiplier'] for r in rob):.3f}" if rob else "no orbit",
+               "agree" if rob and len(stable) == len(e["robot"]) else "partly" if stable else "disagree")
+        fit = e["apex_vs_gain"]["robot_fit_vs_kst"]
+        if fit and len(rob) >= 3:
+            apex = [r["apex_height"] for r in sorted(rob, key=lambda r: r["kst"])]
+            mono = all(b > a for a, b in zip(apex, apex[1:]))
+            _claim(rows, "apex height increases monotonically, roughly affine in k_st (fig:kt2)",
+                   "monotone, affine best fit",
+                   f"{'monotone' if mono else 'NOT monotone'}; slope {fit['b'] * 1e3:.2f} mm per unit k_st, max "
+                   f"residual {fit['max_abs_residual'] * 1e3:.2f} mm ({fit['relative_max_residual']:.1%} of the span)",
+                   "agree" if mono and fit["relative_max_residual"] < 0.1 else "disagree")
+        for key, label in (("apex_vs_gain", "matched (voltage linearised)"),
+                           ("apex_vs_gain_literal", "literal k_t = k_st")):
+            a = e.get(key) or {}
+            r = a.get("slope_ratio_robot_over_template")
+            lo, hi = anchor["criteria"]["slope_ratio_range"]
+            _claim(rows, f"robot slope fits the template's ({label})", "reasonably well",
+                   f"slope ratio robot/template {r:.3f}" if r else "no template fit (no template orbits)",
+                   ("agree" if lo <= r <= hi else "disagree") if r else "not checked")
+        for cal, ent in anchor["calibrations"].items():
+            summ = ent["summary"]
+            failed = ", ".join(summ["failed_criteria"]) or "none"
+            _claim(rows, f"three legs anchor the AD template ({cal} calibration)", "hypothesis (Sec. III-A)",
+                   f"{summ['verdict']}; verdicts {summ['verdicts']}; failing: {failed}",
+                   "agree" if summ["verdict"].startswith("anchored at every") else
+                   "partly" if summ["anchored_at"] else "disagree")
+    else:
+        _claim(rows, "robot claims (fig:kt2, stability, anchoring)", "", "no stored anchor study", "not checked")
+    cot = _study(robot_data, "cot")
+    if cot:
+        for gait in cot["gaits"]:
+            g = [r for r in cot["rows"] if r["gait"] == gait]
+            ok = [r for r in g if r["converged"]]
+            _claim(rows, f"{gait} pronking exists", "demonstrated on the robot",
+                   f"orbits at {len(ok)} of {len(g)} gains ({sum(1 for r in ok if r.get('stable'))} stable)"
+                   + ("" if ok else f"; {str(g[0].get('error'))[:160]}"),
+                   "agree" if ok and all(r.get("stable") for r in ok) else "partly" if ok else "disagree")
+            s = sorted((r for r in ok if r.get("sigma_paper") is not None), key=lambda r: r["fore_aft_speed_m_s"])
+            if len(s) >= 2:
+                dec = s[-1]["sigma_paper"] < s[0]["sigma_paper"]
+                _claim(rows, f"{gait}: CoT decreases with modestly increasing speed", "decreasing",
+                       f"sigma (paper's estimate) {s[0]['sigma_paper']:.3g} at {s[0]['fore_aft_speed_m_s']:.3g} m/s -> "
+                       f"{s[-1]['sigma_paper']:.3g} at {s[-1]['fore_aft_speed_m_s']:.3g} m/s; physical "
+                       f"{s[0]['sigma_physical']:.3g} -> {s[-1]['sigma_physical']:.3g}",
+                       "agree" if dec else "disagree")
+        if cot["ratios"]:
+            cr = [r.get("cost_ratio_paper") for r in cot["ratios"] if r.get("cost_ratio_paper")]
+            sr = [r["speed_ratio"] for r in cot["ratios"] if r.get("speed_ratio")]
+            _claim(rows, "losing a leg: about 2x the cost at about 3/4 of the speed", "x2 cost, x3/4 speed",
+                   f"cost ratio {min(cr):.2f}-{max(cr):.2f}, speed ratio {min(sr):.2f}-{max(sr):.2f}",
+                   "agree" if cr and sr and all(1.5 <= c <= 2.5 for c in cr) and all(0.6 <= s <= 0.9 for s in sr)
+                   else "disagree")
+        else:
+            _claim(rows, "losing a leg: about 2x the cost at about 3/4 of the speed", "x2 cost, x3/4 speed",
+                   "no gain where both fore-aft gaits have an orbit", "not checked")
+        heat = [r.get("heat_ratio_physical_over_paper") for r in cot["rows"] if r.get("heat_ratio_physical_over_paper")]
+        if heat:
+            _claim(rows, "eq. pwr_heat (squared time-averaged currents) estimates Joule heating",
+                   "P_heat = (I_m1^2 R + I_m2^2 R)/2", f"true mean(I^2) R is {min(heat):.1f}-{max(heat):.1f}x larger",
+                   "disagree" if min(heat) > 1.5 else "agree")
+    else:
+        _claim(rows, "cost of transport claims (fig:sig, fig:sigm)", "", "no stored cot study", "not checked")
+    rows += ["", "Verdicts: **agree** / **disagree** with the paper's words; **partly** where part of the claim "
+             "holds; **not checked** where the data are missing. Robot studies: "
+             + (f"`{robot_data}`" if robot_data else "none") + ".", ""]
+    return rows
+
+
+def write_report(out_dir, robot_data=None) -> Path:
     from .limit_cycles import FIGURES as LC
 
     out_dir = Path(out_dir)
     lines = ["# Paper figures: the model's numbers against the paper's claims", "",
              "k_t in m/s^2 as in the paper's equations; nothing rescaled. Generated by `paper_figures`.", ""]
+    lines += claims_section(out_dir, robot_data)
     lines += kt1_section(_load(out_dir, "kt1"))
     for name in LC:
         lines += limit_cycle_section(name, _load(out_dir, name))

@@ -35,6 +35,7 @@ examples:
   tripedal fixed-point minitaur --gait tripedal-vertical --set kst=6.5 --json
   tripedal simulate minitaur --gait tripedal-vertical --set kst=6.5 --hops 10 --out out/robot
   tripedal anchor --gait tripedal-vertical --kst 5.5:7.5:5 --out out/anchor
+  tripedal continuation hopper --set kt=2 --set c=11.9 --parameter kt --to 7.5
 """
 
 
@@ -250,6 +251,29 @@ def cmd_anchor(args) -> int:
     return 0
 
 
+def cmd_continuation(args) -> int:
+    from robots.model import ParameterError
+    from studies.continuation_job import format_continuation, run_continuation
+
+    model, params = _model_and_params(args)
+    model.parameter(args.parameter)
+    if args.step is not None and not args.step > 0:
+        raise UsageError(f"--step must be > 0, got {args.step}")
+    try:
+        result = run_continuation(args.model, args.parameter, args.to, parse_sets(args.set),
+                                  model_options=_model_options(args), step=args.step, method=args.method,
+                                  out=args.out)
+    except (KeyError, ValueError) as exc:
+        if isinstance(exc, ParameterError):
+            raise
+        raise UsageError(str(exc).strip("'\"")) from None
+    if args.json:
+        _print_json(result)
+    else:
+        print(format_continuation(result))
+    return 0
+
+
 def cmd_simulate(args) -> int:
     from studies.simulation import run_simulation
 
@@ -280,7 +304,8 @@ def cmd_figures(args) -> int:
     import paper_figures
 
     try:
-        paths = paper_figures.generate(Path(args.out), only=args.only or None, progress=not args.quiet)
+        paths = paper_figures.generate(Path(args.out), only=args.only or None, progress=not args.quiet,
+                                       robot_data=args.robot_data)
     except (KeyError, ValueError) as exc:
         raise UsageError(str(exc)) from None
     for p in paths:
@@ -359,6 +384,18 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=cmd_sweep)
 
+    p = model_command("continuation", "follow the orbit in one parameter; report folds, period doublings, "
+                                      "Neimark-Sacker and sequence changes")
+    p.add_argument("--parameter", required=True, metavar="NAME", help="the continued parameter")
+    p.add_argument("--to", required=True, type=float, metavar="VALUE", help="where to stop (from its --set value)")
+    p.add_argument("--step", type=float, help="initial step (default: robot 0.25 in the parameter; templates a "
+                                              "tenth of the range in arclength)")
+    p.add_argument("--method", choices=("arclength", "natural"),
+                   help="default arclength (templates), natural (robot)")
+    p.add_argument("--out", metavar="FILE", help="also write the JSON result here")
+    p.add_argument("--json", action="store_true", help="print the JSON result on stdout")
+    p.set_defaults(func=cmd_continuation)
+
     p = sub.add_parser("anchor", help="the anchoring test: does the robot's pronk anchor the AD template?",
                        description="Robot orbits over k_st vs the AD template at matched parameters: apex slopes, "
                                    "spectra, projected limit cycles, trunk tilt, a verdict per gain; writes "
@@ -384,6 +421,9 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("figures", help="regenerate the paper's figures (PNG and PDF)")
     p.add_argument("--out", default="figures", metavar="DIR", help="output folder (default ./figures)")
     p.add_argument("--only", nargs="+", metavar="NAME", help="only these figures")
+    p.add_argument("--robot-data", metavar="DIR",
+                   help="stored robot studies to draw the robot figures from (default: the shipped "
+                        "paper_figures/stored; make one with `python -m paper_figures.robot_data --out DIR`)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=cmd_figures)
 

@@ -121,3 +121,33 @@ def test_sweep_cli_and_resume(capsys, tmp_path):
     assert code == 0 and "3 reused" in err
     code, _, err = run(capsys, "sweep", "hopper", "--vary", "kt=2:4", "--out", str(tmp_path / "x"))
     assert code == 2 and "kt=2:4" in err
+
+
+def test_continuation_json_reports_points_events_and_the_stop(capsys, tmp_path):
+    out = tmp_path / "branch.json"
+    code, stdout, _ = run(capsys, "continuation", "hopper", "--set", "kt=2", "--set", "c=11.9",
+                          "--parameter", "kt", "--to", "7.5", "--json", "--out", str(out))
+    assert code == 0
+    res = json.loads(stdout)
+    assert json.loads(out.read_text()) == res
+    assert res["points"][0]["parameter"] == 2.0 and res["points"][-1]["parameter"] == 7.5
+    assert res["events"] == [] and res["stop_reason"].startswith("reached the bound")
+    # the same branch point as an independent fixed point (tests/test_continuation.py has the value)
+    assert res["points"][-1]["section"]["chi"] == pytest.approx(0.6584, abs=1e-4)
+    # the literal hopper's orbit leaves its mode sequence as c drops: reported, with where
+    code, stdout, _ = run(capsys, "continuation", "hopper", "--set", "kt=5", "--set", "c=3.2",
+                          "--set", "stance_gravity=0", "--parameter", "c", "--to", "0.5", "--json")
+    res = json.loads(stdout)
+    assert code == 0 and [e["kind"] for e in res["events"]] == ["sequence_change"]
+    assert 0.5 < res["events"][0]["value"] < 3.2 and "mode sequence changed" in res["stop_reason"]
+
+
+@pytest.mark.parametrize("argv, needle", [
+    (["continuation", "hopper", "--set", "kt=2", "--parameter", "nope", "--to", "3"], "nope"),
+    (["continuation", "hopper", "--set", "kt=2", "--parameter", "kt", "--to", "2"], "--to"),
+    (["anchor", "--gait", "no-such-gait"], "no-such-gait"),
+    (["anchor", "--kst", "5:6"], "--kst"),
+])
+def test_continuation_and_anchor_bad_input_exit_2(capsys, argv, needle):
+    code, _, err = run(capsys, *argv)
+    assert code == 2 and needle in err and len(err.strip().splitlines()) == 1

@@ -1,0 +1,94 @@
+"""The continuation job: follow a model's periodic orbit in one parameter and report where its
+stability changes.
+
+``tripedal continuation MODEL --parameter NAME --to VALUE [--step H] [--method natural|arclength]
+[--set ...] [--out FILE] [--json]`` starts from the orbit at the model's parameters (templates:
+:func:`studies.orbits.find_orbit`; the robot: its settled pronk and Newton,
+:func:`studies.robot_orbits.find_robot_orbit`) and runs :func:`stability.continuation` towards
+VALUE.  The report lists every branch point (parameter, apex height, max |multiplier|,
+stability) and every event the engine located between them: ``fold``, ``period_doubling``,
+``neimark_sacker`` (a multiplier leaving or entering the unit circle), ``branch_point`` and
+``sequence_change`` (where the map of the followed mode sequence stops being the system's map),
+with the stop reason.
+"""
+from __future__ import annotations
+
+import json
+import os
+import time
+from pathlib import Path
+from typing import Mapping
+
+from robots.registry import get_model
+from stability.continuation import continuation, event_as_json
+from studies.jsonio import json_safe
+from studies.orbits import find_orbit, versions
+
+
+def run_continuation(model_name: str, parameter: str, to: float, fixed: Mapping[str, float] | None = None, *,
+                     model_options: Mapping[str, object] | None = None, step: float | None = None,
+                     method: str | None = None, max_points: int = 200, out=None) -> dict:
+    """Continue ``model_name``'s orbit in ``parameter`` from its value in ``fixed`` to ``to``."""
+    model = get_model(model_name, **dict(model_options or {}))
+    params = model.resolve(dict(fixed or {}))
+    model.parameter(parameter)
+    start_value = float(params[parameter])
+    if to == start_value:
+        raise ValueError(f"--to {to!r} equals the start value of {parameter} ({start_value!r})")
+    robot = model.name == "minitaur"
+    options: dict = {}
+    t0 = time.perf_counter()
+    if robot:
+        from studies.robot_orbits import ROBOT_INTEGRATOR, find_robot_orbit
+
+        fp, _ = find_robot_orbit(model, params, check=False, report=False)
+        options["integrator_options"] = ROBOT_INTEGRATOR
+        method = method or "natural"          # arclength mixes 20 section units with the parameter's
+        step = step or 0.25
+    else:
+        fp = find_orbit(model, params, check=False)
+        method = method or "arclength"
+        step = step or 0.1 * abs(to - start_value)
+    t_start = time.perf_counter() - t0
+    direction = 1 if to > start_value else -1
+    branch = continuation(model.system, model.section, model.vector(params), parameter, fp,
+                          bounds=(min(start_value, to), max(start_value, to)), step=step, direction=direction,
+                          method=method, t_max=model.max_period, max_points=max_points, **options)
+    lift_params = dict(params)
+    points = []
+    for pt in branch.points:
+        lift_params[parameter] = pt.parameter
+        points.append({"parameter": pt.parameter, "apex_height": model.apex_height(pt.z, lift_params),
+                       "section": dict(zip(model.section.coordinate_names, map(float, pt.z))),
+                       "max_abs_multiplier": pt.max_abs_multiplier, "stable": pt.stable,
+                       "unstable_count": pt.unstable_count, "multipliers": [m.as_dict() for m in pt.multipliers]})
+    result = json_safe({
+        "model": model.name, "model_options": dict(model_options or {}), "parameter": parameter,
+        "from": start_value, "to": float(to), "method": method, "step": step, "fixed": params,
+        "mode_sequence": str(branch.sequence), "points": points,
+        "events": [event_as_json(e) for e in branch.events], "stop_reason": branch.stop_reason,
+        "elapsed_s": {"start_orbit": t_start, "continuation": time.perf_counter() - t0 - t_start},
+        "versions": versions(),
+    })
+    if out is not None:
+        path = Path(out)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_suffix(path.suffix + ".tmp")
+        tmp.write_text(json.dumps(result, indent=1, allow_nan=False) + "\n")
+        os.replace(tmp, path)
+    return result
+
+
+def format_continuation(res: dict) -> str:
+    lines = [f"{res['model']}: continuation in {res['parameter']} from {res['from']:g} to {res['to']:g} "
+             f"({res['method']}, {len(res['points'])} points) along {res['mode_sequence']}"]
+    for p in res["points"]:
+        lines.append(f"  {res['parameter']} = {p['parameter']:<10.6g} apex {p['apex_height']:.6g} m  "
+                     f"max|mult| {p['max_abs_multiplier']:.5f}  {'stable' if p['stable'] else 'UNSTABLE'}")
+    for e in res["events"]:
+        lines.append(f"  EVENT {e['kind']} at {res['parameter']} = {e.get('value')}: stability "
+                     f"{e.get('stability', '?')}" + (f", multiplier {e['multiplier']}" if e.get("multiplier") else ""))
+    if not res["events"]:
+        lines.append("  no fold, period doubling, Neimark-Sacker or sequence change on the way")
+    lines.append(f"  stopped: {res['stop_reason']}")
+    return "\n".join(lines)
