@@ -23,6 +23,11 @@ every stance/flight cycle), so the two figures are expected to differ, and by ho
 reported.
 
 A vertical pronk has v ~ 0: sigma is then undefined (reported as None with the reason).
+
+Check: on a periodic orbit the joints' net work per hop, T mean(tau . v), equals the kinetic
+energy the plastic touchdowns take (the pinned toes do no work; potential and kinetic energy
+return to their values).  Both numbers are reported (``net_joint_work_per_hop_J``,
+``impact_loss_per_hop_J``) so the sampled powers are checked on every orbit.
 """
 from __future__ import annotations
 
@@ -79,6 +84,9 @@ def energetics(samples: OrbitSamples, params: Mapping[str, float], robot) -> dic
         "rms_motor_currents_A": {l: [math.sqrt(time_average(samples, samples.currents[l][:, k] ** 2)) for k in (0, 1)]
                                  for l in legs},
         "heat_ratio_physical_over_paper": p_joule / p_heat_paper if p_heat_paper > 0 else None,
+        # energy balance of a periodic orbit: the joints' net work = the kinetic energy the impacts take
+        "net_joint_work_per_hop_J": p_net_mech * samples.period,
+        "impact_loss_per_hop_J": float(sum(samples.impact_losses_J)),
         "mu_r_kg": mu_r, "model_mass_kg": mass,
     }
     if abs(speed) < MIN_SPEED:

@@ -7,7 +7,9 @@ differentiates) and tabulates per sample: the legs in stance, every leg's extens
 and rate [m/s], the centre of mass height [m] and vertical velocity [m/s], trunk roll and pitch
 [rad], the fore-aft position of the trunk [m, in the heading frame of the apex], each motor's
 current [A], and the Joule, battery (electrical) and joint mechanical powers [W] of the
-actuator model (:mod:`robots.minitaur.controller`).  :func:`time_average` integrates a sampled
+actuator model (:mod:`robots.minitaur.controller`); and the kinetic energy lost at each
+touchdown (plastic impacts), which on a periodic orbit must equal the net work of the joints
+(pinned toes do no work): the check :mod:`studies.cost_of_transport` reports.  :func:`time_average` integrates a sampled
 signal over the period by the trapezoidal rule segment by segment (so the jumps at impacts are
 not smeared across an event).
 """
@@ -50,6 +52,7 @@ class OrbitSamples:
     mechanical_power: np.ndarray       # W, tau . v over the leg joints
     period: float                      # s
     forward_per_hop: float             # m
+    impact_losses_J: tuple = ()        # kinetic energy lost at each touchdown of the period (J)
 
     @property
     def any_stance(self) -> np.ndarray:
@@ -110,7 +113,14 @@ def sample_orbit(model: Model, params: Mapping[str, float], z, points: int = CYC
         electrical_power=np.array([float(o["electrical_power"]) for o in out_rows]),
         mechanical_power=np.array([float(o["mechanical_power"]) for o in out_rows]),
         period=float(traj.t[-1] - traj.t[0]), forward_per_hop=float(forward[-1]),
+        impact_losses_J=tuple(_kinetic(h, e.state_before) - _kinetic(h, e.state_after)
+                              for e in traj.events if e.guard.startswith("touchdown_")),
     )
+
+
+def _kinetic(h, x) -> float:
+    q = np.array(x[: h.nq]); q[3:7] /= np.linalg.norm(q[3:7])
+    return float(pin.computeKineticEnergy(h.pin_model, h.pin_model.createData(), q, np.asarray(x[h.nq:])))
 
 
 def time_average(samples: OrbitSamples, values: np.ndarray, mask: np.ndarray | None = None) -> float:
