@@ -103,7 +103,7 @@ def compute_cycles(out: Path, workers: int, progress: bool) -> Path:
     orbits = {}
     anchor_dir = out / "studies" / "anchor-vertical" / "robot-voltage"
     if (anchor_dir / "spectra.jsonl").exists():
-        for rec in load_sweep(anchor_dir)[1]:
+        for rec in (r["spectrum"] or {} for r in load_sweep(anchor_dir)[1]):
             if rec.get("converged"):
                 orbits[round(float(rec["values"]["kst"]), 9)] = [rec["section"][n] for n in sec.coordinate_names]
     cycles = []
@@ -148,7 +148,7 @@ def compute_map(out: Path, workers: int, progress: bool) -> Path:
     d = out / "studies" / "map-vertical"
     run_sweep("minitaur", [(n, list(v)) for n, v in MAP_AXES], {}, d, workers=workers, progress=progress,
               model_options={"gait": VERTICAL, "calibration": "voltage"})
-    _, records = load_sweep(d)
+    records = [r["spectrum"] or {} for r in load_sweep(d)[1]]
     rows = [{"values": r["values"], "converged": r.get("converged"), "max_abs_multiplier": r.get("max_abs_multiplier"),
              "stable": r.get("stable"), "apex_height": r.get("apex_height"), "error": r.get("error"),
              "start": r.get("start")} for r in records]

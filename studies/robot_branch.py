@@ -36,7 +36,7 @@ def robot_branch(gait: str, calibration: str, kst_values: Sequence[float], out_d
     _, records = load_sweep(out_dir)
     model = get_model("minitaur", **options)
     rows = []
-    for rec in sorted(records, key=lambda r: r["point"]):
+    for rec in (r["spectrum"] or {} for r in sorted(records, key=lambda r: r["point"])):
         kst = float(rec["values"]["kst"])
         row = {"kst": kst, "converged": bool(rec.get("converged")), "start": rec.get("start")}
         if not row["converged"]:
