@@ -64,7 +64,8 @@ def draw_anchor(result: dict, base) -> list[Path]:
                     ax.plot([z.real for z in m], [z.imag for z in m], "x", color=c, ms=8, mew=2)
             ax.set_aspect("equal"); ax.set_xlim(-1.1, 1.1); ax.set_ylim(-1.1, 1.1)
             ax.set_xlabel("Re"); ax.set_ylabel("Im"); ax.set_title("multipliers (o robot, x template)")
-            ax.legend(fontsize=7, loc="lower left")
+            if any(r["converged"] for r in e["robot"]):
+                ax.legend(fontsize=7, loc="lower left")
 
             ax = row[2]
             for c, r, tr in zip(colours, e["robot"], e["template"]):

@@ -180,8 +180,9 @@ def template_branch(match: dict, kst_values: Sequence[float]) -> list[dict]:
 
 # -- verdicts -----------------------------------------------------------------------------------
 
-def _complex(m: Mapping) -> complex:
-    return complex(m["re"], m["im"])
+def _complex(m) -> complex:
+    """A multiplier as stored ({re, im, ...}) or already a number."""
+    return complex(m["re"], m["im"]) if isinstance(m, Mapping) else complex(m)
 
 
 def spectrum_comparison(robot_mults: Sequence[Mapping], template_mults: Sequence[Mapping]) -> dict:
@@ -329,10 +330,10 @@ def format_anchor(result: dict) -> str:
                 lines.append(f"{head} {why[:150]}")
                 continue
             s = p["spectrum"]
-            lead = s["pairs"][0]
-            lines.append(f"{head} template lambda {lead['template'].real:+.4f}{lead['template'].imag:+.4f}j, "
-                         f"robot nearest {lead['robot_nearest'].real:+.4f}{lead['robot_nearest'].imag:+.4f}j, "
-                         f"robot slowest |{abs(s['robot_slowest']):.4f}|; distance {p['projection_distance']:.3f}; "
+            lam, near = _complex(s["pairs"][0]["template"]), _complex(s["pairs"][0]["robot_nearest"])
+            lines.append(f"{head} template lambda {lam.real:+.4f}{lam.imag:+.4f}j, "
+                         f"robot nearest {near.real:+.4f}{near.imag:+.4f}j, "
+                         f"robot slowest |{abs(_complex(s['robot_slowest'])):.4f}|; distance {p['projection_distance']:.3f}; "
                          f"pitch {math.degrees(p['pitch_amplitude_rad']):.2f} deg, "
                          f"roll {math.degrees(p['roll_amplitude_rad']):.2f} deg")
             if p["failed"]:
