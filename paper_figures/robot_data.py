@@ -12,7 +12,8 @@
   the transient fails, from the orbit perturbed, and the file says so), and one period of the
   orbit at 6.5 as configurations for the animation;
 * ``map.json`` - a 2-D stability map of the vertical gait over k_st x rho_LB (the rest length
-  of the leg diagonal to the missing one).
+  of the leg diagonal to the missing one); Newton with the exact Jacobian at every point, the
+  cross-checks left to the anchor study's branch (they are 2/3 of a point's cost).
 
 The robot orbits are sweeps (``DIR/studies/...``): a killed run resumes.  The repository ships
 such a directory (``paper_figures/stored``, with the command and versions that made it), so
@@ -146,8 +147,10 @@ def compute_map(out: Path, workers: int, progress: bool) -> Path:
     from studies.sweeps import load_sweep, run_sweep
 
     d = out / "studies" / "map-vertical"
+    # Newton with the exact Jacobian at every point, without the per-point cross-checks (finite
+    # differences, saltation: 2/3 of a point's cost); the anchor study's branch carries them
     run_sweep("minitaur", [(n, list(v)) for n, v in MAP_AXES], {}, d, workers=workers, progress=progress,
-              model_options={"gait": VERTICAL, "calibration": "voltage"})
+              model_options={"gait": VERTICAL, "calibration": "voltage"}, check=False)
     records = [r["spectrum"] or {} for r in load_sweep(d)[1]]
     rows = [{"values": r["values"], "converged": r.get("converged"), "max_abs_multiplier": r.get("max_abs_multiplier"),
              "stable": r.get("stable"), "apex_height": r.get("apex_height"), "error": r.get("error"),
