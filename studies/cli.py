@@ -274,6 +274,28 @@ def cmd_continuation(args) -> int:
     return 0
 
 
+def cmd_cot(args) -> int:
+    from studies.cot_study import cot_study, format_cot
+    from studies.sweeps import parse_vary
+
+    try:
+        _, kst = parse_vary(f"kst={args.kst}")
+    except ValueError as exc:
+        raise UsageError(f"--kst {args.kst!r}: {exc}") from None
+    if args.workers < 1:
+        raise UsageError(f"--workers must be >= 1, got {args.workers}")
+    print(f"tripedal: cot: robot orbits of 2 fore-aft gaits at {len(kst)} gains (minutes each; resumable in "
+          f"{args.out})", file=sys.stderr)
+    result = cot_study(kst, args.out, args.calibration, workers=args.workers, progress=not args.quiet)
+    out = Path(args.out)
+    (out / "cot.json").write_text(json.dumps(result, indent=1, allow_nan=False) + "\n")
+    if args.json:
+        _print_json(result)
+    else:
+        print(format_cot(result))
+    return 0
+
+
 def cmd_simulate(args) -> int:
     from studies.simulation import run_simulation
 
@@ -411,6 +433,18 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true", help="print the whole result as JSON on stdout")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=cmd_anchor)
+
+    p = sub.add_parser("cot", help="cost of transport of fore-aft pronking, four legs vs three, over the AD gain",
+                       description="Specific resistance sigma = P/(mu_r g v) of the quadrupedal and tripedal "
+                                   "fore-aft orbits over k_st: the paper's appendix estimate and the physical "
+                                   "figure (sum of mean(I^2) R + positive work); the claim's cost and speed ratios.")
+    p.add_argument("--kst", default="5.5:7.5:3", metavar="START:STOP:COUNT", help="the gains (default 5.5:7.5:3)")
+    p.add_argument("--calibration", choices=("voltage", "template"), default="voltage")
+    p.add_argument("--out", default="cot", metavar="DIR", help="results go here (default ./cot)")
+    p.add_argument("--workers", type=int, default=1, help="processes for the robot orbits (default 1)")
+    p.add_argument("--json", action="store_true", help="print the whole result as JSON on stdout")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=cmd_cot)
 
     p = model_command("simulate", "event-driven simulation from the model's starting state")
     p.add_argument("--hops", type=int, default=10, help="number of apexes to simulate (default 10)")

@@ -65,3 +65,29 @@ def cot_study(kst_values: Sequence[float] = DEFAULT_KST, out_dir="cot", calibrat
                       "branches": branches, "ratios": ratios,
                       "paper_claim": {"cost_ratio": PAPER_COST_RATIO, "speed_ratio": PAPER_SPEED_RATIO},
                       "versions": versions()})
+
+
+def format_cot(result: dict) -> str:
+    """A table of :func:`cot_study`'s rows and the claim's ratios."""
+    lines = [f"cost of transport ({result['calibration']} calibration): sigma = P / (mu_r g v)",
+             f"  {'gait':<22s} {'k_st':>5s} {'v [m/s]':>8s} {'sigma paper':>12s} {'sigma phys.':>12s} "
+             f"{'heat phys/paper':>16s}"]
+    for r in result["rows"]:
+        if not r["converged"]:
+            lines.append(f"  {r['gait']:<22s} {r['kst']:>5g}  no orbit: {str(r.get('error'))[:110]}")
+            continue
+        sp, sf = r.get("sigma_paper"), r.get("sigma_physical")
+        hr = r.get("heat_ratio_physical_over_paper")
+        lines.append(f"  {r['gait']:<22s} {r['kst']:>5g} {r['fore_aft_speed_m_s']:>8.4f} "
+                     f"{(f'{sp:.4g}' if sp is not None else 'n/a'):>12s} {(f'{sf:.4g}' if sf is not None else 'n/a'):>12s} "
+                     f"{(f'{hr:.2f}' if hr is not None else 'n/a'):>16s}")
+    claim = result["paper_claim"]
+    if result["ratios"]:
+        for q in result["ratios"]:
+            lines.append(f"  k_st {q['kst']:g}: tripedal/quadrupedal cost {q.get('cost_ratio_paper', float('nan')):.3g} "
+                         f"(paper's estimate), {q.get('cost_ratio_physical', float('nan')):.3g} (physical); "
+                         f"speed {q['speed_ratio']:.3g}   [paper: x{claim['cost_ratio']:g} cost, "
+                         f"x{claim['speed_ratio']:g} speed]")
+    else:
+        lines.append("  no gain where both gaits have an orbit: the paper's ratios cannot be formed")
+    return "\n".join(lines)

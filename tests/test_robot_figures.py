@@ -129,3 +129,15 @@ def test_the_shipped_robot_studies_draw(tmp_path):
     names = ["kt2", "spectra", "anchor", "sig1", "sigm1", "map", "subim2", "subim4"]
     paper_figures.generate(tmp_path, only=names, progress=False)
     assert all((tmp_path / f"{n}.png").exists() for n in names)
+
+
+def test_cot_table_names_missing_orbits_and_the_ratios():
+    from studies.cot_study import format_cot
+
+    d = _cot_file()
+    d["paper_claim"] = {"cost_ratio": 2.0, "speed_ratio": 0.75}
+    d["rows"].append({"gait": "tripedal-fore-aft", "kst": 6.5, "converged": False, "error": "FailureEvent: trunk_ground"})
+    text = format_cot(d)
+    assert "no orbit: FailureEvent: trunk_ground" in text and "speed 0.75" in text
+    d["ratios"] = []
+    assert "cannot be formed" in format_cot(d)
