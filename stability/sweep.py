@@ -379,17 +379,18 @@ def iter_sweep(solve: SolveFn, grid: Grid, *, workers: int | None = 1, line_leng
     seen: set[tuple[int, ...]] = set()
     executor = ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_init_worker, initargs=(q,))
     try:
-        futures = {}
-        for no, line in todo:
-            sub = {tuple(i): done[tuple(i)] for i in line if tuple(i) in done}
-            futures[executor.submit(_line_task, solve, grid, no, line, sub, retry_cold)] = no
-        pending = set(futures)
+        # only `pending` refers to the futures: a finished line's results are freed once yielded
+        pending = {executor.submit(_line_task, solve, grid, no, line,
+                                   {tuple(i): done[tuple(i)] for i in line if tuple(i) in done}, retry_cold)
+                   for no, line in todo}
         while pending:
-            while True:
-                try:
-                    res = q.get(timeout=0.05)
-                except queue_module.Empty:
-                    break
+            # one streamed point, then the finished lines: a queue that never runs dry must not keep
+            # finished lines (and their returned results) waiting until the end
+            try:
+                res = q.get(timeout=0.05)
+            except queue_module.Empty:
+                pass
+            else:
                 if res.index not in seen:
                     seen.add(res.index)
                     yield res
