@@ -19,6 +19,7 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
+from .compiled import compile_functions, is_compiled, resolve_policy
 from .system import HybridSystem, ModeSequence, Section, _identifier, as_vector, identity_reset
 
 
@@ -47,10 +48,14 @@ class PoincareMap:
 
     The rootfinders need a guess of every segment duration: pass the
     durations of a simulation (or of the previous call) as ``durations``.
+    ``compile`` ("never", "auto", "always"; None: ``$TRIPEDAL_COMPILE``, default
+    "auto") says whether the integrated vector fields are compiled to C, with
+    the derivatives CVODES' sensitivities need (``stability.compiled``).
     """
 
     def __init__(self, system: HybridSystem, section: Section, sequence: ModeSequence,
-                 integrator: str = "cvodes", integrator_options: dict | None = None):
+                 integrator: str = "cvodes", integrator_options: dict | None = None,
+                 compile: str | None = None):
         if not len(sequence):
             raise ValueError("a Poincaré map needs a non-empty mode sequence")
         last = sequence.transitions[-1]
@@ -61,6 +66,7 @@ class PoincareMap:
             raise ValueError(f"mode sequence {sequence} does not start in the section's mode {section.mode!r}")
         self.system, self.section, self.sequence = system, section, sequence
         self.integrator = integrator
+        self.compile = resolve_policy(compile)
         defaults = DEFAULT_INTEGRATOR if integrator == "cvodes" else {}
         self.integrator_options = {**defaults, **(integrator_options or {})}
         self._flows: dict[str, ca.Function] = {}
@@ -78,8 +84,14 @@ class PoincareMap:
         if mode.flow is not None:
             fn = ca.Function(_identifier(f"Phi_{mode_name}"), [x, p, T], [mode.flow(x, T, p)])
         else:
-            pT = ca.vertcat(p, T)
-            dae = {"x": x, "p": pT, "ode": T * mode.vector_field(x, p)}
+            f = mode.vector_field(x, p)
+            vf = compile_functions([ca.Function(_identifier(f"f_{mode_name}"), [x, p], [f])],
+                                   label=f"{self.system.name}-{mode_name}", derivatives=True,
+                                   policy=self.compile)[0]
+            if is_compiled(vf):
+                dae = _compiled_dae(vf, self.system.nx, self.system.np)
+            else:
+                dae = {"x": x, "p": ca.vertcat(p, T), "ode": T * f}
             opts = dict(self.integrator_options)
             integ = ca.integrator(_identifier(f"I_{mode_name}"), self.integrator, dae, 0.0, 1.0, opts)
             x0, pm, Tm = ca.MX.sym("x0", self.system.nx), ca.MX.sym("p", self.system.np), ca.MX.sym("T")
@@ -184,6 +196,18 @@ class PoincareMap:
         return MapValue(z_next.reshape(-1), T.reshape(-1), J.reshape(nz, nz), Jp.reshape(nz, self.system.np))
 
 
+def _compiled_dae(vf: ca.Function, nx: int, npar: int) -> ca.Function:
+    """The DAE x' = T vf(x, p) over parameters (p, T) as a Function calling a compiled ``vf``.
+
+    CasADi differentiates the call through the derivative functions compiled with ``vf``.
+    """
+    x, pT = ca.MX.sym("x", nx), ca.MX.sym("p", npar + 1)
+    given = {"t": ca.MX.sym("t"), "x": x, "p": pT}
+    inputs = [given.get(name, ca.MX.sym(name, 0)) for name in ca.dyn_in()]
+    outputs = [pT[npar] * vf(x, pT[:npar]) if name == "ode" else ca.MX(0, 1) for name in ca.dyn_out()]
+    return ca.Function(f"dae_{vf.name()}", inputs, outputs, ca.dyn_in(), ca.dyn_out())
+
+
 _LIBC = ctypes.CDLL(None)
 
 
@@ -221,11 +245,13 @@ _MAP_CACHE: dict = {}
 
 
 def poincare_map(system: HybridSystem, section: Section, sequence: ModeSequence,
-                 integrator: str = "cvodes", integrator_options: dict | None = None) -> PoincareMap:
+                 integrator: str = "cvodes", integrator_options: dict | None = None,
+                 compile: str | None = None) -> PoincareMap:
     """A (per-process cached) :class:`PoincareMap`; building one costs more than evaluating it."""
-    key = (id(system), id(section), sequence, integrator, repr(sorted((integrator_options or {}).items())))
+    policy = resolve_policy(compile)
+    key = (id(system), id(section), sequence, integrator, repr(sorted((integrator_options or {}).items())), policy)
     cached = _MAP_CACHE.get(key)
     if cached is None or cached.system is not system or cached.section is not section:
-        cached = PoincareMap(system, section, sequence, integrator, integrator_options)
+        cached = PoincareMap(system, section, sequence, integrator, integrator_options, policy)
         _MAP_CACHE[key] = cached
     return cached

@@ -14,6 +14,8 @@ from typing import Callable, Mapping, Sequence
 import casadi as ca
 import numpy as np
 
+from .compiled import compile_functions, resolve_policy
+
 SymbolicFn = Callable[[ca.SX, ca.SX], ca.SX]
 
 FALLING = -1  #: guard fires when its value crosses zero from + to -
@@ -230,8 +232,12 @@ def _identifier(text: str) -> str:
     return out if out[:1].isalpha() else f"f_{out}"
 
 
+def _dense(name, inputs, output) -> ca.Function:
+    return ca.Function(_identifier(name), inputs, [ca.densify(output)])
+
+
 def _dense_function(name, inputs, output, kind="vector") -> FastFunction:
-    return FastFunction(ca.Function(_identifier(name), inputs, [ca.densify(output)]), kind)
+    return FastFunction(_dense(name, inputs, output), kind)
 
 
 @dataclass
@@ -239,7 +245,11 @@ class NumericSystem:
     """Numeric functions of a system, built once and shared.
 
     Kept separate from :class:`HybridSystem` so that the system stays a
-    plain, picklable value; this cache is rebuilt per process.
+    plain, picklable value; this cache is rebuilt per process.  The functions
+    the simulation calls at every step (each mode's vector field and guards)
+    are compiled per mode under ``compile`` ("never", "auto", "always"; None:
+    ``$TRIPEDAL_COMPILE``, see ``stability.compiled``); the ones called once
+    per event (Jacobians, resets, conditions) stay in CasADi's VM.
     """
 
     system: HybridSystem
@@ -254,23 +264,26 @@ class NumericSystem:
     mode_guards: dict = field(default_factory=dict)  # every guard of a mode as one vector function
 
     @classmethod
-    def build(cls, system: HybridSystem) -> "NumericSystem":
+    def build(cls, system: HybridSystem, compile: str | None = None) -> "NumericSystem":
         x, p = system.symbols()
         out = cls(system)
         for mode in system.modes.values():
             f = mode.vector_field(x, p)
-            out.vector_fields[mode.name] = _dense_function(f"f_{mode.name}", [x, p], f)
+            guard_values = [g.function(x, p) for g in mode.guards]
+            hot = [_dense(f"f_{mode.name}", [x, p], f),
+                   _dense(f"guards_{mode.name}", [x, p], ca.vertcat(*guard_values) if mode.guards
+                          else ca.SX.zeros(0, 1))]
+            hot += [_dense(f"g_{mode.name}_{g.name}", [x, p], gx) for g, gx in zip(mode.guards, guard_values)]
+            hot = compile_functions(hot, label=f"{system.name}-{mode.name}-simulation", policy=compile)
+            out.vector_fields[mode.name] = FastFunction(hot[0])
+            out.mode_guards[mode.name] = FastFunction(hot[1])
             out.jacobians[mode.name] = _dense_function(f"df_{mode.name}", [x, p], ca.jacobian(f, x), "matrix")
-            out.mode_guards[mode.name] = _dense_function(
-                f"guards_{mode.name}", [x, p], ca.vertcat(*[g.function(x, p) for g in mode.guards]) if mode.guards
-                else ca.SX.zeros(0, 1))
             if mode.flow is not None:
                 t = ca.SX.sym("t")
                 out.flows[mode.name] = _dense_function(f"phi_{mode.name}", [x, t, p], mode.flow(x, t, p))
-            for g in mode.guards:
+            for g, gx, g_fn in zip(mode.guards, guard_values, hot[2:]):
                 key = (mode.name, g.name)
-                gx = g.function(x, p)
-                out.guards[key] = _dense_function(f"g_{mode.name}_{g.name}", [x, p], gx, "scalar")
+                out.guards[key] = FastFunction(g_fn, "scalar")
                 out.guard_gradients[key] = _dense_function(f"dg_{mode.name}_{g.name}", [x, p],
                                                            ca.jacobian(gx, x).T)
                 r = (g.reset or identity_reset)(x, p)
@@ -284,15 +297,15 @@ class NumericSystem:
         return out
 
 
-_NUMERIC_CACHE: dict[int, NumericSystem] = {}
+_NUMERIC_CACHE: dict[tuple[int, str], NumericSystem] = {}
 
 
-def numeric(system: HybridSystem) -> NumericSystem:
-    """The (per-process cached) numeric functions of ``system``."""
-    key = id(system)
+def numeric(system: HybridSystem, compile: str | None = None) -> NumericSystem:
+    """The (per-process cached) numeric functions of ``system`` (``compile``: see NumericSystem)."""
+    key = (id(system), resolve_policy(compile))
     cached = _NUMERIC_CACHE.get(key)
     if cached is None or cached.system is not system:
-        cached = NumericSystem.build(system)
+        cached = NumericSystem.build(system, key[1])
         _NUMERIC_CACHE[key] = cached
     return cached
 
