@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import pickle
 import re
+import time
 import uuid
 from typing import Iterator, Mapping, Sequence
 
@@ -34,7 +35,7 @@ WORKER_LOST = "worker-lost"
 #: Seconds to wait for the scheduler before giving up.
 CONNECT_TIMEOUT_S = 10.0
 
-#: How long one wait for streamed points lasts before the finished line tasks are checked.
+#: Seconds between two looks at the queue and the line tasks when nothing has arrived.
 POLL_S = 0.1
 
 _ADDRESS = re.compile(r"^[a-z][a-z0-9+.-]*://[^\s/]+$")
@@ -132,8 +133,12 @@ def iter_lines_on_cluster(solve, grid, todo: Sequence[tuple[int, Sequence[tuple[
                     yield res
 
         while futures:
-            yield from fresh(_drain(q))
-            for fut in [f for f in futures if f.done()]:
+            arrived = _drain(q)
+            yield from fresh(arrived)
+            finished = [f for f in futures if f.done()]
+            if not arrived and not finished:
+                time.sleep(POLL_S)
+            for fut in finished:
                 no, line = futures.pop(fut)
                 if fut.status == "finished":
                     results = fut.result()
@@ -159,9 +164,6 @@ def iter_lines_on_cluster(solve, grid, todo: Sequence[tuple[int, Sequence[tuple[
 
 
 def _drain(q) -> list:
-    """The points waiting in the queue: wait up to POLL_S for one, then take all that are there."""
-    try:
-        first = [q.get(timeout=POLL_S)]
-    except TimeoutError:
-        return []
-    return [pickle.loads(b) for b in first + q.get(batch=True)]
+    """The points waiting in the queue, without waiting (a get with a timeout would log an error on the
+    scheduler each time it expires)."""
+    return [pickle.loads(b) for b in q.get(batch=True)]
