@@ -541,7 +541,7 @@ class HomotopyFailed(NoFixedPoint):
 
 
 def homotopy(system: HybridSystem, section: Section, p_start, p_end, z_start, *, steps: int = 8,
-             min_step: float = 1.0 / 256, check_end: bool = True, **fixed_point_options):
+             min_step: float = 1.0 / 256, check_end: bool = True, on_step=None, **fixed_point_options):
     """Carry a fixed point from parameters ``p_start`` to ``p_end`` along the straight line
     p(s) = (1 - s) p_start + s p_end, s from 0 to 1 (natural continuation in s).
 
@@ -549,7 +549,8 @@ def homotopy(system: HybridSystem, section: Section, p_start, p_end, z_start, *,
     says so in its notes) warm-started from the previous converged point; a failed step is
     halved, down to ``min_step``, and a step that converges lets the next grow back (at most
     1/``steps``).  Stability is not required along the way: the path may cross unstable
-    orbits.  Returns ``(fixed point at p_end, [HomotopyStep, ...])``; raises
+    orbits.  ``on_step(step)`` is called after every attempt (e.g. to report progress).
+    Returns ``(fixed point at p_end, [HomotopyStep, ...])``; raises
     :class:`HomotopyFailed` (with the steps) when the step falls below ``min_step``.
     """
     p0 = as_vector(p_start, system.np, "p_start")
@@ -571,12 +572,16 @@ def homotopy(system: HybridSystem, section: Section, p_start, p_end, z_start, *,
                              check=check_end and last, **fixed_point_options)
         except (NoFixedPoint, MapError, SimulationError) as exc:
             record.append(HomotopyStep(s_try, False, error=f"{type(exc).__name__}: {exc}"))
+            if on_step is not None:
+                on_step(record[-1])
             h /= 2.0
             if h < min_step:
                 raise HomotopyFailed(f"homotopy stalled at s = {s:.6g} (step {h:.3g} < min_step {min_step:.3g}); "
                                      f"last error: {record[-1].error}", record) from None
             continue
         record.append(HomotopyStep(s_try, True, fp.z.copy(), fp.max_abs_multiplier, fp.stable, str(fp.sequence)))
+        if on_step is not None:
+            on_step(record[-1])
         s, z = s_try, fp.z
         h = min(h_max, 2.0 * h)
     return fp, record

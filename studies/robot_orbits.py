@@ -296,8 +296,16 @@ def reach_by_homotopy(model: Model, params: Mapping[str, float], source: Model,
     t0 = time.perf_counter()
     src_fp, _ = find_robot_orbit(source, source_params, hops_to_settle, check=False, report=False, tol=tol)
     p0, p1 = source.vector(source_params), model.vector(params)
+    import sys
+
+    def report(step):
+        state = (f"converged, max |multiplier| {step.max_abs_multiplier:.4f}" if step.converged
+                 else f"failed ({(step.error or '')[:100]}), halving the step")
+        print(f"tripedal: homotopy s = {step.s:.4f}: {state}", file=sys.stderr, flush=True)
+
     fp_end, path = homotopy(model.system, model.section, p0, p1, src_fp.z, steps=steps, check_end=False,
-                            tol=tol, t_max=model.max_period, integrator="cvodes", integrator_options=opts)
+                            tol=tol, t_max=model.max_period, integrator="cvodes", integrator_options=opts,
+                            on_step=report)
     t_path = time.perf_counter() - t0
     fp, rep = find_robot_orbit(model, params, hops_to_settle, seed=fp_end.z, tol=tol, **options)
     changed = {n: (float(a), float(b)) for n, a, b in zip(model.system.parameter_names, p0, p1) if a != b}
