@@ -8,13 +8,13 @@ CasADi ABA vs ``pin.aba``), contact dynamics with the three toes in stance (CasA
 algorithmic derivative vs ``pin.computeABADerivatives`` and vs central finite differences
 of Pinocchio calls).  The CasADi functions are evaluated through the buffer interface the
 simulation uses (``stability.system.FastFunction``), in CasADi's virtual machine and, where
-a C compiler is found, JIT-compiled (``jit``, shell compiler, -O2).
+a C compiler is found, compiled through tripedal's cache (``stability.compiled``, -O1): the
+compile column is the compile on a cold cache, or the load of the library on a warm one.
 """
 from __future__ import annotations
 
 import argparse
 import json
-import shutil
 import statistics
 import sys
 import time
@@ -26,6 +26,7 @@ import pinocchio as pin
 from robots.minitaur.casadi_dynamics import (contact_dynamics_function, flight_dynamics_function,
                                              in_tangent_coordinates)
 from robots.minitaur.model import build_model, neutral_configuration, toe_frame_ids
+from stability import compiled
 from stability.system import FastFunction
 
 
@@ -37,14 +38,6 @@ def _per_call(fn, repeat=2000) -> float:
             fn()
         times.append((time.perf_counter() - t0) / repeat)
     return statistics.median(times)
-
-
-JIT_OPTIONS = {"jit": True, "compiler": "shell", "jit_options": {"flags": ["-O2"]}}
-
-
-def _jit(f: ca.Function, opts) -> ca.Function:
-    sx_in = [ca.SX.sym(f.name_in(i), f.sparsity_in(i)) for i in range(f.n_in())]
-    return ca.Function(f.name() + "_jit", sx_in, f.call(sx_in), opts)
 
 
 def run(repeat: int = 2000, compile_: bool = True) -> list[dict]:
@@ -75,11 +68,12 @@ def run(repeat: int = 2000, compile_: bool = True) -> list[dict]:
         t_vm = _per_call(lambda: fast(*args), repeat)
         row = {"function": name, "pinocchio_us": 1e6 * t_pin, "casadi_vm_us": 1e6 * t_vm}
         if compile_:
-            t0 = time.perf_counter()
-            jit = _jit(casadi_fn, JIT_OPTIONS) if (shutil.which("gcc") or shutil.which("cc")) else None
-            if jit is not None:
+            t0, before = time.perf_counter(), compiled.STATS.compiled
+            fc = compiled.compile_function(casadi_fn, policy="always")
+            if compiled.is_compiled(fc):
                 row["compile_s"] = time.perf_counter() - t0
-                fj = FastFunction(jit, "vector")
+                row["cache"] = "cold" if compiled.STATS.compiled > before else "warm"
+                fj = FastFunction(fc, "vector")
                 row["casadi_compiled_us"] = 1e6 * _per_call(lambda: fj(*args), repeat)
                 row["compiled_matches_vm"] = float(np.abs(fj(*args) - fast(*args)).max())
         rows.append(row)
@@ -128,7 +122,7 @@ def table(rows) -> str:
              "|---|---|---|---|---|"]
     for r in rows:
         comp = f"{r['casadi_compiled_us']:.1f}" if "casadi_compiled_us" in r else "-"
-        cs = f"{r['compile_s']:.1f}" if "compile_s" in r else "-"
+        cs = f"{r['compile_s']:.1f} ({r['cache']} cache)" if "compile_s" in r else "-"
         extra = f" (FD of pin.aba: {r['pinocchio_fd_us']:.0f})" if "pinocchio_fd_us" in r else ""
         lines.append(f"| {r['function']} | {r['pinocchio_us']:.1f}{extra} | {r['casadi_vm_us']:.1f} | {comp} | {cs} |")
     return "\n".join(lines)

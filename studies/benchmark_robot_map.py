@@ -20,6 +20,9 @@ At the pronking fixed point z* of the apex return map (found as ``tripedal fixed
     Tolerances ``--rtol`` / ``--atol`` (default 1e-12 / 1e-12, CVODES's values; DOP853 and CVODES
     Adams measure error differently, so "the same tolerance" is nominal, not equal accuracy).
 (c) for reference: central differences of tripedal's own map value (2 nz map calls).
+(a') with ``--compare-compiled``: the map of (a) built again with its vector fields in CasADi's virtual
+    machine (compile policy "never") and compiled (policy "always", ``stability.compiled``), each
+    timed the same way, with the compile (cold cache) or load (warm) time of the libraries.
 
 The multipliers not near zero of the exact Jacobian are each matched to the nearest eigenvalue of
 the finite-difference Jacobians (``stability.fixed_points.match_multipliers``). Ratio = baseline
@@ -58,9 +61,39 @@ def _compare(J_exact, J_other):
     }
 
 
+def _time_map_under(policy: str, system, section, fp, p, repeat: int, J_reference) -> dict:
+    """Build the map along ``fp``'s sequence under compile ``policy`` and time it (fresh map object)."""
+    from stability import compiled
+    from stability.poincare import PoincareMap
+    from studies.robot_orbits import ROBOT_INTEGRATOR
+
+    before = compiled.CompileStats(**vars(compiled.STATS))
+    t0 = time.perf_counter()
+    pmap = PoincareMap(system, section, fp.sequence, "cvodes", dict(ROBOT_INTEGRATOR), compile=policy)
+    build = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    first = pmap.with_jacobian(fp.z, p, fp.durations)
+    first_s = time.perf_counter() - t0
+    jac, value = [], []
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        mv = pmap.with_jacobian(fp.z, p, fp.durations)
+        jac.append(time.perf_counter() - t0)
+        t0 = time.perf_counter()
+        pmap(fp.z, p, fp.durations)
+        value.append(time.perf_counter() - t0)
+    return {"map_build_s": build, "libraries_compiled": compiled.STATS.compiled - before.compiled,
+            "libraries_from_disk": compiled.STATS.disk_hits - before.disk_hits,
+            "compile_s": compiled.STATS.compile_seconds - before.compile_seconds,
+            "map_jacobian_first_s": first_s, "map_jacobian_s_median": statistics.median(jac),
+            "map_value_s_median": statistics.median(value),
+            "jacobian_max_abs_diff_vs_default": float(np.abs(mv.jacobian - J_reference).max()),
+            "first_matches_warm": bool(np.allclose(first.jacobian, mv.jacobian, rtol=0, atol=1e-12))}
+
+
 def run(kst: float = 6.5, gait: str = "tripedal-vertical", calibration: str = "voltage", repeat: int = 3,
         step: float = 1e-5, rtol: float = 1e-12, atol: float = 1e-12, tripedal_fd: bool = True,
-        log=lambda *a: None) -> dict:
+        log=lambda *a: None, policies: tuple[str, ...] = ()) -> dict:
     from robots.registry import get_model
     from stability.poincare import poincare_map
     from studies.baselines import scipy_robot as sr
@@ -109,6 +142,9 @@ def run(kst: float = 6.5, gait: str = "tripedal-vertical", calibration: str = "v
     }
     exact_nonzero = _eigs_not_near_zero(J_exact)
     out["multipliers_not_near_zero_exact"] = exact_nonzero
+    if policies:
+        log(f"(a') the same map built under compile policies {list(policies)} ...")
+        out["policies"] = {policy: _time_map_under(policy, sys_, sec, fp, p, repeat, J_exact) for policy in policies}
 
     # (b) baseline: SciPy + Pinocchio hop, central differences
     lift, project = _lift_fn(model), _project_fn(model)
@@ -157,6 +193,8 @@ def run(kst: float = 6.5, gait: str = "tripedal-vertical", calibration: str = "v
     }
     out["baseline_vs_exact"] = _compare(J_exact, J_fd)
     out["ratio_baseline_over_tripedal"] = out["baseline"]["map_jacobian_s"] / out["tripedal"]["map_jacobian_s_median"]
+    for timing in out.get("policies", {}).values():
+        timing["ratio_baseline_over_this"] = out["baseline"]["map_jacobian_s"] / timing["map_jacobian_s_median"]
 
     # (c) reference: central differences of tripedal's own map value
     if tripedal_fd:
@@ -196,6 +234,14 @@ def format_table(r: dict) -> str:
              f"{'    per hop (rtol %g, atol %g)' % (b['rtol'], b['atol']):58s} {b['mean_s_per_hop']:10.3f}"]
     if "tripedal_fd" in r:
         lines.append(f"{'(c) tripedal map value, central FD (reference)':58s} {r['tripedal_fd']['fd_jacobian_s']:10.3f}")
+    for policy, q in r.get("policies", {}).items():
+        cache = (f"{q['libraries_compiled']} libraries compiled in {q['compile_s']:.1f} s" if q["libraries_compiled"]
+                 else f"{q['libraries_from_disk']} libraries from the cache")
+        label = f"(a') compile = {policy}: map + exact Jacobian, warm"
+        lines.append(f"{label:58s} {q['map_jacobian_s_median']:10.3f}   ratio (b) / this "
+                     f"{q['ratio_baseline_over_this']:.2f}")
+        lines.append(f"{'    map value only':58s} {q['map_value_s_median']:10.3f}")
+        lines.append(f"{'    map build (' + cache + ')':58s} {q['map_build_s']:10.3f}")
     lines += ["", f"ratio (b) / (a) = {r['ratio_baseline_over_tripedal']:.2f}  (goal >= {GOAL_RATIO:g}: "
               f"{'met' if r['goal']['ratio_met'] else 'NOT met'})",
               f"baseline map vs tripedal map at z*: {b['map_vs_tripedal_at_z_max_abs_err']:.2e}; "
@@ -234,10 +280,13 @@ def main(argv=None) -> int:
     ap.add_argument("--rtol", type=float, default=1e-12)
     ap.add_argument("--atol", type=float, default=1e-12)
     ap.add_argument("--no-tripedal-fd", action="store_true", help="skip the reference FD of tripedal's map")
+    ap.add_argument("--compare-compiled", action="store_true",
+                    help="also time the map with its vector fields in the VM and compiled (a')")
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args(argv)
     r = run(args.kst, args.gait, args.calibration, args.repeat, args.step, args.rtol, args.atol,
-            tripedal_fd=not args.no_tripedal_fd, log=lambda *a: print("benchmark_robot_map:", *a, file=sys.stderr, flush=True))
+            tripedal_fd=not args.no_tripedal_fd, log=lambda *a: print("benchmark_robot_map:", *a, file=sys.stderr, flush=True),
+            policies=("never", "always") if args.compare_compiled else ())
     if args.json:
         print(json.dumps(r, indent=2, default=_json_default))
     else:

@@ -36,6 +36,8 @@ examples:
   tripedal simulate minitaur --gait tripedal-vertical --set kst=6.5 --hops 10 --out out/robot
   tripedal anchor --gait tripedal-vertical --kst 5.5:7.5:5 --out out/anchor
   tripedal continuation hopper --set kt=2 --set c=11.9 --parameter kt --to 7.5
+  tripedal cache info               (compiled functions: where, how many, which compiler)
+  tripedal bench --quick            (rerun the benchmarks, print the ratios)
 """
 
 
@@ -367,6 +369,50 @@ def cmd_parameters(args) -> int:
     return 0
 
 
+def cmd_cache(args) -> int:
+    from stability import compiled
+
+    if args.action == "clear":
+        removed = compiled.clear_cache()
+        print(f"tripedal: removed {removed} entries from {compiled.cache_dir()}")
+        return 0
+    info = compiled.cache_info()
+    if args.json:
+        _print_json(info)
+        return 0
+    compiler = (f"{info['compiler']} ({info['compiler_version']})" if info["compiler"]
+                else "none found: every function runs in CasADi's virtual machine")
+    print(f"directory  : {info['directory']}")
+    print(f"entries    : {info['entries']}")
+    print(f"size       : {info['bytes'] / 1e6:.2f} MB")
+    print(f"compiler   : {compiler}")
+    print(f"policy     : {info['policy']} (${compiled.COMPILE_ENV}: 0 never, 1 always, auto = functions of at "
+          f"least {compiled.AUTO_MIN_INSTRUCTIONS} instructions)")
+    return 0
+
+
+def cmd_bench(args) -> int:
+    from studies.bench import format_report, run
+
+    result = run(quick=args.quick, log=None if args.json else lambda msg: print(f"tripedal: bench: {msg}",
+                                                                               file=sys.stderr, flush=True))
+    if args.json:
+        _print_json(result)
+    else:
+        print(format_report(result))
+    return 0
+
+
+def _check_compile_environment() -> None:
+    """A bad $TRIPEDAL_COMPILE is bad input (exit 2), not a traceback from deep inside a job."""
+    from stability.compiled import resolve_policy
+
+    try:
+        resolve_policy()
+    except ValueError as exc:
+        raise UsageError(str(exc)) from None
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="tripedal",
@@ -474,6 +520,23 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--gait", help="minitaur only")
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=cmd_parameters)
+
+    p = sub.add_parser("cache", help="the cache of compiled CasADi functions: info or clear",
+                       description="Compiled functions are cached in $TRIPEDAL_CACHE_DIR (default "
+                                   "$XDG_CACHE_HOME/tripedal or ~/.cache/tripedal); $TRIPEDAL_COMPILE=0 turns "
+                                   "compiling off.")
+    p.add_argument("action", choices=("info", "clear"))
+    p.add_argument("--json", action="store_true", help="info: print one JSON object on stdout")
+    p.set_defaults(func=cmd_cache)
+
+    p = sub.add_parser("bench", help="rerun the benchmarks and print the ratios (see BENCHMARKS.md)",
+                       description="Templates vs SciPy + finite differences, compiled vs CasADi's VM (hopper, "
+                                   "robot), the robot's map + Jacobian vs SciPy + Pinocchio + finite differences, "
+                                   "and the sweep scaling table, with the machine load.")
+    p.add_argument("--quick", action="store_true",
+                   help="fewer repeats, no robot map + Jacobian (minutes), the scaling benchmark's small grid")
+    p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
+    p.set_defaults(func=cmd_bench)
     return parser
 
 
@@ -484,6 +547,7 @@ def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
+        _check_compile_environment()
         return args.func(args)
     except (ParameterError, UsageError) as exc:
         print(f"tripedal: error: {exc}", file=sys.stderr)

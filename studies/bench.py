@@ -1,0 +1,97 @@
+"""``tripedal bench``: rerun the benchmark measurements and print their ratios.
+
+Each section is its benchmark module's own measurement (see BENCHMARKS.md for what they mean):
+
+1. templates: fixed point + multipliers vs SciPy + finite differences (``studies.benchmark``);
+   median of 7 runs, ``--quick`` 3.
+2. the hopper compiled vs in CasADi's VM, both against SciPy + FD (``studies.benchmark_compiled``).
+3. the robot's dynamics per call: Pinocchio vs CasADi VM vs compiled (``studies.benchmark_dynamics``;
+   2000 calls, ``--quick`` 300).
+4. the robot's map + exact Jacobian vs SciPy + Pinocchio + FD, with the map also built in the VM and
+   compiled (``studies.benchmark_robot_map``, policies never and always): several minutes
+   (the orbit is found first), so ``--quick`` skips it.
+5. sweep scaling over executors (``studies.benchmark_scaling``, its quick grid under ``--quick``).
+
+The machine's load average is recorded before and after: the numbers are wall times, and other
+work on the machine inflates them (the ratios of one section come from the same run).
+"""
+from __future__ import annotations
+
+import os
+import platform
+import time
+
+
+def _scaling(quick: bool) -> dict:
+    try:
+        from studies import benchmark_scaling
+    except ImportError as exc:
+        return {"skipped": f"studies.benchmark_scaling could not be imported ({exc})"}
+    return {"result": benchmark_scaling.measure(quick=quick)}
+
+
+def run(quick: bool = False, log=None) -> dict:
+    """Every section's result (JSON-safe), with the load average before and after."""
+    import casadi
+    import scipy
+
+    from stability import compiled
+    from studies import benchmark, benchmark_compiled, benchmark_dynamics
+    from studies.jsonio import json_safe
+
+    say = log or (lambda msg: None)
+    out: dict = {"quick": quick, "load_before": list(os.getloadavg()), "cpus": os.cpu_count(),
+                 "python": platform.python_version(), "casadi": casadi.__version__, "scipy": scipy.__version__,
+                 "compiler": compiled.find_compiler(), "cache_directory": str(compiled.cache_dir()),
+                 "sections": {}, "seconds": {}}
+
+    def section(name, fn):
+        say(f"{name} ...")
+        t0 = time.perf_counter()
+        out["sections"][name] = fn()
+        out["seconds"][name] = time.perf_counter() - t0
+
+    section("templates", lambda: benchmark.run(3 if quick else 7))
+    section("hopper_compiled", lambda: benchmark_compiled.run(3 if quick else 5))
+    section("robot_dynamics", lambda: benchmark_dynamics.run(300 if quick else 2000))
+    if quick:
+        out["sections"]["robot_map"] = {"skipped": "--quick: the robot's map + Jacobian takes several minutes"}
+    else:
+        from studies import benchmark_robot_map
+
+        section("robot_map", lambda: benchmark_robot_map.run(repeat=3, tripedal_fd=False, policies=("never", "always"),
+                                                             log=lambda *a: say("robot map: " + " ".join(map(str, a)))))
+    section("scaling", lambda: _scaling(quick))
+    out["load_after"] = list(os.getloadavg())
+    return json_safe(out)
+
+
+def format_report(r: dict) -> str:
+    from studies import benchmark, benchmark_compiled, benchmark_dynamics
+
+    s = r["sections"]
+    load = lambda a: ", ".join(f"{x:.2f}" for x in a)   # noqa: E731
+    parts = [f"tripedal bench{' --quick' if r['quick'] else ''}: {r['cpus']} CPUs, Python {r['python']}, "
+             f"CasADi {r['casadi']}, SciPy {r['scipy']}, compiler {r['compiler'] or 'none'}; load average "
+             f"(1, 5, 15 min) {load(r['load_before'])} before, {load(r['load_after'])} after"]
+    if r["load_before"][0] > 0.5 * r["cpus"] or r["load_after"][0] > 0.5 * r["cpus"]:
+        parts.append("NOTE: other work was running on this machine; absolute times are inflated")
+    parts += ["", "## Templates: fixed point + multipliers vs SciPy + FD", benchmark.table(s["templates"]),
+              "", "## Compiled vs CasADi VM: hopper", benchmark_compiled.format_table(s["hopper_compiled"]),
+              "", "## Robot dynamics per call", benchmark_dynamics.table(s["robot_dynamics"]),
+              "", "## Robot map + Jacobian vs SciPy + Pinocchio + FD"]
+    if "skipped" in s["robot_map"]:
+        parts.append(f"skipped: {s['robot_map']['skipped']}")
+    else:
+        from studies import benchmark_robot_map
+
+        parts.append(benchmark_robot_map.format_table(s["robot_map"]))
+    parts += ["", "## Sweep scaling"]
+    if "skipped" in s["scaling"]:
+        parts.append(f"skipped: {s['scaling']['skipped']}")
+    else:
+        from studies import benchmark_scaling
+
+        parts.append(benchmark_scaling.format_table(s["scaling"]["result"]))
+    parts += ["", "section times: " + ", ".join(f"{k} {v:.0f} s" for k, v in r["seconds"].items())]
+    return "\n".join(parts)
