@@ -68,7 +68,8 @@ def compute_anchor(out: Path, workers: int, progress: bool) -> Path:
 def compute_cot(out: Path, workers: int, progress: bool) -> Path:
     from studies.cot_study import cot_study
 
-    res = cot_study(COT_KST, out / "studies" / "cot", workers=workers, progress=progress)
+    # the orbits' cross-checks are carried by the anchor branch; here Newton + exact Jacobian only
+    res = cot_study(COT_KST, out / "studies" / "cot", workers=workers, progress=progress, check=False)
     res.pop("branches", None)   # the rows and ratios carry what the figures need
     return _write(out / "cot.json", {**res, "provenance": _provenance("cot")})
 
