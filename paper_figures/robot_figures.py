@@ -170,7 +170,8 @@ def draw_map(d: dict, out_dir: Path, name: str) -> list[Path]:
         for j in range(len(v2)):
             for i in range(len(v1)):
                 txt = f"{grid[j, i]:.2f}" if np.isfinite(grid[j, i]) else "none"
-                ax.text(v1[i], v2[j], txt, ha="center", va="center", color="w", fontsize=8)
+                light = np.isfinite(grid[j, i]) and grid[j, i] > 0.75
+                ax.text(v1[i], v2[j], txt, ha="center", va="center", color="k" if light else "w", fontsize=8)
         ax.set_xlabel(n1); ax.set_ylabel(f"{n2} [m]")
         ax.set_title(f"stability map, {d['gait']} ({d['calibration']})")
         return save(fig, out_dir, name)
