@@ -54,7 +54,8 @@ AUTO_MIN_INSTRUCTIONS = 1000
 #: Flags of the functions evaluated in the hot loops: the function and its first forward derivative.
 HOT_FLAGS = ("-O1",)
 #: Flags of the derivatives CasADi needs to *build* its sensitivity integrators but rarely calls:
-#: the second forward derivative and the Jacobian. -O1 costs minutes on the robot's, -O0 seconds.
+#: the second forward derivative and the Jacobian (on the robot's triple-stance vector field gcc
+#: took 111 s for the former at -O1 and 3 s at -O0, with no measurable change in the map's speed).
 COLD_FLAGS = ("-O0",)
 #: s; a compiler process taking longer than this is stopped and the function stays in the VM.
 COMPILE_TIMEOUT = 1800.0

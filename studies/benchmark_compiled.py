@@ -42,7 +42,8 @@ def _build(policy: str, model, p):
     pmap = PoincareMap(model.system, model.section, fp.sequence, compile=policy)
     build = time.perf_counter() - t0
     stats = {"libraries_compiled": compiled.STATS.compiled - before.compiled,
-             "libraries_from_disk": compiled.STATS.disk_hits - before.disk_hits,
+             "libraries_loaded": (compiled.STATS.disk_hits - before.disk_hits
+                                  + compiled.STATS.memory_hits - before.memory_hits),
              "compile_s": compiled.STATS.compile_seconds - before.compile_seconds}
     return num, pmap, fp, build, stats
 
@@ -90,7 +91,7 @@ def format_table(r: dict) -> str:
     elif cc["libraries_compiled"]:
         note = f"cold cache: {cc['libraries_compiled']} libraries compiled in {cc['compile_s']:.2f} s"
     else:
-        note = f"warm cache: {cc['libraries_from_disk']} libraries loaded, nothing compiled"
+        note = f"warm cache: {cc['libraries_loaded']} libraries loaded, nothing compiled"
     lines = [f"hopper {case}, compiled vs CasADi VM ({note})",
              "| | fixed point (ms) | SciPy+FD (ms) | ratio | vector field (us) | map value (ms) | map + Jacobian (ms) | build (s) |",
              "|---|---|---|---|---|---|---|---|"]

@@ -84,6 +84,7 @@ def _time_map_under(policy: str, system, section, fp, p, repeat: int, J_referenc
         value.append(time.perf_counter() - t0)
     return {"map_build_s": build, "libraries_compiled": compiled.STATS.compiled - before.compiled,
             "libraries_from_disk": compiled.STATS.disk_hits - before.disk_hits,
+            "libraries_in_memory": compiled.STATS.memory_hits - before.memory_hits,
             "compile_s": compiled.STATS.compile_seconds - before.compile_seconds,
             "map_jacobian_first_s": first_s, "map_jacobian_s_median": statistics.median(jac),
             "map_value_s_median": statistics.median(value),
@@ -235,8 +236,14 @@ def format_table(r: dict) -> str:
     if "tripedal_fd" in r:
         lines.append(f"{'(c) tripedal map value, central FD (reference)':58s} {r['tripedal_fd']['fd_jacobian_s']:10.3f}")
     for policy, q in r.get("policies", {}).items():
-        cache = (f"{q['libraries_compiled']} libraries compiled in {q['compile_s']:.1f} s" if q["libraries_compiled"]
-                 else f"{q['libraries_from_disk']} libraries from the cache")
+        if q["libraries_compiled"]:
+            cache = f"{q['libraries_compiled']} libraries compiled in {q['compile_s']:.1f} s"
+        elif q["libraries_from_disk"]:
+            cache = f"{q['libraries_from_disk']} libraries from the disk cache"
+        elif q.get("libraries_in_memory"):
+            cache = f"{q['libraries_in_memory']} libraries already loaded"
+        else:
+            cache = "all in the VM"
         label = f"(a') compile = {policy}: map + exact Jacobian, warm"
         lines.append(f"{label:58s} {q['map_jacobian_s_median']:10.3f}   ratio (b) / this "
                      f"{q['ratio_baseline_over_this']:.2f}")

@@ -21,7 +21,7 @@ SCALING = {"grid": {"kt": [2.0, 7.5, 3], "c": [11.9, 12.5, 2]}, "points": 6, "cp
 
 
 def _hopper_result():
-    row = {"compiled": True, "libraries_compiled": 0, "libraries_from_disk": 3, "compile_s": 0.0, "build_s": 0.1,
+    row = {"compiled": True, "libraries_compiled": 0, "libraries_loaded": 3, "compile_s": 0.0, "build_s": 0.1,
            "fixed_point_s": 0.02, "baseline_s": 0.03, "ratio_baseline_over_this": 1.5, "vector_field_us": 0.7,
            "map_value_ms": 0.6, "map_jacobian_ms": 2.5}
     return {"case": {"kt": 5.5, "c": 11.9}, "policies": {"never": row, "always": row},
@@ -77,7 +77,7 @@ def test_hopper_compiled_vs_vm_benchmark(tmp_path, monkeypatch):
     r = benchmark_compiled.run(repeat=1)
     vm, cc = r["policies"]["never"], r["policies"]["always"]
     assert cc["compiled"] and not vm["compiled"] and vm["libraries_compiled"] == 0
-    assert cc["libraries_compiled"] + cc["libraries_from_disk"] >= 2   # the map's stance field, the simulation
+    assert cc["libraries_compiled"] + cc["libraries_loaded"] >= 2   # the map's stance field, the simulation
     assert abs(r["multiplier_compiled_minus_vm"]) < 1e-10
     assert abs(cc["multiplier"] - 0.79025736) < 1e-8 and cc["multiplier_abs_diff_vs_baseline"] < 1e-6
     assert all(v > 0 for v in r["compiled_over_vm"].values())
