@@ -22,12 +22,15 @@ from robots.registry import get_model
 from studies.orbits import find_orbit
 
 QUICK = dict(kt_points=3, kt_range=(2.0, 6.0), hops=8)
+#: the template figures, computed here; the robot's are drawn from stored studies
+#: (tests/test_robot_figures.py)
+TEMPLATE_FIGURES = [kt1.NAME, *limit_cycles.FIGURES]
 
 
 @pytest.fixture(scope="module")
 def figures(tmp_path_factory):
     out = tmp_path_factory.mktemp("figures")
-    paths = paper_figures.generate(out, progress=False, **QUICK)
+    paths = paper_figures.generate(out, only=TEMPLATE_FIGURES, progress=False, **QUICK)
     return out, paths
 
 
@@ -37,7 +40,7 @@ def _data(out, name):
 
 def test_png_and_pdf_for_every_figure(figures):
     out, paths = figures
-    for name in paper_figures.FIGURES:
+    for name in TEMPLATE_FIGURES:
         for ext in ("png", "pdf"):
             f = out / f"{name}.{ext}"
             assert f in paths and f.exists() and f.stat().st_size > 10_000, f
@@ -129,7 +132,7 @@ def test_unknown_figure_name_is_a_clear_error(tmp_path):
 
 def test_redraw_from_data_does_not_recompute(figures, monkeypatch):
     out, _ = figures
-    before = {n: (out / "data" / f"{n}.json").read_text() for n in paper_figures.FIGURES}
+    before = {n: (out / "data" / f"{n}.json").read_text() for n in TEMPLATE_FIGURES}
     (out / "kt1.png").unlink()
 
     def boom(*a, **k):
@@ -137,7 +140,7 @@ def test_redraw_from_data_does_not_recompute(figures, monkeypatch):
 
     monkeypatch.setattr(kt1, "compute", boom)
     monkeypatch.setattr(limit_cycles, "compute", boom)
-    paths = paper_figures.generate(out, progress=False, **QUICK)
+    paths = paper_figures.generate(out, only=TEMPLATE_FIGURES, progress=False, **QUICK)
     assert (out / "kt1.png").exists() and out / "kt1.png" in paths
     for n, text in before.items():
         assert (out / "data" / f"{n}.json").read_text() == text
