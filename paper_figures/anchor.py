@@ -4,7 +4,7 @@ One row per force calibration, three panels: (a) apex height vs k_st, robot and 
 (matched; and the literal k_t = k_st template where it differs), with affine fits; (b) the
 Floquet multipliers in the complex plane (robot: impact zeros left out; template: crosses);
 (c) the stance arcs in the AD law's plane (x1 = chi_bar - rho_bar, x2 = chi_bar'/omega_ss),
-robot solid, template dashed, one colour per gain.  The verdict per gain is in the row title.
+robot solid, template dashed, one colour per gain.  The verdicts are counted in the row's first title.
 """
 from __future__ import annotations
 
@@ -48,7 +48,12 @@ def draw_anchor(result: dict, base) -> list[Path]:
                 ax.text(0.5, 0.5, "no robot orbit", transform=ax.transAxes, ha="center", color="C0")
             ax.set_xlabel("k_st"); ax.set_ylabel("apex height [m]")
             ratio = e["summary"].get("slope_ratio")
-            ax.set_title(f"{cal}: apex vs gain" + (f" (slope ratio {ratio:.2f})" if ratio else ""))
+            counts = {}
+            for p in e["points"]:
+                counts[p["verdict"]] = counts.get(p["verdict"], 0) + 1
+            verdicts = ", ".join(f"{v} at {n}/{len(e['points'])}" for v, n in counts.items())
+            ax.set_title(f"{cal}: apex vs gain" + (f" (slope ratio {ratio:.2f})" if ratio else "") +
+                         f"\n{verdicts}", fontsize=10)
             ax.legend(fontsize=8)
 
             ax = row[1]
@@ -62,10 +67,10 @@ def draw_anchor(result: dict, base) -> list[Path]:
                 if tr.get("converged"):
                     m = [complex(q["re"], q["im"]) for q in tr["multipliers"]]
                     ax.plot([z.real for z in m], [z.imag for z in m], "x", color=c, ms=8, mew=2)
-            ax.set_aspect("equal"); ax.set_xlim(-1.1, 1.1); ax.set_ylim(-1.1, 1.1)
+            ax.set_aspect("equal", adjustable="box"); ax.set_xlim(-1.1, 1.1); ax.set_ylim(-1.1, 1.1)
             ax.set_xlabel("Re"); ax.set_ylabel("Im"); ax.set_title("multipliers (o robot, x template)")
             if any(r["converged"] for r in e["robot"]):
-                ax.legend(fontsize=7, loc="lower left")
+                ax.legend(fontsize=6, loc="lower left", ncol=2, title="k_st", title_fontsize=6)
 
             ax = row[2]
             for c, r, tr in zip(colours, e["robot"], e["template"]):
@@ -74,9 +79,7 @@ def draw_anchor(result: dict, base) -> list[Path]:
                 if tr.get("converged"):
                     a = np.asarray(tr["arc"]); ax.plot(a[:, 0] * 1e3, a[:, 1] * 1e3, color=c, lw=1, ls="--")
             ax.set_xlabel("x1 = deflection [mm]"); ax.set_ylabel("x2 = rate / omega_ss [mm]")
-            verdicts = ", ".join(f"{p['kst']:g}: {p['verdict']}" for p in e["points"])
             ax.set_title("stance arcs (solid robot, dashed template)")
-            row[0].annotate(verdicts, (0, -0.22), xycoords="axes fraction", fontsize=8)
         fig.suptitle(f"anchoring test, gait {result['gait']}")
         fig.tight_layout()
         paths = [base.with_suffix(".png"), base.with_suffix(".pdf")]

@@ -86,8 +86,9 @@ def _com_series(h, traj, p) -> dict:
             v = np.array(x[h.nq:])
             pin.centerOfMass(h.pin_model, data, q, v)
             pin.framesForwardKinematics(h.pin_model, data, q)
-            t.append(float(ti)); z.append(float(data.com[0][2])); vz.append(float(data.vcom[0][2]))
-            zm.append(float(data.oMf[marker].translation[2]))
+            # stored to 1e-6 (s, m, m/s): a figure's resolution, a third of the file
+            t.append(round(float(ti), 6)); z.append(round(float(data.com[0][2]), 6))
+            vz.append(round(float(data.vcom[0][2]), 6)); zm.append(round(float(data.oMf[marker].translation[2]), 6))
     return {"t": t, "com_height": z, "com_vertical_velocity": vz, "marker_height": zm}
 
 
@@ -124,7 +125,7 @@ def compute_cycles(out: Path, workers: int, progress: bool) -> Path:
             try:
                 traj = simulate(model.system, x0, p, sec.mode, t_max=model.max_period * CYCLE_HOPS,
                                 stop_at=(sec.mode, sec.guard), stop_count=CYCLE_HOPS, start_guard=sec.guard,
-                                dense_points=40)
+                                dense_points=25)
             except SimulationError as exc:
                 entry.setdefault("attempts", []).append({"start": label, "error": f"{type(exc).__name__}: {exc}"})
                 continue
