@@ -219,17 +219,32 @@ def cmd_sweep(args) -> int:
     return 0
 
 
-def cmd_anchor(args) -> int:
-    from studies.anchor import anchor_study, format_anchor
+def _study_gains(args):
+    """--kst START:STOP:COUNT and --workers of the robot studies (anchor, cot), checked."""
     from studies.sweeps import parse_vary
 
     try:
         _, kst = parse_vary(f"kst={args.kst}")
     except ValueError as exc:
         raise UsageError(f"--kst {args.kst!r}: {exc}") from None
-    calibrations = ("voltage", "template") if args.calibration == "both" else (args.calibration,)
     if args.workers < 1:
         raise UsageError(f"--workers must be >= 1, got {args.workers}")
+    return kst
+
+
+def _write_study(out_dir, name: str, result: dict) -> Path:
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    path = out / f"{name}.json"
+    path.write_text(json.dumps(result, indent=1, allow_nan=False) + "\n")
+    return path
+
+
+def cmd_anchor(args) -> int:
+    from studies.anchor import anchor_study, format_anchor
+
+    kst = _study_gains(args)
+    calibrations = ("voltage", "template") if args.calibration == "both" else (args.calibration,)
     try:
         from robots.registry import get_model
 
@@ -239,9 +254,8 @@ def cmd_anchor(args) -> int:
     print(f"tripedal: anchor: robot orbits at {len(kst)} gains x {len(calibrations)} calibration(s) "
           f"(minutes each; resumable in {args.out})", file=sys.stderr)
     result = anchor_study(args.gait, kst, args.out, calibrations, workers=args.workers, progress=not args.quiet)
+    _write_study(args.out, "anchor", result)
     out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    (out / "anchor.json").write_text(json.dumps(result, indent=1, allow_nan=False) + "\n")
     from paper_figures.anchor import draw_anchor
 
     files = draw_anchor(result, out / "anchor")
@@ -278,19 +292,13 @@ def cmd_continuation(args) -> int:
 
 def cmd_cot(args) -> int:
     from studies.cot_study import cot_study, format_cot
-    from studies.sweeps import parse_vary
 
-    try:
-        _, kst = parse_vary(f"kst={args.kst}")
-    except ValueError as exc:
-        raise UsageError(f"--kst {args.kst!r}: {exc}") from None
-    if args.workers < 1:
-        raise UsageError(f"--workers must be >= 1, got {args.workers}")
+    kst = _study_gains(args)
     print(f"tripedal: cot: robot orbits of 2 fore-aft gaits at {len(kst)} gains (minutes each; resumable in "
           f"{args.out})", file=sys.stderr)
     result = cot_study(kst, args.out, args.calibration, workers=args.workers, progress=not args.quiet)
-    out = Path(args.out)
-    (out / "cot.json").write_text(json.dumps(result, indent=1, allow_nan=False) + "\n")
+    path = _write_study(args.out, "cot", result)
+    print(f"tripedal: cot: {path}", file=sys.stderr)
     if args.json:
         _print_json(result)
     else:
