@@ -107,12 +107,14 @@ def claims_section(out_dir: Path, robot_data) -> list[str]:
             "| claim | paper | model | verdict |", "|---|---|---|---|"]
     kt1 = _load(out_dir, "kt1")
     if kt1:
-        s = next(iter(kt1["series"].values()))
-        f = s["fits"]["apex_height"]
-        v = affine_verdict(f)
+        parts, verdicts = [], []
+        for s in kt1["series"].values():
+            f = s["fits"]["apex_height"]
+            verdicts.append(affine_verdict(f).startswith("affine"))
+            parts.append(f"{s['label']}: apex {affine_verdict(f)} (max residual {f['relative_max_residual']:.1e} of "
+                         f"the span), liftoff speed {affine_verdict(s['fits']['liftoff_speed'])}")
         _claim(rows, "template apex height affine in k_t (fig:kt1)", "affine (De & Koditschek 2015)",
-               f"{s['label']}: max residual {f['relative_max_residual']:.2e} of the span; liftoff speed: "
-               f"{affine_verdict(s['fits']['liftoff_speed'])}", "agree" if v.startswith("affine") else "disagree")
+               "; ".join(parts), "agree" if all(verdicts) else "partly" if any(verdicts) else "disagree")
     else:
         _claim(rows, "template apex height affine in k_t (fig:kt1)", "affine", "kt1 not generated", "not checked")
     try:
@@ -135,7 +137,7 @@ def claims_section(out_dir: Path, robot_data) -> list[str]:
         stable = [r for r in rob if r["stable"]]
         _claim(rows, "stable vertical tripedal pronking at k_st 5.5 ... 7.5", "stable limit cycles (mocap, 20 pronks)",
                f"voltage calibration: orbits at {len(rob)} of {len(e['robot'])} gains, stable at {len(stable)}, "
-               f"max |multiplier| {min(r['max_abs_multiplier'] for r in rob):.3f} to "
+               f"max abs multiplier {min(r['max_abs_multiplier'] for r in rob):.3f} to "
                f"{max(r['max_abs_multiplier'] for r in rob):.3f}" if rob else "no orbit",
                "agree" if rob and len(stable) == len(e["robot"]) else "partly" if stable else "disagree")
         fit = e["apex_vs_gain"]["robot_fit_vs_kst"]
@@ -158,8 +160,12 @@ def claims_section(out_dir: Path, robot_data) -> list[str]:
         for cal, ent in anchor["calibrations"].items():
             summ = ent["summary"]
             failed = ", ".join(summ["failed_criteria"]) or "none"
+            counts: dict = {}
+            for v in summ["verdicts"].values():
+                counts[v] = counts.get(v, 0) + 1
+            per_gain = ", ".join(f"{v} at {n} of {len(summ['verdicts'])} gains" for v, n in counts.items())
             _claim(rows, f"three legs anchor the AD template ({cal} calibration)", "hypothesis (Sec. III-A)",
-                   f"{summ['verdict']}; verdicts {summ['verdicts']}; failing: {failed}",
+                   f"{summ['verdict']} ({per_gain}); failing: {failed}",
                    "agree" if summ["verdict"].startswith("anchored at every") else
                    "partly" if summ["anchored_at"] else "disagree")
     else:
