@@ -177,7 +177,8 @@ def claims_section(out_dir: Path, robot_data) -> list[str]:
             ok = [r for r in g if r["converged"]]
             _claim(rows, f"{gait} pronking exists", "demonstrated on the robot",
                    f"orbits at {len(ok)} of {len(g)} gains ({sum(1 for r in ok if r.get('stable'))} stable)"
-                   + ("" if ok else f"; {str(g[0].get('error'))[:160]}"),
+                   + ("" if ok else f"; none found from the start pose (one reached otherwise is not excluded): "
+                                    f"{str(g[0].get('error'))[:160]}"),
                    "agree" if ok and all(r.get("stable") for r in ok) else "partly" if ok else "disagree")
             s = sorted((r for r in ok if r.get("sigma_paper") is not None), key=lambda r: r["fore_aft_speed_m_s"])
             if len(s) >= 2:
