@@ -137,11 +137,15 @@ def cmd_fixed_point(args) -> int:
             from robots.registry import get_model
             from studies.robot_orbits import reach_by_homotopy
 
+            from studies.robot_orbits import check_homotopy_pair
+
             options = {**_model_options(args), "gait": args.from_gait}
             try:
                 source = get_model("minitaur", **options)
+                check_homotopy_pair(model, source, f"--from-gait {args.from_gait}")
             except ValueError as exc:
-                raise UsageError(f"--from-gait {args.from_gait!r}: {exc}") from None
+                raise UsageError(str(exc) if str(exc).startswith("--from-gait") else
+                                 f"--from-gait {args.from_gait!r}: {exc}") from None
             print(f"tripedal: minitaur: the {args.from_gait} orbit (settled pronk + Newton), carried to "
                   f"{args.gait or 'the default gait'} by homotopy, then the cross-checks (several minutes)",
                   file=sys.stderr)

@@ -272,6 +272,14 @@ def find_robot_orbit(model: Model, params: Mapping[str, float], hops_to_settle: 
     return fp, json_safe(out)
 
 
+def check_homotopy_pair(model: Model, source: Model, source_label: str = "source model") -> None:
+    """Raise ValueError unless ``source`` is the same robot as ``model`` (parameters, section)."""
+    if list(source.system.parameter_names) != list(model.system.parameter_names) or \
+            source.section.coordinate_names != model.section.coordinate_names:
+        raise ValueError(f"{source_label} and the target gait differ in their parameters or section coordinates: "
+                         "homotopy needs the same robot (the same missing leg)")
+
+
 def reach_by_homotopy(model: Model, params: Mapping[str, float], source: Model,
                       source_params: Mapping[str, float], *, source_label: str = "source model",
                       steps: int = 8, hops_to_settle: int = 20,
@@ -288,10 +296,7 @@ def reach_by_homotopy(model: Model, params: Mapping[str, float], source: Model,
     """
     from stability.continuation import homotopy
 
-    if list(source.system.parameter_names) != list(model.system.parameter_names) or \
-            source.section.coordinate_names != model.section.coordinate_names:
-        raise ValueError(f"source model {source.name!r} and target model {model.name!r} differ in their "
-                         "parameters or section coordinates: homotopy needs the same robot (same missing leg)")
+    check_homotopy_pair(model, source, source_label)
     opts = dict(ROBOT_INTEGRATOR)
     t0 = time.perf_counter()
     src_fp, _ = find_robot_orbit(source, source_params, hops_to_settle, check=False, report=False, tol=tol)

@@ -147,6 +147,9 @@ def test_continuation_json_reports_points_events_and_the_stop(capsys, tmp_path):
     (["continuation", "hopper", "--set", "kt=2", "--parameter", "kt", "--to", "2"], "--to"),
     (["anchor", "--gait", "no-such-gait"], "no-such-gait"),
     (["anchor", "--kst", "5:6"], "--kst"),
+    (["fixed-point", "hopper", "--set", "kt=3", "--from-gait", "tripedal-vertical"], "--from-gait"),
+    (["fixed-point", "minitaur", "--gait", "tripedal-fore-aft", "--from-gait", "quadrupedal-fore-aft"],
+     "quadrupedal-fore-aft"),
 ])
 def test_continuation_and_anchor_bad_input_exit_2(capsys, argv, needle):
     code, _, err = run(capsys, *argv)
