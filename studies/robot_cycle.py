@@ -22,9 +22,9 @@ from typing import Mapping
 
 import numpy as np
 import pinocchio as pin
-from scipy.integrate import simpson
+from scipy.integrate import simpson, trapezoid
 
-from robots.minitaur.hybrid import mode_legs
+from robots.minitaur.hybrid import kinetic_energy, mode_legs, normalised_q, rpy
 from robots.minitaur.model import leg_indices
 from robots.model import Model
 from stability import first_return
@@ -61,12 +61,6 @@ class OrbitSamples:
         return np.any(np.vstack([self.in_stance[l] for l in self.legs]), axis=0)
 
 
-def _rpy(q) -> tuple[float, float, float]:
-    quat = np.asarray(q[3:7]) / np.linalg.norm(q[3:7])
-    r, p, y = pin.rpy.matrixToRpy(pin.Quaternion(quat).toRotationMatrix())
-    return float(r), float(p), float(y)
-
-
 def sample_orbit(model: Model, params: Mapping[str, float], z, points: int = CYCLE_POINTS) -> OrbitSamples:
     """Sample one period of the orbit through the apex point ``z`` of the robot ``model``."""
     h = model.details
@@ -94,13 +88,13 @@ def sample_orbit(model: Model, params: Mapping[str, float], z, points: int = CYC
     nq = h.nq
     com_z, com_vz, roll, pitch = [], [], [], []
     for x in X:
-        q = np.array(x[:nq]); q[3:7] /= np.linalg.norm(q[3:7])
+        q = normalised_q(h, x)
         v = np.array(x[nq:])
         pin.centerOfMass(h.pin_model, data, q, v)
         com_z.append(float(data.com[0][2])); com_vz.append(float(data.vcom[0][2]))
-        r_, p_, _ = _rpy(q)
+        r_, p_, _ = rpy(q[3:7])
         roll.append(r_); pitch.append(p_)
-    yaw0 = _rpy(X[0, :nq])[2]
+    yaw0 = rpy(X[0, 3:7])[2]
     heading = np.array([math.cos(yaw0), math.sin(yaw0)])
     forward = (X[:, :2] - X[0, :2]) @ heading
     return OrbitSamples(
@@ -115,14 +109,10 @@ def sample_orbit(model: Model, params: Mapping[str, float], z, points: int = CYC
         electrical_power=np.array([float(o["electrical_power"]) for o in out_rows]),
         mechanical_power=np.array([float(o["mechanical_power"]) for o in out_rows]),
         period=float(traj.t[-1] - traj.t[0]), forward_per_hop=float(forward[-1]),
-        impact_losses_J=tuple(_kinetic(h, e.state_before) - _kinetic(h, e.state_after)
+        impact_losses_J=tuple(kinetic_energy(h, e.state_before) - kinetic_energy(h, e.state_after)
                               for e in traj.events if e.guard.startswith("touchdown_")),
     )
 
-
-def _kinetic(h, x) -> float:
-    q = np.array(x[: h.nq]); q[3:7] /= np.linalg.norm(q[3:7])
-    return float(pin.computeKineticEnergy(h.pin_model, h.pin_model.createData(), q, np.asarray(x[h.nq:])))
 
 
 def time_average(samples: OrbitSamples, values: np.ndarray, mask: np.ndarray | None = None) -> float:
@@ -138,7 +128,7 @@ def time_average(samples: OrbitSamples, values: np.ndarray, mask: np.ndarray | N
         if mask is not None and not np.all(mask[sel]):
             continue
         ts = samples.t[sel]
-        total += float(simpson(values[sel], x=ts)) if ts.size >= 3 else 0.5 * float((values[sel].sum()) * (ts[-1] - ts[0]))
+        total += float(simpson(values[sel], x=ts) if ts.size >= 3 else trapezoid(values[sel], x=ts))
         duration += float(ts[-1] - ts[0])
     if duration <= 0.0:
         raise ValueError("time_average: the mask selects no segment of positive duration")

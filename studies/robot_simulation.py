@@ -16,14 +16,9 @@ import casadi as ca
 import numpy as np
 import pinocchio as pin
 
-from robots.minitaur.hybrid import mode_legs
+from robots.minitaur.hybrid import mode_legs, rpy
 from robots.model import Model
 from stability import simulate
-
-
-def _rpy(q) -> tuple[float, float, float]:
-    quat = np.asarray(q[3:7]) / np.linalg.norm(q[3:7])
-    return tuple(float(a) for a in pin.rpy.matrixToRpy(pin.Quaternion(quat).toRotationMatrix()))
 
 
 def run_robot_simulation(model: Model, params: Mapping[str, float], hops: int = 10, out_dir=None,
@@ -91,7 +86,7 @@ def trajectory_rows(h, traj, p) -> list[dict]:
         for t, x in zip(seg.t, seg.x):
             q, v = x[: h.nq], x[h.nq:]
             out = h.unpack_outputs(seg.mode, outputs(x, p))
-            roll, pitch, yaw = _rpy(q)
+            roll, pitch, yaw = rpy(q[3:7])
             rot = pin.Quaternion(np.asarray(q[3:7]) / np.linalg.norm(q[3:7])).toRotationMatrix()
             vel = rot @ v[:3]
             row = {"time_s": float(t), "mode": seg.mode, "x_m": q[0], "y_m": q[1], "z_m": q[2],

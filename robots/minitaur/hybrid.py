@@ -623,7 +623,8 @@ def model_from_hybrid(h: MinitaurHybrid) -> Model:
 # Diagnostics
 
 
-def _rpy(quat_xyzw) -> tuple[float, float, float]:
+def rpy(quat_xyzw) -> tuple[float, float, float]:
+    """Roll, pitch, yaw [rad] of the trunk quaternion (x, y, z, w), normalised first."""
     rot = pin.Quaternion(np.asarray(quat_xyzw) / np.linalg.norm(quat_xyzw)).toRotationMatrix()
     roll, pitch, yaw = pin.rpy.matrixToRpy(rot)
     return float(roll), float(pitch), float(yaw)
@@ -660,10 +661,10 @@ def diagnostics(h: MinitaurHybrid, trajectory, params: Mapping[str, float]) -> d
                  "reason": "normal force" if e.guard.startswith("liftoff_force") else "extension at rest length"}
                 for e in trajectory.events if e.guard.startswith("liftoff_")]
     touchdowns = [e for e in trajectory.events if e.guard.startswith("touchdown_")]
-    losses = [_kinetic(h, e.state_before) - _kinetic(h, e.state_after) for e in touchdowns]
+    losses = [kinetic_energy(h, e.state_before) - kinetic_energy(h, e.state_after) for e in touchdowns]
     xs = trajectory.x
-    rpy = np.array([_rpy(x[3:7]) for x in xs])
-    yaw0 = rpy[0, 2]
+    angles = np.array([rpy(x[3:7]) for x in xs])
+    yaw0 = angles[0, 2]
     t = trajectory.t
     dx = xs[-1, :2] - xs[0, :2]
     forward = math.cos(yaw0) * dx[0] + math.sin(yaw0) * dx[1]
@@ -672,7 +673,7 @@ def diagnostics(h: MinitaurHybrid, trajectory, params: Mapping[str, float]) -> d
     data = h.pin_model.createData()
 
     def heights(x):
-        q = _normalised_q(h, x)
+        q = normalised_q(h, x)
         pin.framesForwardKinematics(h.pin_model, data, q)
         return {"com": float(pin.centerOfMass(h.pin_model, data, q)[2]), "trunk": float(q[2]),
                 "marker": float(data.oMf[marker].translation[2])}
@@ -686,29 +687,31 @@ def diagnostics(h: MinitaurHybrid, trajectory, params: Mapping[str, float]) -> d
         "liftoffs": liftoffs,
         "impact_losses_J": losses,
         "simultaneous_events": sum(1 for e in trajectory.events if e.simultaneous),
-        "roll_amplitude": float(np.ptp(rpy[:, 0])), "pitch_amplitude": float(np.ptp(rpy[:, 1])),
-        "max_abs_roll": float(np.max(np.abs(rpy[:, 0]))), "max_abs_pitch": float(np.max(np.abs(rpy[:, 1]))),
+        "roll_amplitude": float(np.ptp(angles[:, 0])), "pitch_amplitude": float(np.ptp(angles[:, 1])),
+        "max_abs_roll": float(np.max(np.abs(angles[:, 0]))), "max_abs_pitch": float(np.max(np.abs(angles[:, 1]))),
         "fore_aft_speed": float(forward / (t[-1] - t[0])) if t[-1] > t[0] else 0.0,
-        "yaw_drift": float(np.unwrap(rpy[:, 2])[-1] - yaw0),
+        "yaw_drift": float(np.unwrap(angles[:, 2])[-1] - yaw0),
         "apex_heights": [heights(e.state_before) for e in apexes],
         "status": trajectory.status, "reason": trajectory.reason,
     }
 
 
-def _normalised_q(h: MinitaurHybrid, x) -> np.ndarray:
+def normalised_q(h: MinitaurHybrid, x) -> np.ndarray:
+    """The configuration part of the state x with its quaternion normalised."""
     q = np.array(x[: h.nq], dtype=float)
     q[3:7] /= np.linalg.norm(q[3:7])
     return q
 
 
-def _kinetic(h: MinitaurHybrid, x) -> float:
+def kinetic_energy(h: MinitaurHybrid, x) -> float:
+    """Kinetic energy [J] of the state x (Pinocchio's computeKineticEnergy)."""
     data = h.pin_model.createData()
-    return float(pin.computeKineticEnergy(h.pin_model, data, _normalised_q(h, x), np.asarray(x[h.nq:])))
+    return float(pin.computeKineticEnergy(h.pin_model, data, normalised_q(h, x), np.asarray(x[h.nq:])))
 
 
 def mechanical_energy(h: MinitaurHybrid, x) -> float:
     """Kinetic + potential energy [J] (Pinocchio's computeKineticEnergy / computePotentialEnergy)."""
     data = h.pin_model.createData()
-    q = _normalised_q(h, x)
+    q = normalised_q(h, x)
     return float(pin.computeKineticEnergy(h.pin_model, data, q, np.asarray(x[h.nq:]))
                  + pin.computePotentialEnergy(h.pin_model, data, q))

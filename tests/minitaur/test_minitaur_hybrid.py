@@ -112,7 +112,7 @@ def test_plastic_touchdown_stops_the_toe_and_loses_energy(template):
         _, vel = h.toe_state(q, v, list(hybrid.mode_legs(new)))
         assert np.max(np.abs(np.asarray(vel))) < 1e-12
         assert np.allclose(x_plus[: h.nq], x[: h.nq])
-        assert hybrid._kinetic(h, x_plus) <= hybrid._kinetic(h, x) + 1e-12
+        assert hybrid.kinetic_energy(h, x_plus) <= hybrid.kinetic_energy(h, x) + 1e-12
 
 
 def test_template_calibration_hop_at_default_kst(template):
@@ -167,7 +167,7 @@ def test_energy_bookkeeping_over_three_hops(voltage, voltage_hops):
         work += simpson(power, x=seg.t)
     start, end = traj.segments[0].x[0], traj.segments[-1].x[-1]
     delta = hybrid.mechanical_energy(h, end) - hybrid.mechanical_energy(h, start)
-    losses = sum(hybrid._kinetic(h, e.state_before) - hybrid._kinetic(h, e.state_after)
+    losses = sum(hybrid.kinetic_energy(h, e.state_before) - hybrid.kinetic_energy(h, e.state_after)
                  for e in traj.events if e.guard.startswith("touchdown_"))
     assert losses > 0.0 and abs(work) > 0.1
     print(f"energy: W = {work:.9f} J, dE = {delta:.9f} J, impact losses = {losses:.9f} J, "
