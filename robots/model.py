@@ -55,7 +55,14 @@ class ModelOption:
         if isinstance(raw, str):
             if self.choices is not None and raw not in self.choices:
                 raise ParameterError(f"{self.flag} {raw!r}: expected one of {', '.join(self.choices)}")
-            return self.parse(raw) if self.parse is not None else raw
+            if self.parse is None:
+                return raw
+            try:
+                return self.parse(raw)
+            except ParameterError:
+                raise
+            except ValueError as exc:
+                raise ParameterError(f"{self.flag} {raw!r}: {exc}") from None
         return raw
 
 

@@ -50,12 +50,20 @@ def get_model(name: str, **options) -> Model:
         raise ParameterError(f"model {name} takes no option(s) {unknown}"
                              + (f"; it takes {list(declared)}" if declared else ""))
     values = {n: (o.value(options[n]) if n in options else o.default) for n, o in declared.items()}
-    key = (name, tuple(sorted(values.items(), key=lambda kv: kv[0])))
+    key = _key(name, values)
     if key not in _BUILT:
         try:
-            _BUILT[key] = _module(name).model(**values)
+            built = _module(name).model(**values)
         except ValueError as exc:   # a bad gait file, leg or calibration: the builder names it
             if isinstance(exc, ParameterError):
                 raise
             raise ParameterError(str(exc)) from None
+        # Two spellings of one model (a default the builder resolves, e.g. "the gait's missing
+        # leg" and that leg by name) give one object: it is filed under the options it records.
+        canonical = _key(name, {n: built.options.get(n, v) for n, v in values.items()})
+        _BUILT[key] = _BUILT.setdefault(canonical, built)
     return _BUILT[key]
+
+
+def _key(name: str, values: dict) -> tuple:
+    return (name, tuple(sorted(((n, repr(v)) for n, v in values.items()), key=lambda kv: kv[0])))

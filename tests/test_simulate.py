@@ -33,6 +33,10 @@ def test_minitaur_voltage_pronks_and_writes_table_plot_animation(minitaur, tmp_p
     result = run_simulation(minitaur, params, hops=3, out_dir=tmp_path)
     assert result["status"] == "stopped" and result["options"]["calibration"] == "voltage"
     assert result["options"]["gait"] == "tripedal-vertical"
+    # the leg the robot lacks is recorded by name, not as "the gait file's" sentinel; both
+    # spellings build one robot
+    assert result["options"]["missing_leg"] == "RF"
+    assert get_model("minitaur", missing_leg="RF") is minitaur
     assert len(result["apex_heights"]) == 3 and all(0.15 < h < 0.25 for h in result["apex_heights"])
     # the generic apex height (model.apex_height of the section point) is the robot's CoM apex
     assert result["apex_heights"] == pytest.approx([a["com"] for a in result["physics"]["apex_heights"]], abs=1e-9)

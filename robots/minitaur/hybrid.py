@@ -44,7 +44,7 @@ import numpy as np
 
 from robots.minitaur import casadi_dynamics as cd
 from robots.minitaur.diagnostics import diagnostics
-from robots.minitaur.gaits import DEFAULT
+from robots.minitaur.gaits import DEFAULT, Gait, load_gait
 from robots.minitaur.modes import hybrid_system
 from robots.minitaur.parameters import MinitaurParameters
 from robots.minitaur.robot import DEFAULT_GAIT, MinitaurRobot, build_robot
@@ -161,6 +161,11 @@ def model(gait: str = DEFAULT_GAIT, calibration: str = DEFAULT_CALIBRATION, miss
     pose at the template's closed-form apex deflection (mu k_t / c)^2 / (2 g) above the ground
     (robots.templates.hopper.literal_form_apex with c = 2 beta_s mu_r omega_ss).
     """
+    if missing_leg is DEFAULT:
+        # Record the leg actually missing, never the DEFAULT sentinel ("the gait file's"): reports,
+        # CSV metadata and stored studies then say which leg the robot lacks. Mapping a gait to its
+        # own missing leg gives the same gait, so both spellings share one built hybrid.
+        missing_leg = (gait if isinstance(gait, Gait) else load_gait(gait)).missing_leg
     return model_from_hybrid(_cached_hybrid(gait, calibration, missing_leg),
                              {"gait": gait, "calibration": calibration, "missing_leg": missing_leg})
 

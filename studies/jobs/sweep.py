@@ -48,6 +48,7 @@ from typing import Mapping, Sequence
 
 import numpy as np
 
+from robots.model import ParameterError
 from robots.registry import get_model
 from stability.continuation import events_between_points
 from stability.floquet import Multiplier
@@ -345,14 +346,14 @@ def run_sweep(model_name: str, varies: Sequence[tuple[str, Sequence[float]]], fi
     fixed = dict(fixed or {})
     varies = [(str(n), np.asarray(v, dtype=float).reshape(-1)) for n, v in varies]
     if not varies:
-        raise ValueError("a sweep needs at least one --vary NAME=START:STOP:COUNT")
+        raise ParameterError("a sweep needs at least one --vary NAME=START:STOP:COUNT")
     names = [n for n, _ in varies]
     for n in names:
         model.parameter(n)                      # unknown name -> ParameterError naming it
         if names.count(n) > 1:
-            raise ValueError(f"--vary {n} given more than once")
+            raise ParameterError(f"--vary {n} given more than once")
         if n in fixed:
-            raise ValueError(f"parameter {n} is both varied (--vary) and fixed (--set {n}={fixed[n]})")
+            raise ParameterError(f"parameter {n} is both varied (--vary) and fixed (--set {n}={fixed[n]})")
     first = {n: float(v[0]) for n, v in varies}
     base = model.resolve({**fixed, **first})    # checks every fixed value, names the bad one
     for n, values in varies:
@@ -367,13 +368,13 @@ def run_sweep(model_name: str, varies: Sequence[tuple[str, Sequence[float]]], fi
     lines_len = grid.default_line_length() if line_length == "default" else line_length
     if scheduler is not None:
         if workers is not None:
-            raise ValueError(f"--workers {workers} and --scheduler {scheduler}: give one (the cluster's "
+            raise ParameterError(f"--workers {workers} and --scheduler {scheduler}: give one (the cluster's "
                              f"workers run a sweep on a scheduler)")
         scheduler = check_address(scheduler, label="--scheduler")
     else:
         workers = default_workers() if workers is None else int(workers)
         if workers < 1:
-            raise ValueError(f"--workers must be >= 1, got {workers}")
+            raise ParameterError(f"--workers must be >= 1, got {workers}")
     fixed_params = {k: float(v) for k, v in base.items() if k not in names}
     meta = {
         "format": FORMAT,
