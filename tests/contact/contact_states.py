@@ -11,10 +11,7 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 
-try:  # the model module is being renamed (model.py -> pinocchio_model.py)
-    from robots.minitaur import pinocchio_model as mm
-except ImportError:  # pragma: no cover - transition only
-    from robots.minitaur import model as mm
+from robots.minitaur import pinocchio_model as mm
 
 from robots.contact.pinocchio_terms import contact_terms
 

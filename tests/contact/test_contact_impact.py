@@ -165,10 +165,7 @@ def test_infinite_friction_equals_pinned_impulse(touchdowns):
 def test_redundant_rows_unique_velocity():
     """Neutral pose: LB and RB have identical lateral rows; v+ unique, impulses min-norm."""
     model, fids = robot()
-    try:
-        from robots.minitaur import pinocchio_model as mm
-    except ImportError:  # pragma: no cover
-        from robots.minitaur import model as mm
+    from robots.minitaur import pinocchio_model as mm
     q = mm.neutral_configuration(model)
     rng = np.random.default_rng(3)
     v = impose_toe_velocities(model, fids, q, rng.normal(0, 0.3, model.nv), TOUCHDOWN)

@@ -31,7 +31,7 @@ def test_anchor_study_at_one_gain(tmp_path):
 
 
 def test_quadrupedal_fore_aft_cost_of_transport(tmp_path):
-    from studies.analysis.robot_branch import robot_branch
+    from studies.jobs.robot_branch import robot_branch
 
     rows = robot_branch("quadrupedal-fore-aft", "voltage", [6.5], tmp_path, check=False)
     r = rows[0]
