@@ -75,6 +75,9 @@ PHASES = ("deflection", "extension")
 PHASE_EPS = 1e-9  #: m, regularisation of |x| in the AD term (only matters at x = 0)
 SDK_ANGLE_P = 2.0   #: SDK units (duty per rad), paper Appendix A
 SDK_ANGLE_D = 0.03  #: SDK units (duty s per rad), paper Appendix A
+ANGLE_SIGNS = ("toe-forward", "toe-aft")  #: sense of a gait's leg angles (+ = toe forward / aft)
+ANGLE_SIGN_ALIASES = {"sdk": "toe-aft"}  #: the SDK's ANGLE sense, docs/sdk_conventions.md section 1
+ANGLE_FRAMES = ("trunk", "absolute")  #: trunk-relative or pitch-compensated (relative to gravity's vertical)
 
 Number = float | ca.SX
 
@@ -215,12 +218,58 @@ def extension_commands(chi: Mapping[str, ca.SX], chi_dot: Mapping[str, ca.SX], s
     return u, x1, x2, ad
 
 
+def canonical_angle_sign(angle_sign: str) -> str:
+    """'toe-forward' or 'toe-aft' ('sdk' is an alias of 'toe-aft'); a ControllerError otherwise."""
+    value = ANGLE_SIGN_ALIASES.get(angle_sign, angle_sign) if isinstance(angle_sign, str) else angle_sign
+    if value not in ANGLE_SIGNS:
+        raise ControllerError(f"angle_sign = {angle_sign!r}; expected one of {ANGLE_SIGNS} "
+                              f"or an alias {tuple(ANGLE_SIGN_ALIASES)}")
+    return value
+
+
+def trunk_pitch_sx(q):
+    """The trunk's pitch [rad] from the quaternion q[3:7] (x, y, z, w), as a CasADi expression of q.
+
+    The ZYX (yaw-pitch-roll) Euler pitch of the trunk's rotation R = Rz(yaw) Ry(pitch) Rx(roll),
+    i.e. ``pin.rpy.matrixToRpy(R)[1]`` = atan2(-R20, sqrt(R00^2 + R10^2)); positive = nose down
+    (a right-hand rotation about the left +y axis, the SDK's and koduino's sense of euler.y).
+    Written with the homogeneous quadratic forms of the quaternion, so it does not depend on its
+    norm, and smooth except at pitch = +-pi/2 (gimbal lock).
+    """
+    x, y, z, w = q[3], q[4], q[5], q[6]
+    minus_r20 = 2.0 * (w * y - x * z)
+    r00 = w * w + x * x - y * y - z * z
+    r10 = 2.0 * (x * y + w * z)
+    return ca.atan2(minus_r20, ca.sqrt(r00 * r00 + r10 * r10))
+
+
 def leg_controller(model: pin.Model, q, v, stance_legs: Sequence[str], gains: Gains, *,
                    calibration: str = "template", phase: str = "deflection",
-                   params: MinitaurParameters | None = None, actuator=None) -> ControllerOutput:
-    """tau (nv) and by-products of the controller with ``stance_legs`` down, at (q, v) SX/DM."""
+                   params: MinitaurParameters | None = None, actuator=None,
+                   angle_sign: str = "toe-forward", angle_frame: str = "trunk") -> ControllerOutput:
+    """tau (nv) and by-products of the controller with ``stance_legs`` down, at (q, v) SX/DM.
+
+    Leg-angle set points (theta_lo in stance, theta_td in flight) are read in the gait's
+    convention and mapped to the model's joint angle (revolute about the trunk's -y axis,
+    + = toe forward relative to the trunk):
+
+    * ``angle_sign``: "toe-forward" (default) takes them as they are; "toe-aft" (alias "sdk")
+      negates them.
+    * ``angle_frame``: "trunk" (default) takes them relative to the trunk; "absolute" takes them
+      relative to gravity's vertical (the SDK examples' pitch compensation) and adds the trunk
+      pitch: in the model's convention the toe direction in the world is
+      Ry(pitch) Ry(-theta) (0, 0, -1), so a leg at absolute angle theta_abs needs the joint angle
+      theta = theta_abs + pitch (:func:`trunk_pitch_sx`, a CasADi expression of q). Exact for
+      zero roll; with roll the leg leaves the vertical plane and the error is second order in roll.
+
+    The defaults add no operation: the tau is the same expression as without these keywords.
+    """
     if calibration not in CALIBRATIONS:
         raise ControllerError(f"calibration = {calibration!r}; expected one of {CALIBRATIONS}")
+    angle_sign = canonical_angle_sign(angle_sign)
+    if angle_frame not in ANGLE_FRAMES:
+        raise ControllerError(f"angle_frame = {angle_frame!r}; expected one of {ANGLE_FRAMES}")
+    pitch = trunk_pitch_sx(q) if angle_frame == "absolute" else None
     params = params if params is not None else load_parameters()
     legs = active_legs(model)
     stance = [leg_name(leg) for leg in stance_legs]
@@ -246,6 +295,10 @@ def leg_controller(model: pin.Model, q, v, stance_legs: Sequence[str], gains: Ga
                            ca.vertcat(x1, x2), ad)
     for leg in legs:
         target = gains.liftoff_angle[leg] if leg in stance else gains.touchdown_angle[leg]
+        if angle_sign == "toe-aft":
+            target = -target
+        if pitch is not None:
+            target = target + pitch
         m = opening_sx(chi[leg], params)
         m_dot = chi_dot[leg] / extension_rate_per_opening_sx(m, params)
         if calibration == "template":

@@ -11,9 +11,20 @@ naming the entry and the file).
 middle of the range 5.5 to 7.5 that the paper's vertical limit cycles use; override it with
 ``gait.with_overrides(kst=...)``.
 
-Angle convention: theta is the rotation of the hip-to-toe line about the body's **-y** axis
-(the paper's "distance from the negative y Euler angle"), theta > 0 swings the toe forward, one
-sign for all four legs (:mod:`robots.minitaur.pinocchio_model`). Under this convention the tables'
+Angle convention: two explicit ``[control]`` settings of every file say how its angles are read
+(docs/sdk_conventions.md, "Leg-angle settings", for the sources and the choice):
+
+* ``angle_sign``: ``"toe-forward"`` (theta > 0 swings the toe forward, the model's joint sense)
+  or ``"toe-aft"`` (alias ``"sdk"``, the sense of the SDK's ANGLE coordinate: the controller
+  negates the numbers);
+* ``angle_frame``: ``"trunk"`` (theta relative to the trunk) or ``"absolute"`` (relative to
+  gravity's vertical: the controller adds the trunk pitch, as the SDK examples add
+  ``-S->imu.euler.y`` to the commanded ANGLE).
+
+The shipped files say ``toe-forward`` and ``trunk``, the convention the model has always used:
+theta is the rotation of the hip-to-toe line about the body's **-y** axis, theta > 0 swings the
+toe forward, one sign for all four legs (:mod:`robots.minitaur.pinocchio_model`). The rest of
+this docstring is in that convention. Under this convention the tables'
 three-legged poses are statically stable (:mod:`robots.minitaur.statics`, tested). Static
 stability alone barely discriminates the sign, though: the shortened diagonal leg tilts the body
 and provides most of the margin, so the vertical pose is stable under both signs (40.3 mm here,
@@ -74,6 +85,7 @@ from dataclasses import dataclass, fields, replace
 from pathlib import Path
 from typing import Any, Iterator, Mapping
 
+from robots.minitaur.controller import ANGLE_FRAMES, ANGLE_SIGN_ALIASES, ANGLE_SIGNS
 from robots.minitaur.pinocchio_model import LEG_NAMES, MinitaurModelError, leg_name
 
 GAIT_NAMES: tuple[str, ...] = ("tripedal-vertical", "tripedal-fore-aft", "quadrupedal-fore-aft")
@@ -134,6 +146,8 @@ class Gait:
     liftoff_angle_rad: Mapping[str, float]  # theta_j,lo (stance set point)
     kst: float  # default AD gain k_st
     source: str  # the file it came from (plus the symmetry map / overrides applied)
+    angle_sign: str = "toe-forward"  # 'toe-forward' (+ = toe forward) or 'toe-aft' (the SDK's sense)
+    angle_frame: str = "trunk"  # 'trunk' (trunk-relative) or 'absolute' (pitch-compensated)
 
     @property
     def omega_ss(self) -> float:
@@ -143,12 +157,13 @@ class Gait:
     def with_overrides(self, **kw: Any) -> "Gait":
         """A copy with some fields replaced, validated like a file.
 
-        Scalars: ``kst``, ``software_damping``, ``software_spring``, ``robot_mass_kg``. Per-leg
+        Scalars: ``kst``, ``software_damping``, ``software_spring``, ``robot_mass_kg``; settings
+        ``angle_sign``, ``angle_frame`` (validated like the file's). Per-leg
         mappings (``rest_length_m``, ``touchdown_angle_rad``, ``liftoff_angle_rad``) may be
         partial: the legs given are replaced, the others kept. ``name`` may be renamed.
         """
         allowed = {"name", "kst", "software_damping", "software_spring", "robot_mass_kg",
-                   "rest_length_m", "touchdown_angle_rad", "liftoff_angle_rad"}
+                   "rest_length_m", "touchdown_angle_rad", "liftoff_angle_rad", *_SETTINGS}
         unknown = sorted(set(kw) - allowed)
         if unknown:
             raise GaitError(f"gait {self.name!r}: unknown override(s) {unknown}; allowed: {sorted(allowed)}")
@@ -190,6 +205,10 @@ _CONTROL = {  # key -> (Gait field, unit, kind)
     "software_damping": ("software_damping", "1", "nonneg"),
     "software_spring": ("software_spring", "N/m", "pos"),
     "kst": ("kst", "m/s^2", "nonneg"),
+}
+_SETTINGS = {  # [control] key (= Gait field) -> (allowed values, aliases); entries {value, source[, note]}
+    "angle_sign": (ANGLE_SIGNS, ANGLE_SIGN_ALIASES),
+    "angle_frame": (ANGLE_FRAMES, {}),
 }
 _LEG = {  # key -> (Gait field, unit, kind)
     "rest_length": ("rest_length_m", "m", "pos"),
@@ -251,15 +270,19 @@ def gait_from_mapping(document: Mapping[str, Any], origin: str = "<mapping>") ->
     missing_leg = _parse_missing_leg(head["missing_leg"], origin)
 
     control = document["control"]
-    unknown = sorted(set(control) - set(_CONTROL))
+    expected = sorted({*_CONTROL, *_SETTINGS})
+    unknown = sorted(set(control) - set(expected))
     if unknown:
-        raise GaitError(f"{origin}: unknown key(s) {unknown} in [control]; expected {sorted(_CONTROL)}")
-    absent = sorted(set(_CONTROL) - set(control))
+        raise GaitError(f"{origin}: unknown key(s) {unknown} in [control]; expected {expected}")
+    absent = sorted(set(expected) - set(control))
     if absent:
-        raise GaitError(f"{origin}: missing value(s) {absent} in [control]")
+        hint = "".join(f"; {key} is one of {_setting_choices(key)}" for key in absent if key in _SETTINGS)
+        raise GaitError(f"{origin}: missing value(s) {absent} in [control]{hint}")
     values: dict[str, Any] = {}
     for key, (field_name, unit, _kind) in _CONTROL.items():
         values[field_name] = _entry_value(control[key], f"control.{key}", unit, origin)
+    for key in _SETTINGS:
+        values[key] = _setting_value(control[key], f"control.{key}", origin)
 
     legs_table = document["legs"]
     expected_legs = tuple(leg for leg in LEG_NAMES if leg != missing_leg)
@@ -323,6 +346,34 @@ def _entry_value(entry: Any, name: str, unit: str, origin: str) -> Any:
     return entry["value"]  # checked in _validated
 
 
+def _setting_choices(key: str) -> tuple[str, ...]:
+    choices, aliases = _SETTINGS[key]
+    return (*choices, *aliases)
+
+
+def _setting_value(entry: Any, name: str, origin: str) -> Any:
+    """The value of a setting entry {value, source[, note]} (a word, so no unit)."""
+    if not isinstance(entry, Mapping):
+        raise GaitError(f"{origin}: '{name}' = {entry!r} must be an inline table {{value, source}}")
+    if "unit" in entry:
+        raise GaitError(f"{origin}: '{name}' is a setting, not a number: it takes no unit (got {entry['unit']!r})")
+    unknown = sorted(set(entry) - (_ENTRY_KEYS - {"unit"}))
+    if unknown:
+        raise GaitError(f"{origin}: '{name}' has unknown key(s) {unknown}; expected {sorted(_ENTRY_KEYS - {'unit'})}")
+    absent = sorted({"value", "source"} - set(entry))
+    if absent:
+        raise GaitError(f"{origin}: '{name}' is missing {absent}")
+    return entry["value"]  # checked in _validated
+
+
+def _check_setting(value: Any, key: str, origin: str) -> str:
+    choices, aliases = _SETTINGS[key]
+    canonical = aliases.get(value, value) if isinstance(value, str) else value
+    if canonical not in choices:
+        raise GaitError(f"{origin}: 'control.{key}' = {value!r} must be one of {_setting_choices(key)}")
+    return canonical
+
+
 def _check_number(value: Any, name: str, kind: str, origin: str) -> float:
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         raise GaitError(f"{origin}: '{name}' = {value!r} must be a number")
@@ -345,6 +396,8 @@ def _validated(gait: Gait, origin: str) -> Gait:
     scalars = {}
     for key, (field_name, _unit, kind) in _CONTROL.items():
         scalars[field_name] = _check_number(getattr(gait, field_name), f"control.{key}", kind, origin)
+    for key in _SETTINGS:
+        scalars[key] = _check_setting(getattr(gait, key), key, origin)
     mappings = {}
     for key, (field_name, _unit, kind) in _LEG.items():
         values = getattr(gait, field_name)

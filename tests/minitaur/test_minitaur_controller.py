@@ -212,3 +212,188 @@ def test_controller_function_and_bad_options():
         leg_controller(MODEL, qs, vs, ["RF"], gains())
     with pytest.raises(ControllerError, match="phase"):
         leg_controller(MODEL, qs, vs, LEGS, gains(), phase="bogus")
+
+
+# ----------------------------------------------------------------------------------------------
+# Leg-angle convention: angle_sign and angle_frame (docs/sdk_conventions.md section 5)
+
+import pinocchio as pin  # noqa: E402
+
+from robots.minitaur.controller import ANGLE_FRAMES, ANGLE_SIGNS, trunk_pitch_sx  # noqa: E402
+from robots.minitaur.gaits import GAIT_NAMES  # noqa: E402
+
+ANGLED = dict(chi={"LF": 0.16, "LB": 0.13, "RB": 0.17}, chi_dot={"LF": -0.2, "LB": -0.1, "RB": 0.1},
+              theta={"LF": 0.05, "LB": -0.1, "RB": 0.25}, theta_dot={"LF": 0.3, "LB": 0.0, "RB": -1.0})
+STANCES = (LEGS, [], ["LF", "RB"])
+
+
+def evaluate_with(q, v, stance, g, calibration="template", model=MODEL, **kw):
+    """tau and its Jacobian d tau / d q at (q, v)."""
+    qs, vs = ca.SX.sym("q", model.nq), ca.SX.sym("v", model.nv)
+    out = leg_controller(model, qs, vs, stance, g, calibration=calibration, params=PARAMS, **kw)
+    fn = ca.Function("c", [qs, vs], [out.tau, ca.jacobian(out.tau, qs)])
+    tau, jac = fn(q, v)
+    return np.asarray(tau).ravel(), np.asarray(jac)
+
+
+def quaternion_xyzw(roll=0.0, pitch=0.0, yaw=0.0):
+    """q[3:7] of R = Rz(yaw) Ry(pitch) Rx(roll)."""
+    quat = pin.Quaternion(pin.rpy.rpyToMatrix(roll, pitch, yaw))
+    return np.array([quat.x, quat.y, quat.z, quat.w])
+
+
+def negated(g):
+    return gains(touchdown_angle={l: -a for l, a in g.touchdown_angle.items()},
+                 liftoff_angle={l: -a for l, a in g.liftoff_angle.items()})
+
+
+def test_angle_settings_constants():
+    assert ANGLE_SIGNS == ("toe-forward", "toe-aft") and ANGLE_FRAMES == ("trunk", "absolute")
+
+
+@pytest.mark.parametrize("calibration", ["template", "voltage"])
+@pytest.mark.parametrize("alias", ["toe-aft", "sdk"])
+def test_toe_aft_is_the_toe_forward_controller_with_negated_set_points(calibration, alias):
+    g = gains()
+    q, v = state(**ANGLED)
+    q[3:7] = quaternion_xyzw(0.03, -0.07, 0.4)
+    for stance in STANCES:
+        aft, aft_jac = evaluate_with(q, v, stance, g, calibration, angle_sign=alias)
+        fwd, fwd_jac = evaluate_with(q, v, stance, negated(g), calibration)
+        np.testing.assert_array_equal(aft, fwd)
+        np.testing.assert_array_equal(aft_jac, fwd_jac)
+        # and it is a different controller: the set points are not symmetric (LB -0.15, RB +0.2)
+        assert not np.array_equal(aft, evaluate_with(q, v, stance, g, calibration)[0])
+    # with the absolute frame too: the sign maps the numbers, then the pitch is added
+    aft, _ = evaluate_with(q, v, LEGS, g, calibration, angle_sign=alias, angle_frame="absolute")
+    fwd, _ = evaluate_with(q, v, LEGS, negated(g), calibration, angle_frame="absolute")
+    np.testing.assert_array_equal(aft, fwd)
+
+
+@pytest.mark.parametrize("pitch", [-0.3, -0.0748, 0.05, 0.4])
+def test_absolute_frame_shifts_the_target_by_the_trunk_pitch(pitch):
+    """theta_trunk = theta_abs + pitch (pitch > 0 nose down): closed form with the template's PD."""
+    g = gains()
+    kp, kd = physical_angle_gains(PARAMS)
+    q, v = state(**ANGLED)
+    q[3:7] = [0.0, math.sin(pitch / 2), 0.0, math.cos(pitch / 2)]
+    for sign_name, sign in (("toe-forward", 1.0), ("toe-aft", -1.0)):
+        for stance in STANCES:
+            tau, jac = evaluate_with(q, v, stance, g, angle_sign=sign_name, angle_frame="absolute")
+            for l in LEGS:
+                i = leg_indices(MODEL, l)
+                theta, rate = ANGLED["theta"][l], ANGLED["theta_dot"][l]
+                set_point = g.liftoff_angle[l] if l in stance else g.touchdown_angle[l]
+                expected = kp * (sign * set_point + pitch - theta) - kd * rate
+                assert tau[i.v_angle] == pytest.approx(expected, rel=1e-13, abs=1e-12)
+                # exact Jacobian: d tau_theta / d pitch along the pitch path of the quaternion is kp
+                dq_dpitch = np.zeros(MODEL.nq)
+                dq_dpitch[3:7] = [0.0, 0.5 * math.cos(pitch / 2), 0.0, -0.5 * math.sin(pitch / 2)]
+                assert jac[i.v_angle] @ dq_dpitch == pytest.approx(kp, rel=1e-12)
+            # the same as the trunk-frame controller with the set points shifted by the pitch
+            shifted = gains(touchdown_angle={l: sign * a + pitch for l, a in g.touchdown_angle.items()},
+                            liftoff_angle={l: sign * a + pitch for l, a in g.liftoff_angle.items()})
+            np.testing.assert_allclose(tau, evaluate_with(q, v, stance, shifted)[0], rtol=1e-13, atol=1e-12)
+
+
+@pytest.mark.parametrize("calibration", ["template", "voltage"])
+def test_absolute_and_trunk_frames_agree_exactly_at_zero_pitch(calibration):
+    g = gains()
+    q, v = state(**ANGLED)
+    for quat in ([0.0, 0.0, 0.0, 1.0], quaternion_xyzw(yaw=0.9), 2.5 * quaternion_xyzw(yaw=-2.0)):
+        q[3:7] = quat
+        for stance in STANCES:
+            for sign in ANGLE_SIGNS:
+                absolute, _ = evaluate_with(q, v, stance, g, calibration, angle_sign=sign, angle_frame="absolute")
+                trunk, _ = evaluate_with(q, v, stance, g, calibration, angle_sign=sign)
+                np.testing.assert_array_equal(absolute, trunk)
+    # and they differ once the trunk pitches
+    q[3:7] = quaternion_xyzw(pitch=0.1)
+    assert not np.array_equal(evaluate_with(q, v, LEGS, g, calibration, angle_frame="absolute")[0],
+                              evaluate_with(q, v, LEGS, g, calibration)[0])
+
+
+def test_pitch_expression_is_pinocchios_zyx_pitch():
+    qs = ca.SX.sym("q", MODEL.nq)
+    pitch = ca.Function("pitch", [qs], [trunk_pitch_sx(qs)])
+    rng = np.random.default_rng(11)
+    q = neutral_configuration(MODEL, PARAMS)
+    for k in range(200):
+        quat = rng.normal(size=4)
+        quat /= np.linalg.norm(quat)
+        rotation = pin.Quaternion(quat[3], quat[0], quat[1], quat[2]).toRotationMatrix()
+        expected = pin.rpy.matrixToRpy(rotation)[1]
+        q[3:7] = quat
+        assert float(pitch(q)) == pytest.approx(expected, abs=1e-12), quat
+        q[3:7] = (0.5 + k / 100.0) * quat  # independent of the quaternion's norm
+        assert float(pitch(q)) == pytest.approx(expected, abs=1e-12), quat
+    # sense: positive = nose down (the trunk's x axis dips below the horizon)
+    q[3:7] = quaternion_xyzw(pitch=0.2)
+    assert float(pitch(q)) == pytest.approx(0.2, abs=1e-15)
+    rotation = pin.Quaternion(q[6], q[3], q[4], q[5]).toRotationMatrix()
+    assert rotation[2, 0] == pytest.approx(-math.sin(0.2))
+
+
+@pytest.mark.parametrize("yaw, pitch", [(0.0, 0.2), (1.1, -0.15), (-2.5, 0.35)])
+def test_absolute_set_point_is_the_legs_angle_to_the_vertical(yaw, pitch):
+    """Physical check with Pinocchio's kinematics: the joint angle the absolute-frame PD drives to
+    puts the toe at angle theta_abs from the vertical below the hip (+ = toward the heading)."""
+    g = gains()
+    kp, _ = physical_angle_gains(PARAMS)
+    q, v = state(ANGLED["chi"], {l: 0.0 for l in LEGS})  # leg angles 0, no rates
+    q[3:7] = quaternion_xyzw(pitch=pitch, yaw=yaw)
+    tau, _ = evaluate_with(q, v, LEGS, g, angle_frame="absolute")
+    data = MODEL.createData()
+    heading = np.array([math.cos(yaw), math.sin(yaw), 0.0])
+    for l in LEGS:
+        i = leg_indices(MODEL, l)
+        q_target = q.copy()
+        q_target[i.q_angle] = tau[i.v_angle] / kp  # the set point: zero angle error there
+        pin.framesForwardKinematics(MODEL, data, q_target)
+        hip = data.oMf[MODEL.getFrameId(f"{l}_thigh")].translation
+        toe = data.oMf[MODEL.getFrameId(f"{l}_toe")].translation
+        leg = (toe - hip) / np.linalg.norm(toe - hip)
+        theta_abs = g.liftoff_angle[l]
+        np.testing.assert_allclose(leg, math.sin(theta_abs) * heading + [0.0, 0.0, -math.cos(theta_abs)],
+                                   atol=1e-12)
+
+
+@pytest.mark.parametrize("name", GAIT_NAMES)
+@pytest.mark.parametrize("calibration", ["template", "voltage"])
+def test_shipped_gaits_give_bit_identical_tau_with_their_settings(name, calibration):
+    """The shipped files' settings are today's convention: tau and d tau/dq are bit for bit those
+    of the controller called without the new keywords (which is the code before them)."""
+    gait = load_gait(name)
+    assert (gait.angle_sign, gait.angle_frame) == ("toe-forward", "trunk")
+    model = MODEL if gait.missing_leg == "RF" else build_model(PARAMS, gait.missing_leg)
+    legs = active_legs(model)
+    g = Gains(kst=gait.kst, software_damping=gait.software_damping, software_spring=gait.software_spring,
+              robot_mass=gait.robot_mass_kg, rest_length=dict(gait.rest_length_m),
+              touchdown_angle=dict(gait.touchdown_angle_rad), liftoff_angle=dict(gait.liftoff_angle_rad))
+    rng = np.random.default_rng(3)
+    qs, vs = ca.SX.sym("q", model.nq), ca.SX.sym("v", model.nv)
+    for stance in (legs, [], legs[:2]):
+        with_settings = leg_controller(model, qs, vs, stance, g, calibration=calibration, params=PARAMS,
+                                       angle_sign=gait.angle_sign, angle_frame=gait.angle_frame)
+        without = leg_controller(model, qs, vs, stance, g, calibration=calibration, params=PARAMS)
+        assert str(with_settings.tau) == str(without.tau)  # the same expression, not just the same values
+        fa = ca.Function("a", [qs, vs], [with_settings.tau, ca.jacobian(with_settings.tau, qs)])
+        fb = ca.Function("b", [qs, vs], [without.tau, ca.jacobian(without.tau, qs)])
+        for _ in range(3):
+            q = neutral_configuration(model, PARAMS)
+            quat = rng.normal(size=4)
+            q[3:7] = quat / np.linalg.norm(quat)
+            for leg in legs:
+                i = leg_indices(model, leg)
+                q[i.q_extension], q[i.q_angle] = 0.15 + 0.03 * rng.random(), 0.3 * rng.normal()
+            v = rng.normal(size=model.nv)
+            for a, b in zip(fa(q, v), fb(q, v)):
+                np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+
+
+def test_bad_angle_settings_are_named():
+    qs, vs = ca.SX.sym("q", MODEL.nq), ca.SX.sym("v", MODEL.nv)
+    with pytest.raises(ControllerError, match=r"angle_sign = 'toe-backward'"):
+        leg_controller(MODEL, qs, vs, LEGS, gains(), angle_sign="toe-backward")
+    with pytest.raises(ControllerError, match=r"angle_frame = 'world'.*\('trunk', 'absolute'\)"):
+        leg_controller(MODEL, qs, vs, LEGS, gains(), angle_frame="world")

@@ -38,13 +38,129 @@ def test_quadrupedal_fore_aft_is_the_papers_table():
     assert set(g.touchdown_angle_rad.values()) == {-0.05} and g.liftoff_angle_rad == g.touchdown_angle_rad
 
 
+SETTINGS = ("angle_sign", "angle_frame")
+
+
 def test_every_entry_has_unit_and_source():
     for name in GAIT_NAMES:
         with open(gm.gait_path(name), "rb") as stream:
             doc = tomllib.load(stream)
-        entries = list(doc["control"].values()) + [e for leg in doc["legs"].values() for e in leg.values()]
+        numbers = [e for k, e in doc["control"].items() if k not in SETTINGS]
+        entries = numbers + [e for leg in doc["legs"].values() for e in leg.values()]
         assert entries and all(e["unit"] and len(e["source"]) > 10 for e in entries), name
         assert "our default" in doc["control"]["kst"]["source"]
+        # the two settings are words with a source (citing docs/sdk_conventions.md), no unit
+        for key in SETTINGS:
+            entry = doc["control"][key]
+            assert "unit" not in entry and "docs/sdk_conventions.md" in entry["source"], (name, key)
+
+
+def test_shipped_gaits_state_todays_angle_convention():
+    """Every shipped file says it explicitly: + = toe forward, relative to the trunk."""
+    for name in GAIT_NAMES:
+        g = load_gait(name)
+        assert (g.angle_sign, g.angle_frame) == ("toe-forward", "trunk"), name
+        assert g.as_dict()["angle_sign"] == "toe-forward" and g.as_dict()["angle_frame"] == "trunk"
+        for missing in ((None,) if g.missing_leg is None else ("LF", "LB", "RB")):
+            h = load_gait(name, missing)  # the symmetry map keeps the settings
+            assert (h.angle_sign, h.angle_frame) == ("toe-forward", "trunk")
+    # the dataclass defaults are the same convention
+    assert {f.name: f.default for f in gm.fields(gm.Gait) if f.name in SETTINGS} == {
+        "angle_sign": "toe-forward", "angle_frame": "trunk"}
+
+
+@pytest.mark.parametrize("key, value, expected", [
+    ("angle_sign", "toe-forward", "toe-forward"),
+    ("angle_sign", "toe-aft", "toe-aft"),
+    ("angle_sign", "sdk", "toe-aft"),   # alias: the sense of the SDK's ANGLE coordinate
+    ("angle_frame", "trunk", "trunk"),
+    ("angle_frame", "absolute", "absolute"),
+])
+def test_angle_settings_parse(tmp_path, key, value, expected):
+    path = _copy(tmp_path)
+    text = path.read_text()
+    old = f'{key} = {{ value = "{"toe-forward" if key == "angle_sign" else "trunk"}"'
+    assert old in text
+    path.write_text(text.replace(old, f'{key} = {{ value = "{value}"', 1))
+    g = load_gait(path)
+    assert getattr(g, key) == expected
+    other = "angle_frame" if key == "angle_sign" else "angle_sign"
+    assert getattr(g, other) == getattr(load_gait("tripedal-vertical"), other)
+    # numbers are untouched: the settings are read by the controller, not applied to the table
+    assert g.touchdown_angle_rad == load_gait("tripedal-vertical").touchdown_angle_rad
+    # and kept by the symmetry map (which negates the numbers under a front-back mirror, in any sense)
+    assert getattr(load_gait(path, "RB"), key) == expected
+
+
+@pytest.mark.parametrize("key, old, new, message", [
+    ("angle_sign", '"toe-forward"', '"forward"', r"control\.angle_sign' = 'forward' must be one of \('toe-forward', 'toe-aft', 'sdk'\)"),
+    ("angle_sign", '"toe-forward"', '"Toe-Forward"', r"control\.angle_sign' = 'Toe-Forward'"),
+    ("angle_sign", '"toe-forward"', "1.0", r"control\.angle_sign' = 1\.0 must be one of"),
+    ("angle_frame", '"trunk"', '"world"', r"control\.angle_frame' = 'world' must be one of \('trunk', 'absolute'\)"),
+    ("angle_frame", '"trunk"', '"sdk"', r"control\.angle_frame' = 'sdk'"),
+])
+def test_bad_angle_settings_name_key_value_and_file(tmp_path, key, old, new, message):
+    path = _copy(tmp_path)
+    text = path.read_text()
+    old_entry = f"{key} = {{ value = {old}"
+    assert old_entry in text
+    path.write_text(text.replace(old_entry, f"{key} = {{ value = {new}", 1))
+    with pytest.raises(GaitError, match=message) as info:
+        load_gait(path)
+    assert str(path) in str(info.value)
+
+
+def test_angle_setting_entries_are_checked_like_the_others(tmp_path):
+    def edited(edit):
+        path = _copy(tmp_path)
+        lines = path.read_text().splitlines()
+        path.write_text("\n".join(edit(lines)))
+        return path
+    # missing: named, with the choices
+    path = edited(lambda lines: [ln for ln in lines if not ln.startswith("angle_frame =")])
+    with pytest.raises(GaitError, match=r"missing value.*angle_frame.*one of \('trunk', 'absolute'\)"):
+        load_gait(path)
+    path = edited(lambda lines: [ln for ln in lines if not ln.startswith("angle_sign =")])
+    with pytest.raises(GaitError, match=r"missing value.*angle_sign"):
+        load_gait(path)
+    # a misspelt key is unknown
+    path = edited(lambda lines: [ln.replace("angle_sign =", "angle_sing =") for ln in lines])
+    with pytest.raises(GaitError, match=r"unknown key.*angle_sing"):
+        load_gait(path)
+    # a bare word instead of an entry, a unit on a word, no source, an unknown entry key
+    for old, new, message in [
+        ('angle_frame = { value = "trunk",', 'angle_frame = { value = "trunk", unit = "rad",', "takes no unit"),
+        ('angle_frame = { value = "trunk", source =', 'angle_frame = { value = "trunk", origin =', r"unknown key.*origin"),
+    ]:
+        path = _copy(tmp_path)
+        text = path.read_text()
+        assert old in text, old
+        path.write_text(text.replace(old, new, 1))
+        with pytest.raises(GaitError, match=message) as info:
+            load_gait(path)
+        assert "control.angle_" in str(info.value)
+    # a bare word instead of an entry
+    path = edited(lambda lines: ['angle_sign = "toe-forward"' if ln.startswith("angle_sign =") else ln for ln in lines])
+    with pytest.raises(GaitError, match=r"control\.angle_sign' = 'toe-forward' must be an inline table \{value, source\}"):
+        load_gait(path)
+    path = _copy(tmp_path)
+    text = path.read_text()
+    start = text.index('angle_frame = { value = "trunk", source = ')
+    end = text.index("\n", start)
+    path.write_text(text[:start] + 'angle_frame = { value = "trunk" }' + text[end:])
+    with pytest.raises(GaitError, match=r"control\.angle_frame' is missing \['source'\]"):
+        load_gait(path)
+
+
+def test_angle_setting_overrides_are_validated():
+    g = load_gait("tripedal-vertical")
+    h = g.with_overrides(angle_sign="sdk", angle_frame="absolute")
+    assert (h.angle_sign, h.angle_frame) == ("toe-aft", "absolute") and h != g
+    assert (g.angle_sign, g.angle_frame) == ("toe-forward", "trunk")
+    with pytest.raises(GaitError, match=r"angle_frame' = 'vertical'"):
+        g.with_overrides(angle_frame="vertical")
+    with pytest.raises(GaitError, match=r"angle_sign' = None"):
+        g.with_overrides(angle_sign=None)
 
 
 def _copy(tmp_path, name="tripedal-vertical"):
