@@ -36,6 +36,7 @@ examples:
   tripedal anchor --gait tripedal-vertical --vary kst=5.5:7.5:5 --out out/anchor
   tripedal continuation hopper --set kt=2 --set c=11.9 --parameter kt --to 7.5
   tripedal export minitaur --format mjcf --out out/minitaur.xml
+  tripedal crosscheck minitaur --gait tripedal-vertical --engine mujoco --hops 20
   tripedal cache info               (compiled functions: where, how many, which compiler)
   tripedal bench --quick            (rerun the benchmarks, print the ratios)
 """
@@ -267,6 +268,33 @@ def cmd_simulate(args) -> int:
     return 0
 
 
+def cmd_crosscheck(args) -> int:
+    from studies.jobs.crosscheck import ENGINES, CrosscheckError, format_crosscheck, run_crosscheck
+
+    if args.model != "minitaur":
+        raise UsageError(f"crosscheck simulates the robot only: MODEL must be minitaur, got {args.model!r}")
+    if args.engine not in ENGINES:
+        raise UsageError(f"--engine {args.engine!r}: expected one of {', '.join(ENGINES)}")
+    if args.hops < 1:
+        raise UsageError(f"--hops must be >= 1, got {args.hops}")
+    if args.timestep is not None and not args.timestep > 0:
+        raise UsageError(f"--timestep must be > 0 s, got {args.timestep}")
+    if args.solref is not None and not all(x > 0 for x in args.solref):
+        raise UsageError(f"--solref T D: time constant T [s] and damping ratio D must be > 0, got {args.solref}")
+    model = _model(args)
+    params = model.resolve(parse_sets(args.set))
+    settings = {k: v for k, v in (("timestep_s", args.timestep), ("solref", args.solref)) if v is not None}
+    try:
+        result = run_crosscheck(model, params, args.hops, engine=args.engine, **settings)
+    except CrosscheckError as exc:
+        raise UsageError(str(exc)) from None
+    if args.json:
+        _print_json(result)
+    else:
+        print(format_crosscheck(result))
+    return 0
+
+
 def cmd_figures(args) -> int:
     from studies.jobs.figures import generate
 
@@ -462,6 +490,16 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", metavar="DIR", help="write trajectory.csv and plots here")
     p.add_argument("--json", action="store_true", help="print per-hop results as JSON on stdout")
     p.set_defaults(func=cmd_simulate)
+
+    p = model_command("crosscheck", "hop the robot in tripedal and in an independent engine (MuJoCo), compare "
+                                    "hop by hop", "minitaur")
+    p.add_argument("--engine", default="mujoco", help="the other simulator: mujoco (default; pip install -e '.[mujoco]')")
+    p.add_argument("--hops", type=int, default=10, help="number of apexes to simulate (default 10)")
+    p.add_argument("--timestep", type=float, metavar="S", help="MuJoCo timestep in s (default 0.0005)")
+    p.add_argument("--solref", type=float, nargs=2, metavar=("T", "D"),
+                   help="MuJoCo contact time constant T [s] and damping ratio D (default 0.001 1)")
+    p.add_argument("--json", action="store_true", help="print the comparison as JSON on stdout")
+    p.set_defaults(func=cmd_crosscheck)
 
     p = sub.add_parser("figures", help="regenerate the paper's figures (PNG and PDF)")
     p.add_argument("--out", default="figures", metavar="DIR", help="output folder (default ./figures)")

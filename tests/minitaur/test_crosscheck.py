@@ -1,0 +1,174 @@
+"""The MuJoCo cross-check: state conversion, the same controller, a short run against tripedal, the CLI."""
+import json
+import math
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+mujoco = pytest.importorskip("mujoco")
+
+from robots.minitaur import mujoco_sim as ms  # noqa: E402
+from robots.minitaur.hybrid import hybrid_of  # noqa: E402
+from robots.registry import get_model  # noqa: E402
+from stability import simulate  # noqa: E402
+from studies.cli import main  # noqa: E402
+from studies.jobs.crosscheck import CrosscheckError, format_crosscheck, run_crosscheck  # noqa: E402
+from studies.store import json_text  # noqa: E402
+
+
+@pytest.fixture(scope="module")
+def robot():
+    model = get_model("minitaur", gait="tripedal-vertical")
+    h = hybrid_of(model)
+    mj = ms.load_model(h)
+    return model, h, mj, ms.StateMap(h.pin_model, mj)
+
+
+def random_state(h, rng):
+    q = pin.randomConfiguration(h.pin_model, h.pin_model.lowerPositionLimit.clip(-1, 1),
+                                h.pin_model.upperPositionLimit.clip(-1, 1))
+    q[:3] = rng.normal(size=3)
+    q[3:7] = rng.normal(size=4)
+    q[3:7] /= np.linalg.norm(q[3:7])
+    return q, rng.normal(size=h.nv)
+
+
+def test_state_conversion_round_trips(robot):
+    _, h, mj, smap = robot
+    rng = np.random.default_rng(3)
+    for _ in range(20):
+        q, v = random_state(h, rng)
+        qpos, qvel = smap.to_mujoco(q, v)
+        q2, v2 = smap.to_pinocchio(qpos, qvel)
+        np.testing.assert_allclose(q2, q, rtol=0, atol=1e-15)
+        np.testing.assert_allclose(v2, v, rtol=0, atol=1e-14)
+        qpos2, qvel2 = smap.to_mujoco(q2, v2)
+        np.testing.assert_allclose(qpos2, qpos, rtol=0, atol=1e-15)
+        np.testing.assert_allclose(qvel2, qvel, rtol=0, atol=1e-14)
+
+
+def test_pure_trunk_rotation_known_case(robot):
+    _, h, mj, smap = robot
+    half = math.radians(90.0) / 2            # trunk yawed by +90 deg: trunk x = world y
+    q = np.zeros(h.nq)
+    q[3:7] = (0.0, 0.0, math.sin(half), math.cos(half))   # Pinocchio x y z w
+    v = np.zeros(h.nv)
+    v[:3] = (1.0, 0.0, 0.0)                  # forward in the trunk frame
+    v[3:6] = (0.3, -0.2, 0.5)                # angular velocity, trunk frame
+    qpos, qvel = smap.to_mujoco(q, v)
+    np.testing.assert_allclose(qpos[3:7], (math.cos(half), 0.0, 0.0, math.sin(half)), atol=1e-15)   # w x y z
+    np.testing.assert_allclose(qvel[:3], (0.0, 1.0, 0.0), atol=1e-15)      # world frame: rotated
+    np.testing.assert_array_equal(qvel[3:6], v[3:6])                        # body frame: the same numbers
+
+
+def test_mujoco_kinematics_of_the_converted_state(robot):
+    """MuJoCo's own trunk velocity, toe positions, CoM and CoM velocity of the converted state
+    are Pinocchio's (the CoM velocity is the apex condition)."""
+    _, h, mj, smap = robot
+    md, pd = mujoco.MjData(mj), h.pin_model.createData()
+    rng = np.random.default_rng(5)
+    velocity = np.zeros(6)
+    for _ in range(10):
+        q, v = random_state(h, rng)
+        md.qpos[:], md.qvel[:] = smap.to_mujoco(q, v)
+        mujoco.mj_forward(mj, md)
+        mujoco.mj_subtreeVel(mj, md)
+        rot = pin.Quaternion(q[3:7]).toRotationMatrix()
+        mujoco.mj_objectVelocity(mj, md, mujoco.mjtObj.mjOBJ_BODY, mj.body("trunk").id, velocity, 0)
+        np.testing.assert_allclose(velocity[3:], rot @ v[:3], atol=1e-12)    # (rot, lin), world axes
+        np.testing.assert_allclose(velocity[:3], rot @ v[3:6], atol=1e-12)
+        pin.framesForwardKinematics(h.pin_model, pd, q)
+        for leg in h.legs:
+            np.testing.assert_allclose(md.site_xpos[mj.site(f"{leg}_toe").id],
+                                       pd.oMf[h.pin_model.getFrameId(f"{leg}_toe")].translation, atol=1e-12)
+        com = pin.centerOfMass(h.pin_model, pd, q, v)
+        trunk = mj.body("trunk").id
+        np.testing.assert_allclose(md.subtree_com[trunk], com, atol=1e-12)
+        np.testing.assert_allclose(md.subtree_linvel[trunk], pd.vcom[0], atol=1e-12)
+
+
+def test_ctrl_is_tau_of_the_actuated_joints_by_name(robot):
+    _, h, mj, smap = robot
+    tau = np.arange(h.nv, dtype=float)
+    ctrl = smap.ctrl(tau)
+    for a in range(mj.nu):
+        name = mj.joint(mj.actuator_trnid[a, 0]).name
+        assert ctrl[a] == tau[h.pin_model.joints[h.pin_model.getJointId(name)].idx_v]
+
+
+def test_flight_under_the_controller_matches_tripedal(robot):
+    """No contact: the same rigid bodies and the same controller, so MuJoCo's Euler-type steps
+    converge to tripedal's CVODES flight at first order (5e-4 s steps: 1e-4 m and 2e-3 m/s here)."""
+    model, h, mj, smap = robot
+    params = model.resolve({})
+    p = model.vector(params)
+    x0 = ms.lifted_start(model, params)
+    x0[h.nq:] += np.random.default_rng(0).normal(scale=0.3, size=h.nv)    # so that every term acts
+    duration = 0.04                          # s, the toes stay above the floor
+    traj = simulate(model.system, x0, p, "flight", t_max=duration)
+    assert traj.status == "time_limit"
+    reference = traj.segments[-1].x[-1]
+    md, tau = mujoco.MjData(mj), ms.controller_functions(h)[()]
+    md.qpos[:], md.qvel[:] = smap.to_mujoco(x0[:h.nq], x0[h.nq:])
+    while md.time < duration - 0.5 * mj.opt.timestep:
+        mujoco.mj_step1(mj, md)
+        assert md.ncon == 0
+        md.ctrl[:] = smap.ctrl(tau(*smap.to_pinocchio(md.qpos, md.qvel), p))
+        mujoco.mj_step2(mj, md)
+    q, v = smap.to_pinocchio(md.qpos, md.qvel)
+    assert np.max(np.abs(q - reference[:h.nq])) < 3e-4
+    assert np.max(np.abs(v - reference[h.nq:])) < 5e-3
+
+
+def test_settings_are_checked_and_named():
+    with pytest.raises(ms.MujocoSimError, match="timestep_s"):
+        ms.MujocoSettings(timestep_s=-1e-3)
+    with pytest.raises(ms.MujocoSimError, match="solref"):
+        ms.MujocoSettings(solref=(0.001,))
+    with pytest.raises(ms.MujocoSimError, match="damping ratio"):
+        ms.MujocoSettings(solref=(0.001, -1.0))
+    model = get_model("minitaur", gait="tripedal-vertical")
+    with pytest.raises(CrosscheckError, match="engine"):
+        run_crosscheck(model, model.resolve({}), 2, engine="bullet")
+    with pytest.raises(CrosscheckError, match="stiffness"):
+        run_crosscheck(model, model.resolve({}), 2, stiffness=1.0)
+
+
+def test_a_short_run_hops_like_tripedal():
+    """Three hops from the same start: no fall on either side, the first (simultaneous)
+    touchdown agrees, apex heights within 1 cm (measured: <= 5.6 mm; the contact models differ,
+    see the crosscheck job) and periods within 25 % (measured: <= 19 %)."""
+    model = get_model("minitaur", gait="tripedal-vertical")
+    result = run_crosscheck(model, model.resolve({}), 3)
+    assert result["hops_compared"] == 3 and result["falls"] == {"tripedal": None, "mujoco": None}
+    assert result["start_state_max_abs_diff"] == 0.0
+    assert result["apex_height_max_abs_diff_m"] < 0.01
+    assert result["period_max_rel_diff"] < 0.25
+    first = result["per_hop"][0]
+    assert first["tripedal"]["touchdown_order"] == first["mujoco"]["touchdown_order"] == [["LB", "LF", "RB"]]
+    for key in ("timestep_s", "solref", "solimp", "toe_radius_m", "friction", "cone", "condim", "options",
+                "settled", "target"):
+        assert key in result
+    assert result["cone"] == "elliptic" and result["condim"] == 3 and result["friction"] == 0.8
+    assert json.loads(json_text(result))["hops_compared"] == 3
+    assert "target" in format_crosscheck(result)
+
+
+@pytest.mark.parametrize("argv, needle", [
+    (["--engine", "bullet"], "--engine"),
+    (["--hops", "0"], "--hops"),
+    (["--timestep", "-0.001"], "--timestep"),
+    (["--solref", "0.001", "-1"], "--solref"),
+    (["--gait", "no-such-gait"], "no-such-gait"),
+])
+def test_cli_bad_input_exits_2_with_one_line(capsys, argv, needle):
+    code = main(["crosscheck", "minitaur", *argv])
+    out, err = capsys.readouterr()
+    assert code == 2 and out == ""
+    assert needle in err and len(err.strip().splitlines()) == 1 and "Traceback" not in err
+
+
+def test_cli_crosscheck_is_for_the_robot_only(capsys):
+    assert main(["crosscheck", "hopper", "--set", "kt=3"]) == 2
+    assert "minitaur" in capsys.readouterr().err
