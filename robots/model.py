@@ -87,6 +87,8 @@ class SolvePolicy:
     fd_step: float = 1e-5
     decay_hops: int = 0
     decay_perturbation: float = 1e-3
+    #: more events than this per return to the section is a failure (TooManyEvents, Zeno named)
+    max_events_per_return: int = 20
     diagnostic_points: int = 2000
     continuation_method: str = "arclength"
     continuation_step: float | None = None

@@ -63,12 +63,14 @@ def match_multipliers(exact, other) -> list[dict]:
 
 
 def cross_checks(pmap: PoincareMap, fp: FixedPoint, *, fd_step: float = 1e-5, decay_hops: int = 0,
-                 decay_perturbation: float = 1e-3, t_max: float = 10.0, timings: dict | None = None) -> dict:
+                 decay_perturbation: float = 1e-3, t_max: float = 10.0, timings: dict | None = None,
+                 events_per_return: int = 20) -> dict:
     """The checks of a fixed point (keys: see the module docstring).
 
     ``fp.orbit`` must be the simulation from ``fp.z`` (``fixed_point`` leaves it there).
     ``decay_hops > 0`` adds the decay check with ``decay_perturbation`` (max norm, section units).
-    ``timings`` (if given) receives ``check_<name>`` seconds.
+    ``timings`` (if given) receives ``check_<name>`` seconds. ``events_per_return`` bounds the
+    events of one return in the decay simulation (more: TooManyEvents, a Zeno execution).
     """
     z, p, T = fp.z, fp.parameters, fp.durations
     timings = {} if timings is None else timings
@@ -107,7 +109,8 @@ def cross_checks(pmap: PoincareMap, fp: FixedPoint, *, fd_step: float = 1e-5, de
             checks["saltation_note"] = f"not computed: {exc}"
     if decay_hops > 0:
         with _timed(timings, "check_decay_simulation"):
-            checks["decay"] = decay_check(fp, decay_hops, decay_perturbation, t_max=t_max)
+            checks["decay"] = decay_check(fp, decay_hops, decay_perturbation, t_max=t_max,
+                                          events_per_return=events_per_return)
     return checks
 
 
@@ -123,7 +126,7 @@ def decay_rate(deviations, skip: int = 3) -> float:
 
 
 def decay_check(fp: FixedPoint, hops: int, perturbation: float = 1e-3, *, t_max: float = 10.0,
-                rtol: float = 1e-11, seed: int = DECAY_SEED) -> dict:
+                rtol: float = 1e-11, seed: int = DECAY_SEED, events_per_return: int = 20) -> dict:
     """The slowest multiplier against a simulation started ``perturbation`` off the orbit.
 
     The deviation after each return, projected on the slowest mode's left eigenvector, shrinks
@@ -134,7 +137,7 @@ def decay_check(fp: FixedPoint, hops: int, perturbation: float = 1e-3, *, t_max:
     direction = rng.standard_normal(fp.section.nz)
     z_off = fp.z + perturbation * direction / np.abs(direction).max()
     z_hops, traj = section_points(fp.system, fp.section, z_off, fp.parameters, hops, t_max_per_return=t_max,
-                                  rtol=rtol)
+                                  rtol=rtol, events_per_return=events_per_return)
     dev = np.vstack([z_off, z_hops]) - fp.z
     norms = np.abs(dev).max(axis=1)
     slowest = fp.multipliers[0].value

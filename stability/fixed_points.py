@@ -93,7 +93,7 @@ def fixed_point(system: HybridSystem, section: Section, parameters, z_guess, *,
                 tol: float = 1e-11, max_iter: int = 40, t_max: float = 10.0, max_events: int = 200,
                 integrator: str = "cvodes", integrator_options: dict | None = None,
                 check: bool = True, fd_step: float = 1e-5, max_step: float | None = None,
-                decay_hops: int = 0, decay_perturbation: float = 1e-3) -> FixedPoint:
+                decay_hops: int = 0, decay_perturbation: float = 1e-3, events_per_return: int = 20) -> FixedPoint:
     """The fixed point of the return map to ``section`` near ``z_guess``.
 
     ``check`` adds :func:`stability.checks.cross_checks` to ``FixedPoint.checks`` (residual,
@@ -162,7 +162,8 @@ def fixed_point(system: HybridSystem, section: Section, parameters, z_guess, *,
                         timings=timings)
         if check:
             fp.checks = cross_checks(pmap, fp, fd_step=fd_step, decay_hops=decay_hops,
-                                     decay_perturbation=decay_perturbation, t_max=t_max, timings=timings)
+                                     decay_perturbation=decay_perturbation, t_max=t_max, timings=timings,
+                                     events_per_return=events_per_return)
         return fp
     raise SequenceChanged(f"the mode sequence kept changing during Newton: {'; '.join(notes)}")
 

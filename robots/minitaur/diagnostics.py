@@ -14,7 +14,8 @@ from typing import Mapping
 import numpy as np
 import pinocchio as pin
 
-from robots.minitaur.modes import mode_legs
+from robots.minitaur.ground import SLIDING_RATIO
+from robots.minitaur.modes import mode_sets
 from robots.minitaur.robot import MinitaurRobot
 
 #: Friction needed is judged where the toe's normal force is at least this fraction of the
@@ -33,17 +34,33 @@ def rpy(quat_xyzw) -> tuple[float, float, float]:
 def diagnostics(h: MinitaurRobot, trajectory, params: Mapping[str, float]) -> dict:
     """Physical facts of one trajectory.
 
-    Friction coefficient needed (max |tangential| / normal over stance samples whose normal force
-    is at least NORMAL_FORCE_FLOOR of the weight; ``..._any_load``: over every positive one), minimum normal force (negative: the ground would have to pull; the AD term is
-    negative at touchdown), liftoff reasons per event, trunk roll / pitch amplitudes, fore-aft
-    speed (trunk, in the starting heading frame), yaw drift, apex heights (CoM, trunk, height
-    marker), impact losses and simultaneous events.
+    ``contact`` (the admissibility of the ground, same keys for both contact models):
+    ``model``, ``friction`` (mu), ``min_normal_force_N`` and ``min_normal_force_at`` (t, leg)
+    (negative: the ground would have to pull), ``min_normal_impulse_Ns`` (the smallest toe impulse
+    of the touchdown impacts; pinned only, the compliant ground has no impacts: None),
+    ``max_friction_utilisation`` max |F_t| / (mu F_n) over stance samples whose normal force is at
+    least NORMAL_FORCE_FLOOR of the weight (> 1: the orbit needs more friction than mu; the
+    compliant law keeps it < 1), ``sliding`` (per toe and interval, compliant only: where
+    |u_t| > ground.SLIDING_RATIO v_s, friction within 1 % of the cone; the pinned toes cannot
+    slide), ``max_creep_speed_m_s`` (compliant: the largest tangential toe speed while not
+    sliding), ``events_per_hop`` (events / apexes) and ``max_events_per_hop``, ``admissible``
+    (no pull beyond -1e-9 N and utilisation <= 1). These replace the former top-level
+    ``min_normal_force`` and ``min_normal_force_at``.
+
+    Also: the friction coefficient needed (max |tangential| / normal over the same samples;
+    ``..._any_load``: over every positive one), liftoff reasons per event, trunk roll / pitch
+    amplitudes, fore-aft speed (trunk, in the starting heading frame), yaw drift, apex heights
+    (CoM, trunk, height marker), impact losses and simultaneous events.
     """
     p = np.array([params[n] for n in h.parameter_names])
+    mu = float(params["friction"])
     floor = NORMAL_FORCE_FLOOR * h.params.total_mass_kg * h.params.gravity_m_s2
+    compliant = h.contact == "compliant"
+    slip_speed = float(params["slip_speed"]) if compliant else None
     mu_needed, mu_all, f_min, f_min_at = 0.0, 0.0, math.inf, None
+    creep, sliding, open_slides = 0.0, [], {}
     for seg in trajectory.segments:
-        stance = mode_legs(seg.mode)
+        stance = mode_sets(seg.mode)[0]
         if not stance:
             continue
         fn = h.mode_outputs(seg.mode)
@@ -57,6 +74,56 @@ def diagnostics(h: MinitaurRobot, trajectory, params: Mapping[str, float]) -> di
                     mu_all = max(mu_all, ratio)
                 if f[2] >= floor:
                     mu_needed = max(mu_needed, ratio)
+            if compliant:
+                _, vel = h.toe_state(*h.split(x), list(stance))
+                vel = np.asarray(vel)
+                for j, leg in enumerate(stance):
+                    speed = float(np.hypot(vel[0, j], vel[1, j]))
+                    if speed > SLIDING_RATIO * slip_speed:
+                        span = open_slides.setdefault(leg, {"leg": leg, "start": float(t), "max_speed_m_s": 0.0})
+                        span["end"] = float(t)
+                        span["max_speed_m_s"] = max(span["max_speed_m_s"], speed)
+                    else:
+                        creep = max(creep, speed)
+                        if leg in open_slides:
+                            sliding.append(open_slides.pop(leg))
+        for leg in list(open_slides):
+            if leg not in stance:
+                sliding.append(open_slides.pop(leg))
+    sliding += list(open_slides.values())
+    impulses = []
+    if not compliant:
+        for e in trajectory.events:
+            if e.guard.startswith("touchdown_"):
+                legs_after = mode_sets(e.next_mode)[0] if getattr(e, "next_mode", None) else None
+                if legs_after:
+                    q, v = e.state_before[: h.nq], e.state_before[h.nq:]
+                    _, imp = h.impulse_function(legs_after)(q, v)
+                    impulses += [float(z) for z in np.asarray(imp).reshape(-1)[2::3]]
+    apex_count = sum(1 for e in trajectory.events if e.guard == "apex")
+    per_hop, count = [], 0
+    for e in trajectory.events:
+        count += 1
+        if e.guard == "apex":
+            per_hop.append(count)
+            count = 0
+    if count:
+        per_hop.append(count)
+    contact = {
+        "model": h.contact,
+        "friction": mu,
+        "min_normal_force_N": f_min if math.isfinite(f_min) else None,
+        "min_normal_force_at": f_min_at,
+        "min_normal_impulse_Ns": min(impulses) if impulses else None,
+        "max_friction_utilisation": mu_needed / mu,
+        "sliding": sliding,
+        "max_creep_speed_m_s": creep if compliant else None,
+        "events_per_hop": len(trajectory.events) / apex_count if apex_count else float(len(trajectory.events)),
+        "max_events_per_hop": max(per_hop) if per_hop else 0,
+    }
+    contact["admissible"] = bool((contact["min_normal_force_N"] is None or contact["min_normal_force_N"] >= -1e-9)
+                                 and (contact["min_normal_impulse_Ns"] is None or contact["min_normal_impulse_Ns"] >= -1e-9)
+                                 and contact["max_friction_utilisation"] <= 1.0)
     liftoffs = [{"time": e.time, "leg": e.guard.rsplit("_", 1)[1],
                  "reason": "normal force" if e.guard.startswith("liftoff_force") else "extension at rest length"}
                 for e in trajectory.events if e.guard.startswith("liftoff_")]
@@ -79,11 +146,10 @@ def diagnostics(h: MinitaurRobot, trajectory, params: Mapping[str, float]) -> di
                 "marker": float(data.oMf[marker].translation[2])}
 
     return {
+        "contact": contact,
         "friction_coefficient_needed": mu_needed,
         "friction_coefficient_needed_any_load": mu_all,
-        "min_normal_force": f_min if math.isfinite(f_min) else None,
-        "min_normal_force_at": f_min_at,
-        "ground_must_pull": bool(f_min < 0.0),
+        "ground_must_pull": bool(f_min < -1e-9),
         "liftoffs": liftoffs,
         "impact_losses_J": losses,
         "simultaneous_events": sum(1 for e in trajectory.events if e.simultaneous),

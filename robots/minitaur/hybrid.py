@@ -45,9 +45,9 @@ import numpy as np
 from robots.minitaur import casadi_dynamics as cd
 from robots.minitaur.diagnostics import diagnostics
 from robots.minitaur.gaits import DEFAULT, Gait, load_gait
-from robots.minitaur.modes import hybrid_system
+from robots.minitaur.modes import compliant_hybrid_system, hybrid_system
 from robots.minitaur.parameters import MinitaurParameters
-from robots.minitaur.robot import DEFAULT_GAIT, MinitaurRobot, build_robot
+from robots.minitaur.robot import CONTACT_MODELS, DEFAULT_GAIT, MinitaurRobot, build_robot
 from robots.minitaur.section import apex_section
 from robots.minitaur.statics import static_pose
 from robots.minitaur.skeleton import skeleton
@@ -61,6 +61,9 @@ START_CLEARANCE = 0.02   #: m, the start pose's toes above the ground (a small d
 #: The force calibration when none is given: the SDK's Open Loop function "uses voltage control"
 #: (paper, Appendix A); under "template" the legs fold at the paper's gains.
 DEFAULT_CALIBRATION = "voltage"
+#: The ground of an unspecified build. Issue 11 asks for rigid one-sided Coulomb contact as the
+#: default; until it exists the default stays the model every stored study and test was made with.
+DEFAULT_CONTACT = "pinned"
 #: Hops the robot is simulated from its start pose before its last apex seeds Newton.
 SETTLING_HOPS = 20
 
@@ -73,6 +76,9 @@ ROBOT_INTEGRATOR = {**DEFAULT_INTEGRATOR, "abstol": 1e-12, "reltol": 1e-12, "max
 SOLVE_POLICY = SolvePolicy(
     settle_returns=SETTLING_HOPS, scan_fallback=False, integrator_options=ROBOT_INTEGRATOR, newton_tol=1e-11,
     fd_step=1e-5, decay_hops=25, decay_perturbation=1e-3, diagnostic_points=400,
+    # pinned: 7-9 events a hop; compliant: ~12-15 (touchdown, sensed stance switch, swing switch and
+    # liftoff per leg, apex); more than 40 in one hop is chatter (a Zeno execution), a failure
+    max_events_per_return=40,
     continuation_method="natural", continuation_step=0.25,
     description=f"settling {SETTLING_HOPS} hops from the start pose, then Newton with the exact Jacobian and "
                 f"the cross-checks (a few minutes)")
@@ -89,6 +95,9 @@ OPTIONS = (
     ModelOption("calibration", f"how u_j becomes a leg force (default {DEFAULT_CALIBRATION})", DEFAULT_CALIBRATION,
                 choices=("voltage", "template")),
     ModelOption("missing_leg", "LF, LB, RF, RB or none (default: the gait's)", DEFAULT, parse=_missing_leg),
+    ModelOption("contact", f"the ground: pinned (bilateral no-slip toes, an idealisation; default) or compliant "
+                f"(one-sided Hunt-Crossley normal force, regularised Coulomb friction mu = friction, the "
+                f"controller's stance sensed from leg compression)", DEFAULT_CONTACT, choices=CONTACT_MODELS),
 )
 
 
@@ -120,10 +129,12 @@ class MinitaurHybrid:
 
 
 def build_hybrid(gait=DEFAULT_GAIT, calibration: str = DEFAULT_CALIBRATION, missing_leg=DEFAULT, *,
-                 params: MinitaurParameters | None = None, phase: str = "deflection") -> MinitaurHybrid:
+                 params: MinitaurParameters | None = None, phase: str = "deflection",
+                 contact: str = DEFAULT_CONTACT) -> MinitaurHybrid:
     """The robot's :class:`MinitaurHybrid` (system, section and shared pieces) for one gait."""
-    robot = build_robot(gait, calibration, missing_leg, params=params, phase=phase)
-    return MinitaurHybrid(robot, hybrid_system(robot), apex_section(robot))
+    robot = build_robot(gait, calibration, missing_leg, params=params, phase=phase, contact=contact)
+    system = compliant_hybrid_system(robot) if contact == "compliant" else hybrid_system(robot)
+    return MinitaurHybrid(robot, system, apex_section(robot))
 
 
 def pose_state(h: MinitaurRobot, params: Mapping[str, float], clearance: float = START_CLEARANCE) -> np.ndarray:
@@ -142,8 +153,8 @@ def pose_state(h: MinitaurRobot, params: Mapping[str, float], clearance: float =
 
 
 @lru_cache(maxsize=None)
-def _cached_hybrid(gait, calibration, missing_leg) -> MinitaurHybrid:
-    return build_hybrid(gait, calibration, missing_leg)
+def _cached_hybrid(gait, calibration, missing_leg, contact=DEFAULT_CONTACT) -> MinitaurHybrid:
+    return build_hybrid(gait, calibration, missing_leg, contact=contact)
 
 
 def hybrid_of(model: Model) -> MinitaurHybrid:
@@ -152,7 +163,8 @@ def hybrid_of(model: Model) -> MinitaurHybrid:
     return _cached_hybrid(**{o.name: model.options[o.name] for o in OPTIONS})
 
 
-def model(gait: str = DEFAULT_GAIT, calibration: str = DEFAULT_CALIBRATION, missing_leg=DEFAULT) -> Model:
+def model(gait: str = DEFAULT_GAIT, calibration: str = DEFAULT_CALIBRATION, missing_leg=DEFAULT,
+          contact: str = DEFAULT_CONTACT) -> Model:
     """The Minitaur as a :class:`robots.model.Model` (name "minitaur").
 
     ``start``: the gait's quasi-static pose (legs at rest length and theta_td, toes coplanar and
@@ -166,8 +178,9 @@ def model(gait: str = DEFAULT_GAIT, calibration: str = DEFAULT_CALIBRATION, miss
         # CSV metadata and stored studies then say which leg the robot lacks. Mapping a gait to its
         # own missing leg gives the same gait, so both spellings share one built hybrid.
         missing_leg = (gait if isinstance(gait, Gait) else load_gait(gait)).missing_leg
-    return model_from_hybrid(_cached_hybrid(gait, calibration, missing_leg),
-                             {"gait": gait, "calibration": calibration, "missing_leg": missing_leg})
+    return model_from_hybrid(_cached_hybrid(gait, calibration, missing_leg, contact),
+                             {"gait": gait, "calibration": calibration, "missing_leg": missing_leg,
+                              "contact": contact})
 
 
 def orbit_summary(fp, orbit, params) -> dict:
@@ -186,7 +199,8 @@ def model_from_hybrid(h: MinitaurHybrid, options: Mapping[str, object] | None = 
     """The :class:`Model` of an already built :class:`MinitaurHybrid` (see :func:`model`);
     ``options`` are the build options it records (default: the hybrid's own)."""
     if options is None:
-        options = {"gait": h.gait.name, "calibration": h.calibration, "missing_leg": h.gait.missing_leg}
+        options = {"gait": h.gait.name, "calibration": h.calibration, "missing_leg": h.gait.missing_leg,
+                   "contact": h.contact}
     calibration = h.calibration
     sx, px = ca.SX.sym("x", h.system.nx), ca.SX.sym("p", h.system.np)
     project = ca.Function("project", [sx, px], [h.section.project(sx, px)])
@@ -216,6 +230,9 @@ def model_from_hybrid(h: MinitaurHybrid, options: Mapping[str, object] | None = 
         "AD phase: x1 = chi_bar - rho_bar, x2 = chi_bar'/omega_ss, cos = x2/|x| (template convention)",
         "apex_height = whole-robot CoM height (m); diagnostics also give the trunk and height-marker heights",
         "simultaneous touchdowns are resolved toe by toe (the engine marks them 'simultaneous')",
+        ("contact = compliant: one-sided Hunt-Crossley ground, regularised Coulomb friction (robots.minitaur.ground); "
+         "the controller's stance switch is sensed leg compression with hysteresis" if h.contact == "compliant" else
+         "contact = pinned: bilateral no-slip toes (an idealisation); friction only scores the friction needed"),
     )
     return Model(name="minitaur", system=h.system, section=h.section, parameters=h.parameters,
                  initial_guess=guess, start=start, apex_height=apex_height,

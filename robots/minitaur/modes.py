@@ -1,6 +1,9 @@
 """The Minitaur's modes, guards and resets, and the :class:`stability.system.HybridSystem` they make.
 
-Modes = which toes are in contact: every subset of the active legs, all built at once (8 for
+Two contact models (the robot's ``contact``): ``pinned`` (below) and ``compliant`` (at the end of
+this docstring).
+
+Pinned. Modes = which toes are in contact: every subset of the active legs, all built at once (8 for
 three legs, 16 for four), named ``"flight"`` or by their legs in model order joined by ``+``
 (``"LF"``, ``"LF+RB"``, ``"LF+LB+RB"``). In a mode the stance toes are pinned (no slip, bilateral:
 the contact force may turn negative, the diagnostics report it) and the rest fly.
@@ -33,6 +36,22 @@ nested subspaces; tests/baselines/test_scipy_robot.py checks it to 1e-14). The m
 piecewise smooth there: :func:`robots.minitaur.diagnostics.diagnostics` counts such events so
 that a Poincaré map through them is not differentiated blindly.
 
+Compliant (:func:`compliant_hybrid_system`). A mode is a pair: the toes on the ground (the
+compliant ground of :mod:`robots.minitaur.ground` acts on them) and the legs whose controller is
+in stance; every pair of subsets is a mode (64 for three legs), named
+``"<ground toes>/<stance legs>"`` with ``air`` and ``swing`` for empty sets (``"LF+RB/LF"``,
+``"LF/swing"``, ``"air/LB"``), and ``"flight"`` when both are empty. Guards:
+
+* ``touchdown_<leg>``: toe height, FALLING -> the toe on the ground; identity reset (the ground
+  force starts at 0: no impact).
+* ``liftoff_<leg>``: the separation delta (1 + alpha delta') of ground.py, FALLING -> the toe in
+  the air; identity reset. Liftoff is a contact event only, never a controller rule.
+* ``stance_<leg>`` (controller): compression rho - r minus ``stance_compression``, RISING -> the
+  leg's controller in stance. ``swing_<leg>``: r - rho, RISING (back at rest length while
+  extending) -> the controller in flight. The hysteresis (enter at 3 mm, leave at 0) is what a
+  controller that senses its legs' deflection does; it never reads the contact flag.
+* the failures of the pinned model, and ``apex`` in ``flight`` only.
+
 The functions here take the robot, ``h``: a :class:`robots.minitaur.robot.MinitaurRobot` (not
 imported: the robot reads mode names with :func:`mode_legs`, so importing it back would be a
 cycle), whose vector field, contact forces, toe states and failure geometry the guards use.
@@ -45,6 +64,7 @@ from typing import Sequence
 import casadi as ca
 
 from robots.minitaur import casadi_spatial as sp
+from robots.minitaur import ground
 from robots.minitaur.pinocchio_model import leg_indices
 from stability.system import FALLING, RISING, Guard, HybridSystem, Mode, Variable
 
@@ -66,7 +86,25 @@ def mode_name(stance: Sequence[str]) -> str:
 
 
 def mode_legs(name: str) -> tuple[str, ...]:
+    """The stance legs of a pinned mode name."""
     return () if name == "flight" else tuple(name.split("+"))
+
+
+def compliant_mode_name(contact: Sequence[str], stance: Sequence[str]) -> str:
+    if not contact and not stance:
+        return "flight"
+    return f"{'+'.join(contact) or 'air'}/{'+'.join(stance) or 'swing'}"
+
+
+def mode_sets(name: str) -> tuple[tuple[str, ...], tuple[str, ...]]:
+    """(toes on the ground, legs whose controller is in stance) of a mode name of either model
+    (pinned: both the mode's legs)."""
+    if "/" not in name:
+        legs = mode_legs(name)
+        return legs, legs
+    contact, stance = name.split("/")
+    return (() if contact == "air" else tuple(contact.split("+")),
+            () if stance == "swing" else tuple(stance.split("+")))
 
 
 def _guards(h, stance: tuple[str, ...]) -> tuple[Guard, ...]:
@@ -90,6 +128,15 @@ def _guards(h, stance: tuple[str, ...]) -> tuple[Guard, ...]:
             f"liftoff_extension_{leg}",
             (lambda idx, at: lambda x, p: x[idx.q_extension] - p[at])(idx, at),
             RISING, next_mode=mode_name(rest)))
+    guards += _failure_guards(h)
+    if not stance:
+        guards.append(Guard("apex", lambda x, p: h.com_velocity(*h.split(x))[2], FALLING, next_mode="flight"))
+    return tuple(guards)
+
+
+def _failure_guards(h) -> list[Guard]:
+    """Trunk or knee on the ground, tip-over, a leg out of the 5-bar's reach (both models)."""
+    legs = h.legs
     tip = h.parameter_names.index("tip_over_limit")
     lo, hi = h.params.min_extension_m, h.params.max_extension_m
 
@@ -103,7 +150,7 @@ def _guards(h, stance: tuple[str, ...]) -> tuple[Guard, ...]:
     def rotation(x):
         return sp.quaternion_to_rotation(x[3:7])
 
-    guards += [
+    return [
         Guard("trunk_ground", lambda x, p: h.trunk_lowest_corner(x[: h.nq]), FALLING,
               failure="the trunk touched the ground (lowest corner of the trunk box at z = 0)"),
         Guard("knee_ground", lambda x, p: _fmin(h.knee_heights(x[: h.nq])), FALLING,
@@ -116,9 +163,6 @@ def _guards(h, stance: tuple[str, ...]) -> tuple[Guard, ...]:
         Guard("leg_range", extension_margin, FALLING,
               failure="a leg extension left the 5-bar's reach [l2 - l1, l2 + l1]"),
     ]
-    if not stance:
-        guards.append(Guard("apex", lambda x, p: h.com_velocity(*h.split(x))[2], FALLING, next_mode="flight"))
-    return tuple(guards)
 
 
 def _touchdown_clearance(h, x, p, stance, leg):
@@ -165,6 +209,62 @@ def hybrid_system(h) -> HybridSystem:
         for stance in itertools.combinations(legs, k):
             name = mode_name(stance)
             modes[name] = Mode(name, (lambda s: lambda x, p: h.vector_field(x, p, s))(stance), _guards(h, stance))
+    return HybridSystem(
+        "minitaur", states=state_variables(h),
+        parameters=tuple(Variable(p.name, p.unit, p.description) for p in h.parameters), modes=modes)
+
+
+def _compliant_guards(h, contact: tuple[str, ...], stance: tuple[str, ...]) -> tuple[Guard, ...]:
+    legs = h.legs
+    damping = h.parameter_names.index("ground_damping")
+    on = h.parameter_names.index("stance_compression")
+
+    def toe(x, leg):
+        position, velocity = h.toe_state(*h.split(x), [leg])
+        return position, velocity
+
+    def ordered(members):
+        return tuple(l for l in legs if l in members)
+
+    guards = []
+    for leg in legs:
+        idx = leg_indices(h.pin_model, leg)
+        rest = h.parameter_names.index(f"rest_length_{leg}")
+        if leg in contact:
+            guards.append(Guard(
+                f"liftoff_{leg}",
+                (lambda leg: lambda x, p: ground.separation(*toe(x, leg), p[damping]))(leg),
+                FALLING, next_mode=compliant_mode_name(ordered(set(contact) - {leg}), stance)))
+        else:
+            guards.append(Guard(
+                f"touchdown_{leg}", (lambda leg: lambda x, p: toe(x, leg)[0][2])(leg),
+                FALLING, next_mode=compliant_mode_name(ordered(set(contact) | {leg}), stance)))
+        if leg in stance:
+            guards.append(Guard(
+                f"swing_{leg}", (lambda idx, rest: lambda x, p: x[idx.q_extension] - p[rest])(idx, rest),
+                RISING, next_mode=compliant_mode_name(contact, ordered(set(stance) - {leg}))))
+        else:
+            guards.append(Guard(
+                f"stance_{leg}",
+                (lambda idx, rest: lambda x, p: p[rest] - x[idx.q_extension] - p[on])(idx, rest),
+                RISING, next_mode=compliant_mode_name(contact, ordered(set(stance) | {leg}))))
+    guards += _failure_guards(h)
+    if not contact and not stance:
+        guards.append(Guard("apex", lambda x, p: h.com_velocity(*h.split(x))[2], FALLING, next_mode="flight"))
+    return tuple(guards)
+
+
+def compliant_hybrid_system(h) -> HybridSystem:
+    """The robot's :class:`HybridSystem` on the compliant ground: every (ground toes, controller
+    stance legs) pair of subsets of ``h.legs`` a mode."""
+    legs = h.legs
+    subsets = [c for k in range(len(legs) + 1) for c in itertools.combinations(legs, k)]
+    modes = {}
+    for contact in subsets:
+        for stance in subsets:
+            name = compliant_mode_name(contact, stance)
+            modes[name] = Mode(name, (lambda c, s: lambda x, p: h.compliant_vector_field(x, p, c, s))(contact, stance),
+                               _compliant_guards(h, contact, stance))
     return HybridSystem(
         "minitaur", states=state_variables(h),
         parameters=tuple(Variable(p.name, p.unit, p.description) for p in h.parameters), modes=modes)

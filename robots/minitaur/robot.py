@@ -15,8 +15,17 @@ vector field uses the quaternion kinematics of ``pin.integrate`` (casadi_dynamic
 M1 = M0 exp6(v dt)): p' = R(quat) v_lin, quat' = quat * (omega / 2, 0), joints q' = v. Those keep
 |quat| = 1 exactly; numerically it drifts by the integrator's error only (~1e-12 per hop).
 
-In a contact set the stance toes are pinned (no slip, bilateral: the contact force may turn
-negative, the diagnostics report it) and the rest fly.
+Contact models (``contact``, a build option):
+
+* ``"pinned"`` (an idealisation): in a contact set the stance toes are pinned (no slip,
+  bilateral: the contact force may turn negative, the diagnostics report it) and the rest fly;
+  the controller's stance set is the contact set. ``friction`` only scores the friction the
+  orbit would need.
+* ``"compliant"``: every toe in contact feels the one-sided Hunt-Crossley normal force and the
+  regularised Coulomb friction of :mod:`robots.minitaur.ground`, added to the controller's torques
+  through the toe Jacobian (``a = aba(q, v, tau + sum_j J_j^T F_j)``); no constraint, no impact.
+  The controller's stance set is its own, switched on what the robot senses (leg compression,
+  with hysteresis; :mod:`robots.minitaur.modes`).
 
 Redundant contacts. Without ab/adduction, toes that coincide in the trunk's sagittal projection
 (the front or back pair of the quadruped standing symmetrically) give identical lateral
@@ -41,7 +50,8 @@ from robots.minitaur import casadi_dynamics as cd
 from robots.minitaur import casadi_spatial as sp
 from robots.minitaur.controller import CALIBRATIONS, Gains, leg_controller, opening_sx
 from robots.minitaur.gaits import DEFAULT, Gait, load_gait
-from robots.minitaur.modes import mode_legs
+from robots.minitaur.ground import GROUND_DEFAULTS, toe_force
+from robots.minitaur.modes import mode_sets
 from robots.minitaur.parameters import MinitaurParameters, load_parameters
 from robots.minitaur.pinocchio_model import active_legs, build_model, leg_indices
 from robots.model import Parameter
@@ -49,6 +59,16 @@ from stability.system import FastFunction
 
 DEFAULT_GAIT = "tripedal-vertical"
 TIP_OVER_LIMIT = math.radians(60.0)
+CONTACT_MODELS = ("pinned", "compliant")
+#: mu: the low end of the 0.8-1.5 range the Minitaur sim-to-real work randomises foot friction over
+#: (Tan et al., RSS 2018; FROST's Minitaur example uses 0.6), see MINITAUR_FACTS.md
+DEFAULT_FRICTION = 0.8
+#: m, leg compression rho - r at which the controller of a leg enters stance (compliant ground).
+#: The Minitaur senses touchdown proprioceptively, from the legs' deflection read at the motor
+#: encoders (Kenneally, De & Koditschek, IEEE RA-L 2016, "Design principles for a family of
+#: direct-drive legged robots": transparency makes the leg its own force sensor); it returns to
+#: flight when the leg is back at its rest length while extending (compression 0): hysteresis.
+STANCE_COMPRESSION = 3.0e-3
 
 
 class MinitaurHybridError(ValueError):
@@ -67,8 +87,10 @@ def _gait(gait, missing_leg):
     return load_gait(gait, missing_leg)
 
 
-def parameter_table(gait, legs: Sequence[str]) -> tuple[Parameter, ...]:
-    """The model's parameters, defaults from the gait (units of the gait file)."""
+def parameter_table(gait, legs: Sequence[str], contact: str = "pinned") -> tuple[Parameter, ...]:
+    """The model's parameters, defaults from the gait (units of the gait file), then the
+    ground's (``friction`` always; the compliant ground's law and the controller's stance
+    threshold under ``contact="compliant"``)."""
     out = [
         Parameter("kst", "m/s^2", gait.kst, "AD gain k_st of eq. closed_loop_robot (template calibration: "
                   "an acceleration; voltage calibration: an SDK extension command)", nonnegative=True),
@@ -92,7 +114,16 @@ def parameter_table(gait, legs: Sequence[str]) -> tuple[Parameter, ...]:
         Parameter("angle_d_gain", "SDK", 0.03, "SDK leg-angle D gain (paper Appendix A)", nonnegative=True),
         Parameter("tip_over_limit", "rad", TIP_OVER_LIMIT, "|roll| or |pitch| beyond this is a tip-over failure",
                   positive=True, maximum=math.pi / 2),
+        Parameter("friction", "1", DEFAULT_FRICTION,
+                  "Coulomb friction coefficient mu of the toes (pinned contact: only scores the friction "
+                  "utilisation the orbit needs)", positive=True, maximum=100.0),
     ]
+    if contact == "compliant":
+        out += [Parameter(name, unit, default, description, positive=True)
+                for name, (default, unit, description) in GROUND_DEFAULTS.items()]
+        out.append(Parameter("stance_compression", "m", STANCE_COMPRESSION,
+                             "leg compression rho - r at which a leg's controller enters stance",
+                             positive=True, maximum=0.05))
     return tuple(out)
 
 
@@ -142,6 +173,7 @@ class MinitaurRobot:
     phase: str
     legs: tuple[str, ...]
     parameters: tuple[Parameter, ...]
+    contact: str = "pinned"
     _numeric: dict = field(default_factory=dict, init=False, repr=False, compare=False)
 
     # -- symbolic pieces ------------------------------------------------------------------------
@@ -165,7 +197,8 @@ class MinitaurRobot:
 
     def controller(self, q, v, stance, p):
         return leg_controller(self.pin_model, q, v, stance, self.gains(p), calibration=self.calibration,
-                              phase=self.phase, params=self.params)
+                              phase=self.phase, params=self.params, angle_sign=self.gait.angle_sign,
+                              angle_frame=self.gait.angle_frame)
 
     def contact_function(self, stance) -> ca.Function:
         key = ("contact", tuple(stance))
@@ -196,6 +229,48 @@ class MinitaurRobot:
         a, lam = self.contact_function(stance)(q, v, ctrl.tau)
         return a, lam, ctrl
 
+    def parameter(self, p, name: str):
+        """The entry ``name`` of the parameter vector p."""
+        return p[self.parameter_names.index(name)]
+
+    def ground_forces(self, q, v, p):
+        """(F, Q): per active leg, the compliant ground's force on its toe [N] (3 x k, world axes,
+        as if the toe were in contact) and its generalised force J_j^T F_j (nv x k)."""
+        def build():
+            qs, vs = ca.SX.sym("q", self.nq), ca.SX.sym("v", self.nv)
+            ground = ca.SX.sym("ground", 4)
+            pos, vel = self.toe_state(qs, vs, self.legs)
+            forces, general = [], []
+            for j in range(len(self.legs)):
+                f = toe_force(pos[:, j], vel[:, j], *[ground[i] for i in range(4)])
+                forces.append(f)
+                general.append(ca.jacobian(vel[:, j], vs).T @ f)
+            return ca.Function("ground_forces", [qs, vs, ground], [ca.horzcat(*forces), ca.horzcat(*general)],
+                               ["q", "v", "ground"], ["F", "Q"])
+        fn = self._cached("ground_forces", build)
+        ground = ca.vertcat(*[self.parameter(p, n) for n in ("friction", *GROUND_DEFAULTS)])
+        return fn(q, v, ground)
+
+    def compliant_dynamics(self, x, p, contact, stance):
+        """(a, F of the ``contact`` toes (3k, world, stacked in leg order), controller output):
+        the compliant ground under the toes in ``contact``, the controller in stance for ``stance``."""
+        q, v = self.split(x)
+        ctrl = self.controller(q, v, stance, p)
+        aba = self._cached("aba", lambda: cd.flight_dynamics_function(self.pin_model))
+        if not contact:
+            return aba(q, v, ctrl.tau), ca.SX.zeros(0, 1), ctrl
+        forces, general = self.ground_forces(q, v, p)
+        cols = [self.legs.index(leg) for leg in contact]
+        tau = ctrl.tau + sum(general[:, j] for j in cols)
+        return aba(q, v, tau), ca.vertcat(*[forces[:, j] for j in cols]), ctrl
+
+    def mode_dynamics(self, x, p, mode: str):
+        """(a, contact forces (3 per contact toe) or None, controller output) in the mode named ``mode``."""
+        contact, stance = mode_sets(mode)
+        if self.contact == "compliant":
+            return self.compliant_dynamics(x, p, contact, stance)
+        return self.dynamics(x, p, contact)
+
     def configuration_rate(self, q, v):
         """q' from (q, v): p' = R v_lin, quat' = quat (x) (omega/2, 0), joints q' = v."""
         quat = q[3:7]
@@ -206,6 +281,11 @@ class MinitaurRobot:
     def vector_field(self, x, p, stance):
         q, v = self.split(x)
         a, _, _ = self.dynamics(x, p, stance)
+        return ca.vertcat(self.configuration_rate(q, v), a)
+
+    def compliant_vector_field(self, x, p, contact, stance):
+        q, v = self.split(x)
+        a, _, _ = self.compliant_dynamics(x, p, contact, stance)
         return ca.vertcat(self.configuration_rate(q, v), a)
 
     def toe_state(self, q, v, legs):
@@ -250,36 +330,40 @@ class MinitaurRobot:
         """(x, p) -> [lambda (3k), tau (nv), leg forces, currents (2 per leg), elec. power, Joule, tau.v]."""
         def build():
             x, p = ca.SX.sym("x", self.nq + self.nv), ca.SX.sym("p", len(self.parameters))
-            stance = mode_legs(mode)
-            _, lam, ctrl = self.dynamics(x, p, stance)
+            _, lam, ctrl = self.mode_dynamics(x, p, mode)
             lam = lam if lam is not None else ca.SX.zeros(0, 1)
             parts = [lam, ctrl.tau, *[ctrl.leg_force[l] for l in self.legs],
                      *[ctrl.motor_currents[l] for l in self.legs],
                      ctrl.electrical_power, ctrl.joule_heat, ctrl.mechanical_power]
-            return FastFunction(ca.Function(f"out_{mode.replace('+', '_')}", [x, p], [ca.densify(ca.vertcat(*parts))]))
+            tag = mode.replace('+', '_').replace('/', '_c_')
+            return FastFunction(ca.Function(f"out_{tag}", [x, p], [ca.densify(ca.vertcat(*parts))]))
         return self._cached(("outputs", mode), build)
 
     def unpack_outputs(self, mode: str, values: np.ndarray) -> dict:
-        k, n, nl = 3 * len(mode_legs(mode)), self.nv, len(self.legs)
+        contact = mode_sets(mode)[0]
+        k, n, nl = 3 * len(contact), self.nv, len(self.legs)
         i = 0
         lam = values[i:i + k].reshape(-1, 3); i += k
         tau = values[i:i + n]; i += n
         forces = dict(zip(self.legs, values[i:i + nl])); i += nl
         currents = {leg: values[i + 2 * j:i + 2 * j + 2] for j, leg in enumerate(self.legs)}; i += 2 * nl
-        return {"lambda": dict(zip(mode_legs(mode), lam)), "tau": tau, "leg_force": forces,
+        return {"lambda": dict(zip(contact, lam)), "tau": tau, "leg_force": forces,
                 "currents": currents, "electrical_power": values[i], "joule_heat": values[i + 1],
                 "mechanical_power": values[i + 2]}
 
 
 def build_robot(gait=DEFAULT_GAIT, calibration: str = "voltage", missing_leg=DEFAULT, *,
-                params: MinitaurParameters | None = None, phase: str = "deflection") -> MinitaurRobot:
+                params: MinitaurParameters | None = None, phase: str = "deflection",
+                contact: str = "pinned") -> MinitaurRobot:
     """The :class:`MinitaurRobot` for one gait (a shipped gait name, a gait file or a :class:`Gait`)."""
     if calibration not in CALIBRATIONS:
         raise MinitaurHybridError(f"calibration = {calibration!r}; expected one of {CALIBRATIONS}")
+    if contact not in CONTACT_MODELS:
+        raise MinitaurHybridError(f"contact = {contact!r}; expected one of {CONTACT_MODELS}")
     g = _gait(gait, missing_leg)
     params = params if params is not None else load_parameters()
     pm = build_model(params, g.missing_leg)
     legs = active_legs(pm)
     if tuple(g.legs) != legs:
         raise MinitaurHybridError(f"gait {g.name!r} hops on {g.legs}, the model's active legs are {legs}")
-    return MinitaurRobot(pm, params, g, calibration, phase, legs, parameter_table(g, legs))
+    return MinitaurRobot(pm, params, g, calibration, phase, legs, parameter_table(g, legs, contact), contact)

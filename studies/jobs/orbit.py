@@ -41,7 +41,8 @@ def _options(model: Model, check: bool) -> dict:
     if policy.integrator_options is not None:
         opts["integrator_options"] = dict(policy.integrator_options)
     if check and policy.decay_hops > 0:
-        opts.update(decay_hops=policy.decay_hops, decay_perturbation=policy.decay_perturbation)
+        opts.update(decay_hops=policy.decay_hops, decay_perturbation=policy.decay_perturbation,
+                    events_per_return=policy.max_events_per_return)
     return opts
 
 
@@ -51,7 +52,8 @@ def settle(model: Model, params: Mapping[str, float]) -> tuple[np.ndarray, float
     count = model.solve.settle_returns
     t0 = time.perf_counter()
     zs, traj = section_points(model.system, model.section, model.start_point(params), model.vector(params), count,
-                              t_max_per_return=model.max_period, rtol=SETTLE_RTOL)
+                              t_max_per_return=model.max_period, rtol=SETTLE_RTOL,
+                              events_per_return=model.solve.max_events_per_return)
     if traj.status != "stopped" or len(zs) < count:
         raise FailureEvent(f"the settling simulation from the start pose stopped after {len(zs)} of {count} "
                            f"returns: {traj.reason or traj.status}")
@@ -146,6 +148,20 @@ def orbit_report(model: Model, params: Mapping[str, float], fp: FixedPoint) -> d
     return json_safe(report)
 
 
+def format_contact(contact: dict) -> str:
+    """The ground's admissibility in one line (the ``physics.contact`` block of a model's diagnostics)."""
+    def g(key, fmt=".4g"):
+        v = contact.get(key)
+        return "n/a" if v is None else format(v, fmt)
+    slides = sorted({s["leg"] for s in contact.get("sliding") or []})
+    line = (f"  contact: {contact.get('model')}, mu {g('friction')}; min normal force {g('min_normal_force_N')} N, "
+            f"min touchdown impulse {g('min_normal_impulse_Ns')} N s, friction utilisation "
+            f"{g('max_friction_utilisation')}, sliding toes {'+'.join(slides) or 'none'}, "
+            f"{g('events_per_hop', '.3g')} events/hop"
+            + ("" if contact.get("admissible", True) else "  INADMISSIBLE: the ground pulls or friction exceeds mu"))
+    return line
+
+
 def format_orbit(report: dict) -> str:
     """The human-readable form of :func:`orbit_report`."""
     seq = " -> ".join(f"{s['mode']}[{s['guard']}]" for s in report["mode_sequence"])
@@ -189,6 +205,9 @@ def format_orbit(report: dict) -> str:
         shown = f"{value:.6g}" if isinstance(value, float) else value
         lines.append(f"  {key:<20s}= {shown}")
     flags = report.get("physics") or {}
+    contact = flags.get("contact")
+    if isinstance(contact, dict):
+        lines.append(format_contact(contact))
     if flags.get("unphysical"):
         lines.append("  FLAG: unphysical orbit - the body would reach the ground (compression beyond the rest length)")
     if flags.get("ground_must_pull"):

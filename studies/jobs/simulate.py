@@ -34,7 +34,8 @@ def run_simulation(model: Model, params: Mapping[str, float], hops: int = 10, ou
     zs, ps = ca.SX.sym("z", sec.nz), ca.SX.sym("p", sys_.np)
     x0 = np.asarray(ca.Function("lift", [zs, ps], [sec.lift(zs, ps)])(z0, p)).reshape(-1)
     traj = simulate(sys_, x0, p, sec.mode, t_max=model.max_period * hops, stop_at=(sec.mode, sec.guard),
-                    stop_count=hops, start_guard=sec.guard, dense_points=dense_points)
+                    stop_count=hops, start_guard=sec.guard, dense_points=dense_points,
+                    max_events=model.solve.max_events_per_return * (hops + 1))
     xs = ca.SX.sym("x", sys_.nx)
     project = ca.Function("project", [xs, ps], [sec.project(xs, ps)])
     apexes = [e for e in traj.events if (e.mode, e.guard) == (sec.mode, sec.guard)]
@@ -172,6 +173,9 @@ def format_simulation(result: dict) -> str:
             facts.append(f"{label} {physics[key]:.4f} {unit}")
     if facts:
         lines.append("  " + ", ".join(facts))
+    if isinstance(physics.get("contact"), dict):
+        from studies.jobs.orbit import format_contact
+        lines.append(format_contact(physics["contact"]))
     lines += [f"  apex {i:3d}: {h:.6f} m" for i, h in enumerate(result["apex_heights"], 1)]
     if result.get("files"):
         lines.append(f"  wrote {', '.join(result['files'])}")

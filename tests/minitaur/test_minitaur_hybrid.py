@@ -153,7 +153,7 @@ def test_voltage_calibration_hops_and_records_liftoff_reasons(voltage, voltage_h
     for e, l in zip([e for e in traj.events if e.guard.startswith("liftoff_")], d["liftoffs"]):
         assert e.guard.endswith(l["leg"])
         assert ("force" in e.guard) == (l["reason"] == "normal force")
-    assert d["ground_must_pull"] and d["min_normal_force"] < 0   # the AD term pulls at touchdown
+    assert d["ground_must_pull"] and d["contact"]["min_normal_force_N"] < 0   # the AD term pulls at touchdown
     assert 0.0 < d["friction_coefficient_needed"] < d["friction_coefficient_needed_any_load"]
     assert d["simultaneous_events"] >= 2      # the first landing (coplanar toes)
     assert abs(d["yaw_drift"]) < 0.2 and abs(d["fore_aft_speed"]) < 0.1

@@ -1,0 +1,83 @@
+"""The compliant ground (``--contact compliant``): one-sided Hunt-Crossley normal force and
+regularised Coulomb friction at each toe, as CasADi SX.
+
+Why a compliant ground. The ``pinned`` model holds each stance toe rigidly (bilateral, no slip):
+the ground may pull and the toes may carry any sideways force, so its orbits need friction
+coefficients of 23-80 (issue 11). A rigid one-sided Coulomb contact with stick/slip events is the
+target of that issue and is not built yet; this law is the physical ground available now. It is
+one-sided by construction, its friction never exceeds mu F_n, and the Minitaur's toes are rubber
+balls on a 5-bar that flexes sideways, so a stiff compliant contact is a defensible model of them.
+MuJoCo (the cross-check) is compliant too.
+
+Per toe at world position p (the toe frame, z = 0 on the ground) and world velocity u:
+
+* penetration delta = -p_z [m] and its rate delta' = -u_z [m/s] (only while the toe is in
+  contact, i.e. in a mode that lists it);
+* normal force (Hunt & Crossley 1975, J. Appl. Mech. 42: 440-445)
+
+      F_n = k delta^(3/2) (1 + alpha delta')     [N],
+
+  k = ``ground_stiffness`` [N/m^1.5], alpha = ``ground_damping`` [s/m]. F_n is 0 at touchdown
+  (delta = 0): the force is continuous, no impact. The toe leaves contact when
+  delta (1 + alpha delta') crosses zero downwards (:func:`separation`): at delta = 0 with the toe
+  rising, or earlier if it separates faster than 1/alpha (F_n would turn negative). So F_n >= 0
+  everywhere the law is used: the ground never pulls.
+* friction: regularised Coulomb,
+
+      F_t = -mu F_n u_t / sqrt(|u_t|^2 + v_s^2)     [N],
+
+  u_t = (u_x, u_y) the toe's tangential velocity, v_s = ``slip_speed`` [m/s]. |F_t| < mu F_n
+  always (the cone holds strictly); a toe "sticks" by creeping at |u_t| ~ v_s |F_t| / (mu F_n)
+  and "slides" (friction at the cone within 1 %) when |u_t| > 7 v_s. v_s -> 0 is rigid Coulomb;
+  the reports give the creep so its size can be judged.
+
+Defaults (:data:`GROUND_DEFAULTS`) and why: k = 6e5 N/m^1.5 gives 1 mm of static penetration under
+19 N, a third of the robot's weight; alpha = 5 s/m makes a 0.5 m/s touchdown nearly plastic (the
+coefficient of restitution ~ 1 - alpha v / 1.5 < 0 for Hunt-Crossley: no rebound); v_s = 5 mm/s
+keeps the creep of a sticking toe below ~1 mm per stance while the tangential time constant
+(m v_s / (mu F_n) ~ 1e-4 s) stays within reach of CVODES' BDF. Sensitivity to each is a study.
+"""
+from __future__ import annotations
+
+import casadi as ca
+
+#: name -> (default, unit, description) of the compliant ground's parameters.
+GROUND_DEFAULTS = {
+    "ground_stiffness": (6.0e5, "N/m^1.5", "Hunt-Crossley stiffness k of F_n = k delta^1.5 (1 + alpha delta')"),
+    "ground_damping": (5.0, "s/m", "Hunt-Crossley damping alpha of F_n = k delta^1.5 (1 + alpha delta')"),
+    "slip_speed": (5.0e-3, "m/s", "regularisation speed v_s of Coulomb friction "
+                                  "F_t = -mu F_n u_t / sqrt(|u_t|^2 + v_s^2)"),
+}
+
+#: A toe counts as sliding when |u_t| > SLIDING_RATIO v_s: its friction is then within 1 % of mu F_n.
+SLIDING_RATIO = 7.0
+
+
+def normal_force(position, velocity, stiffness, damping):
+    """F_n [N] of one toe (Hunt-Crossley) from its world position and velocity (3-vectors, SX).
+
+    Only meaningful in contact (delta >= 0); the penetration is clipped at 0 so that the
+    expression is real on either side of the touchdown guard."""
+    delta = ca.fmax(-position[2], 0.0)
+    return stiffness * delta * ca.sqrt(delta) * (1.0 + damping * (-velocity[2]))
+
+
+def separation(position, velocity, damping):
+    """The liftoff guard delta (1 + alpha delta') [m]: positive in contact, crossing zero
+    downwards where the toe leaves (delta = 0 rising, or F_n reaching zero)."""
+    delta = -position[2]
+    return delta * (1.0 + damping * (-velocity[2]))
+
+
+def toe_force(position, velocity, friction, stiffness, damping, slip_speed):
+    """The ground's force on one toe [N], world axes (3-vector SX): (F_t, F_n)."""
+    fn = normal_force(position, velocity, stiffness, damping)
+    ut = velocity[0:2]
+    scale = friction * fn / ca.sqrt(ca.sumsqr(ut) + slip_speed**2)
+    return ca.vertcat(-scale * ut[0], -scale * ut[1], fn)
+
+
+def friction_utilisation(tangential_speed, slip_speed):
+    """|F_t| / (mu F_n) of the regularised law at tangential speed |u_t| (numbers or SX)."""
+    return tangential_speed / ca.sqrt(tangential_speed**2 + slip_speed**2) if isinstance(tangential_speed, ca.SX) \
+        else tangential_speed / (tangential_speed**2 + slip_speed**2) ** 0.5
