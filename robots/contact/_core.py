@@ -210,3 +210,26 @@ def smooth_cone_margin(lam: np.ndarray, mu: np.ndarray, scale: float) -> np.ndar
     finite = np.where(np.isfinite(mu), mu, 0.0)
     margin = finite * lam[:, 0] - np.sqrt(np.sum(lam[:, 1:] ** 2, axis=1) + eps**2) + eps
     return np.where(np.isfinite(mu), margin, lam[:, 0])
+
+
+def labels_hold(labels, lam: np.ndarray, sigma: np.ndarray, mu: np.ndarray, tol_value: float, tol_rate: float) -> bool:
+    """The sign and cone conditions every labelling must meet, at force or impulse level.
+
+    Per toe i with value lam[i] = (normal, t1, t2) (force [N] or impulse [N s]) and contact rate
+    sigma[i] (acceleration [m/s^2] or velocity [m/s], normal first): a LEAVE toe must not
+    penetrate (sigma_n >= -tol_rate); a STICK or SLIDE toe must be pushed, not pulled
+    (lam_n >= -tol_value); a STICK toe's tangential part must lie in the cone
+    |lam_t| <= mu lam_n + tol_value (with mu = inf: no tangential part without a normal one).
+    The level-specific conditions (slip onset direction, slip reversal) are the caller's.
+    """
+    for i, lab in enumerate(labels):
+        f, s = lam[i], sigma[i]
+        if lab == LEAVE and s[0] < -tol_rate:
+            return False
+        if lab in (STICK, SLIDE) and f[0] < -tol_value:
+            return False
+        if lab == STICK and np.isfinite(mu[i]) and np.linalg.norm(f[1:]) > mu[i] * f[0] + tol_value:
+            return False
+        if lab == STICK and np.isinf(mu[i]) and f[0] <= tol_value and np.linalg.norm(f[1:]) > tol_value:
+            return False  # mu = inf still transmits no friction without a normal value
+    return True

@@ -60,6 +60,7 @@ from robots.contact._core import (
     SLIDE,
     STICK,
     DelassusProblem,
+    labels_hold,
     LabelledSolve,
     friction_array,
     smooth_cone_margin,
@@ -225,22 +226,12 @@ def _solve_labelling(problem, labels, u, sliding, c_scale, g_norm, tol):
 
 
 def _admissible(sol: LabelledSolve, problem, onset, c_scale, g_norm, tol) -> bool:
-    mu = problem.mu
     f_scale = _force_scale(sol.lam, c_scale, g_norm)
     tol_f, tol_a = tol * f_scale, tol * max(c_scale, g_norm * f_scale)
-    for i, lab in enumerate(sol.labels):
-        f, s = sol.lam[i], sol.sigma[i]
-        if lab == LEAVE and s[0] < -tol_a:
-            return False
-        if lab in (STICK, SLIDE) and f[0] < -tol_f:
-            return False
-        if lab == STICK and np.isfinite(mu[i]) and np.linalg.norm(f[1:]) > mu[i] * f[0] + tol_f:
-            return False
-        if lab == STICK and np.isinf(mu[i]) and f[0] <= tol_f and np.linalg.norm(f[1:]) > tol_f:
-            return False  # mu = inf still transmits no friction without a normal force
-        if i in onset and float(np.dot(sol.directions[i], s[1:])) < -tol_a:
-            return False  # the toe would accelerate against its slip direction
-    return True
+    if not labels_hold(sol.labels, sol.lam, sol.sigma, problem.mu, tol_f, tol_a):
+        return False
+    # the toe would accelerate against its slip direction
+    return all(float(np.dot(sol.directions[i], sol.sigma[i][1:])) >= -tol_a for i in onset)
 
 
 def _group(problem, kept, a_free, mu) -> list[ForceSolution]:

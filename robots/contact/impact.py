@@ -76,6 +76,7 @@ from robots.contact._core import (
     SLIDE,
     STICK,
     DelassusProblem,
+    labels_hold,
     LabelledSolve,
     friction_array,
     smooth_cone_margin,
@@ -281,19 +282,11 @@ def _admissible(sol, problem, u_scale, g_norm, tol) -> bool:
     mu = problem.mu
     p_scale = _impulse_scale(sol.lam, u_scale, g_norm)
     tol_p, tol_u = tol * p_scale, tol * max(u_scale, g_norm * p_scale)
-    for i, lab in enumerate(sol.labels):
-        p, s = sol.lam[i], sol.sigma[i]
-        if lab == LEAVE and s[0] < -tol_u:
-            return False
-        if lab in (STICK, SLIDE) and p[0] < -tol_p:
-            return False
-        if lab == STICK and np.isfinite(mu[i]) and np.linalg.norm(p[1:]) > mu[i] * p[0] + tol_p:
-            return False
-        if lab == STICK and np.isinf(mu[i]) and p[0] <= tol_p and np.linalg.norm(p[1:]) > tol_p:
-            return False  # mu = inf still transmits no friction without a normal impulse
-        if lab == SLIDE and mu[i] > 0 and float(np.dot(sol.directions[i], s[1:])) < -tol_u:
-            return False  # the friction impulse would reverse the slip
-    return True
+    if not labels_hold(sol.labels, sol.lam, sol.sigma, mu, tol_p, tol_u):
+        return False
+    # the friction impulse would reverse the slip
+    return all(not (lab == SLIDE and mu[i] > 0 and float(np.dot(sol.directions[i], sol.sigma[i][1:])) < -tol_u)
+               for i, lab in enumerate(sol.labels))
 
 
 def _group(problem, kept, v_minus) -> list[ImpactSolution]:
