@@ -59,7 +59,9 @@ def normal_force(position, velocity, stiffness, damping):
     Only meaningful in contact (delta >= 0); the penetration is clipped at 0 so that the
     expression is real on either side of the touchdown guard."""
     delta = ca.fmax(-position[2], 0.0)
-    return stiffness * delta * ca.sqrt(delta) * (1.0 + damping * (-velocity[2]))
+    # delta^1.5 as a power, not delta * sqrt(delta): the latter's derivative is 0/0 at touchdown
+    # (delta = 0), which the sensitivities of the map evaluate
+    return stiffness * ca.power(delta, 1.5) * (1.0 + damping * (-velocity[2]))
 
 
 def separation(position, velocity, damping):
