@@ -14,16 +14,29 @@ qpos = (p, quaternion w x y z, legs), qvel = (linear velocity in the WORLD frame
 in the trunk frame, leg rates). So v_lin_mj = R v_lin_pin, the angular velocities are equal, and
 the leg coordinates are the same numbers (joints matched by name).
 
-Controller stance per leg (the controller's switch; MuJoCo's contact knows nothing of it):
+Controller stance per leg (the controller's switch; MuJoCo's contact knows nothing of it). The
+rule follows the tripedal model's (:func:`controller_stance_rule`; ``stance_rule=`` of
+:func:`simulate_mujoco` overrides it, for studies):
 
-* enter stance when MuJoCo reports the leg's toe geom in contact with the floor (a contact in
-  ``d.contact``, i.e. penetration >= 0: margin and gap are 0) and the leg is *armed*;
-* leave stance when the contact is lost (reason "contact lost": tripedal's liftoff by normal
-  force, whose MuJoCo counterpart is the toe leaving the floor), or when the extension is back at
-  the rest length while extending, r >= rho and r' > 0 (reason "extension at rest length", as
-  tripedal's ``liftoff_extension`` guard);
-* a leg that left stance by extension while its toe still touches is disarmed until the contact
-  is lost (so it cannot re-enter stance at once and chatter); legs start armed.
+* ``"contact"`` (the robot built with ``contact = pinned``, whose stance set is its contact set):
+  enter stance when MuJoCo reports the leg's toe geom in contact with the floor (a contact in
+  ``d.contact``, i.e. penetration >= 0: margin and gap are 0) and the leg is *armed*; leave
+  stance when the contact is lost (reason "contact lost": tripedal's liftoff by normal force,
+  whose MuJoCo counterpart is the toe leaving the floor), or when the extension is back at the
+  rest length while extending, r >= rho and r' > 0 (reason "extension at rest length", as
+  tripedal's ``liftoff_extension`` guard); a leg that left stance by extension while its toe
+  still touches is disarmed until the contact is lost (so it cannot re-enter stance at once and
+  chatter); legs start armed.
+* ``"compression"`` (``contact = compliant``: the sensed switch of :mod:`robots.minitaur.modes`,
+  the same parameter): enter stance when the compression reaches the threshold,
+  rho - r >= ``stance_compression``; leave when r >= rho while r' > 0 (reason "extension at rest
+  length"). Hysteresis, and the contact flag is never read: a toe may touch with the leg in
+  flight control, and a leg may be in stance with its toe in the air.
+
+The toes' ground contacts are recorded apart from the controller's switch, under either rule:
+``toe_touchdowns`` (contact onsets, every re-contact counted) and ``toe_liftoffs`` (contact
+losses, with the contact's duration [s] and normal impulse [N s]), against ``stance_entries``
+and ``stance_exits`` (time, leg, reason) of the controller.
 
 Each step: ``mj_step1`` (kinematics, contacts, velocities of the current state), the stance
 update, the failure checks, the apex check, ctrl = tau(q, v, p) of the stance set, ``mj_step2``
@@ -33,8 +46,8 @@ Per hop (apex to apex, the start is an apex as in tripedal's simulation) it reco
 the whole-robot CoM's vertical velocity (MuJoCo's ``subtree_linvel`` of the trunk, every body is
 its descendant) crossing zero downward while no leg is in stance and no toe touches, located by
 linear interpolation between the two steps (time, CoM height, trunk x, y, roll, pitch, yaw: ZYX
-angles of :func:`robots.minitaur.diagnostics.rpy`); the touchdowns and liftoffs (time, leg,
-reason); the toes' slip (the horizontal speed of the toe sphere's material point at the contact
+angles of :func:`robots.minitaur.diagnostics.rpy`); the toe touchdowns and liftoffs, the stance
+entries and exits; the toes' slip (the horizontal speed of the toe sphere's material point at the contact
 point, integrated over each contact), the deepest penetration and the largest friction ratio
 |f_t| / f_n at a normal force of at least 5 % of the weight.
 
@@ -42,7 +55,8 @@ Falls, the same conditions as tripedal's failure guards, evaluated on MuJoCo's s
 box's lowest corner at z <= 0 (``trunk_ground``), a 5-bar knee at z <= 0 (``knee_ground``),
 |roll| or |pitch| beyond the ``tip_over_limit`` parameter (``roll_limit``, ``pitch_limit``), an
 extension outside the 5-bar's reach [l2 - l1, l2 + l1] (``leg_range``); also a non-finite state
-or controller output (``not_finite``). Heights are from z = 0, where the toe centres touch (the
+or controller output (``not_finite``). A fall records its time, reason, the hop it happened in
+(apexes reached + 1) and the trunk's roll, pitch and yaw then. Heights are from z = 0, where the toe centres touch (the
 floor plane sits at z = -toe_radius).
 """
 from __future__ import annotations
@@ -64,6 +78,8 @@ from stability.system import FastFunction
 #: Fraction of the robot's weight above which a contact's friction ratio |f_t| / f_n is recorded
 #: (near touchdown and liftoff f_n passes through 0 and the ratio means nothing).
 FRICTION_RATIO_LOAD = 0.05
+#: The controller's stance rules (module docstring): by MuJoCo's toe contact, or sensed compression.
+STANCE_RULES = ("contact", "compression")
 
 
 class MujocoSimError(ValueError):
@@ -241,17 +257,49 @@ def _fall(h, q: np.ndarray, knees: FastFunction, tip_over: float) -> str | None:
     return None
 
 
+def controller_stance_rule(h, params: Mapping[str, float], rule: str | None = None,
+                           stance_compression: float | None = None) -> dict:
+    """The controller's stance rule MuJoCo runs robot ``h`` under (module docstring), as a report
+    states it: ``rule`` (default: the tripedal model's, ``"compression"`` for ``contact =
+    compliant``, ``"contact"`` for ``pinned``), its enter and leave conditions and, for
+    ``"compression"``, the threshold [m] (default: ``params["stance_compression"]``, else the
+    robot's default)."""
+    model_contact = getattr(h, "contact", "pinned")
+    if rule is None:
+        rule = "compression" if model_contact == "compliant" else "contact"
+    if rule not in STANCE_RULES:
+        raise MujocoSimError(f"stance_rule = {rule!r}: expected one of {', '.join(STANCE_RULES)}")
+    leave = "r >= rho while r' > 0 (extension at rest length)"
+    if rule == "contact":
+        return {"rule": "contact", "enter": "MuJoCo reports the toe in contact (leg armed)",
+                "leave": f"contact lost, or {leave}; a leg leaving by extension on the ground is disarmed "
+                         f"until its contact is lost", "stance_compression_m": None,
+                "model_contact": model_contact, "as_tripedal": model_contact != "compliant"}
+    if stance_compression is None:
+        from robots.minitaur.robot import STANCE_COMPRESSION
+        stance_compression = params.get("stance_compression", STANCE_COMPRESSION)
+    _check_positive("stance_compression", stance_compression, " m")
+    sc = float(stance_compression)
+    return {"rule": "compression", "enter": f"rho - r >= stance_compression = {sc:g} m", "leave": leave,
+            "stance_compression_m": sc, "model_contact": model_contact, "as_tripedal": model_contact == "compliant"}
+
+
 def simulate_mujoco(h, x0, params: Mapping[str, float], hops: int, t_max: float,
-                    settings: MujocoSettings = MujocoSettings()) -> dict:
+                    settings: MujocoSettings = MujocoSettings(), stance_rule: str | None = None,
+                    stance_compression: float | None = None) -> dict:
     """Run robot ``h`` in MuJoCo from the Pinocchio state ``x0`` = (q, v) until ``hops`` apexes, a
     fall, or ``t_max`` [s] of simulated time, under the controller at ``params`` (the model's
-    resolved parameters, names of ``h.parameter_names``). See the module docstring for what is
-    recorded; times in s, lengths in m, angles in rad."""
+    resolved parameters, names of ``h.parameter_names``) with the stance rule of
+    :func:`controller_stance_rule` (the model's unless ``stance_rule`` / ``stance_compression`` say
+    otherwise). See the module docstring for what is recorded; times in s, lengths in m, angles
+    in rad."""
     mujoco = _mujoco()
     if isinstance(hops, bool) or not isinstance(hops, int) or hops < 1:
         raise MujocoSimError(f"hops = {hops!r} must be an integer >= 1")
     if not (isinstance(t_max, (int, float)) and math.isfinite(t_max) and t_max > 0):
         raise MujocoSimError(f"t_max = {t_max!r} must be a finite number of seconds > 0")
+    rule_report = controller_stance_rule(h, params, stance_rule, stance_compression)
+    rule, compression_on = rule_report["rule"], rule_report["stance_compression_m"]
     wall = time.perf_counter()
     m = load_model(h, settings)
     d = mujoco.MjData(m)
@@ -271,8 +319,10 @@ def simulate_mujoco(h, x0, params: Mapping[str, float], hops: int, t_max: float,
 
     stance: set[str] = set()
     disarmed: set[str] = set()
-    touchdowns, liftoffs, apexes, slips = [], [], [], []
+    touching: set[str] = set()
+    toe_touchdowns, toe_liftoffs, entries, exits, apexes, slips = [], [], [], [], [], []
     slip_now = dict.fromkeys(h.legs, 0.0)
+    since, impulse = dict.fromkeys(h.legs, 0.0), dict.fromkeys(h.legs, 0.0)
     penetration, friction_ratio = 0.0, 0.0
     previous, armed, fall, steps = None, False, None, 0
     while True:
@@ -286,21 +336,33 @@ def simulate_mujoco(h, x0, params: Mapping[str, float], hops: int, t_max: float,
             if other in toe_geom:
                 contact[toe_geom[other]] = i
                 penetration = max(penetration, -float(d.contact.dist[i]))
-        for leg in h.legs:
+        for leg in h.legs:       # the toes' ground contact, whatever the controller does
+            if leg in contact and leg not in touching:
+                toe_touchdowns.append({"time": t, "leg": leg})
+                since[leg], impulse[leg] = t, 0.0
+            elif leg in touching and leg not in contact:
+                toe_liftoffs.append({"time": t, "leg": leg, "contact_s": t - since[leg], "impulse_Ns": impulse[leg]})
+        touching = set(contact)
+        for leg in h.legs:       # the controller's stance switch
+            r, r_dot = q[ext[leg].q_extension], v[ext[leg].v_extension]
             if leg in stance:
-                r, r_dot = q[ext[leg].q_extension], v[ext[leg].v_extension]
-                if leg not in contact:
+                if rule == "contact" and leg not in contact:
                     stance.discard(leg)
-                    liftoffs.append({"time": t, "leg": leg, "reason": "contact lost"})
+                    exits.append({"time": t, "leg": leg, "reason": "contact lost"})
                 elif r >= rho[leg] and r_dot > 0.0:
                     stance.discard(leg)
-                    disarmed.add(leg)
-                    liftoffs.append({"time": t, "leg": leg, "reason": "extension at rest length"})
+                    if rule == "contact" and leg in contact:
+                        disarmed.add(leg)
+                    exits.append({"time": t, "leg": leg, "reason": "extension at rest length"})
+            elif rule == "compression":
+                if rho[leg] - r >= compression_on:
+                    stance.add(leg)
+                    entries.append({"time": t, "leg": leg})
             elif leg not in contact:
                 disarmed.discard(leg)
             elif leg not in disarmed:
                 stance.add(leg)
-                touchdowns.append({"time": t, "leg": leg})
+                entries.append({"time": t, "leg": leg})
         for leg in h.legs:   # toe slip: horizontal speed of the sphere's material point at the contact point
             if leg in contact:
                 gid = toe_id[leg]
@@ -312,7 +374,7 @@ def simulate_mujoco(h, x0, params: Mapping[str, float], hops: int, t_max: float,
                 slip_now[leg] = 0.0
         fall = _fall(h, q, knees, tip_over)
         if fall is not None:
-            fall = {"time": t, "reason": fall}
+            fall = _fall_record(t, fall, len(apexes), q)
             break
         mujoco.mj_subtreeVel(m, d)
         vz, com_z = float(d.subtree_linvel[trunk, 2]), float(d.subtree_com[trunk, 2])
@@ -328,24 +390,34 @@ def simulate_mujoco(h, x0, params: Mapping[str, float], hops: int, t_max: float,
             break
         tau = tau_of[tuple(leg for leg in h.legs if leg in stance)](q, v, p)
         if not np.all(np.isfinite(tau)):
-            fall = {"time": t, "reason": "not_finite"}
+            fall = _fall_record(t, "not_finite", len(apexes), q)
             break
         d.ctrl[:] = smap.ctrl(tau)
         mujoco.mj_step2(m, d)
         steps += 1
-        for i in contact.values():   # the forces of this step's contacts (efc_force of mj_step2)
+        for leg, i in contact.items():   # the forces of this step's contacts (efc_force of mj_step2)
             mujoco.mj_contactForce(m, d, i, force)
+            impulse[leg] += float(force[0]) * m.opt.timestep
             if force[0] >= FRICTION_RATIO_LOAD * weight:
                 friction_ratio = max(friction_ratio, float(np.hypot(force[1], force[2]) / force[0]))
     slips += [s for s in slip_now.values() if s > 0.0]
     status = "failure" if fall else ("stopped" if len(apexes) >= hops else "time_limit")
     return {
         "engine": "mujoco", "mujoco_version": mujoco.__version__, "settings": settings.report(),
-        "apexes": apexes, "touchdowns": touchdowns, "liftoffs": liftoffs, "fall": fall, "status": status,
+        "controller_stance_rule": rule_report,
+        "apexes": apexes, "toe_touchdowns": toe_touchdowns, "toe_liftoffs": toe_liftoffs,
+        "stance_entries": entries, "stance_exits": exits, "fall": fall, "status": status,
         "duration_s": float(d.time), "steps": steps, "max_penetration_m": penetration,
         "max_toe_slip_m": max(slips, default=0.0), "max_friction_ratio": friction_ratio,
         "wall_time_s": time.perf_counter() - wall,
     }
+
+
+def _fall_record(t: float, reason: str, apexes: int, q: np.ndarray) -> dict:
+    """A fall as reported (module docstring): time, reason, hop, trunk roll/pitch/yaw [rad]."""
+    angles = rpy(q[3:7]) if np.all(np.isfinite(q[3:7])) else (math.nan,) * 3
+    return {"time": t, "reason": reason, "hop": apexes + 1,
+            **dict(zip(("roll_rad", "pitch_rad", "yaw_rad"), map(float, angles)))}
 
 
 def _apex(a: Sequence[float], b: Sequence[float]) -> dict:

@@ -1,18 +1,25 @@
 """The crosscheck job: the robot hopped by tripedal and by an independent engine, hop by hop.
 
-Tripedal's side is :func:`studies.jobs.simulate.run_simulation` (the model's hybrid system: rigid,
-pinned, no-slip, bilateral toes, plastic impacts). MuJoCo's is
-:func:`robots.minitaur.mujoco_sim.simulate_mujoco` (the exported MJCF, soft unilateral frictional
-contact, the same controller; its module docstring states the stance switch). Both start from the
-same state, the model's start point lifted by its section, and both count hops from apex to apex
-of the whole-robot CoM in flight (the start is an apex).
+Tripedal's side is :func:`studies.jobs.simulate.run_simulation` (the model's hybrid system:
+``contact = pinned``, rigid bilateral no-slip toes and plastic impacts, the controller's stance
+set the contact set; ``contact = compliant``, the one-sided Hunt-Crossley ground with regularised
+Coulomb friction of robots.minitaur.ground, the controller's stance sensed from leg compression).
+MuJoCo's is :func:`robots.minitaur.mujoco_sim.simulate_mujoco` (the exported MJCF, soft
+unilateral frictional contact, the same controller and the same stance rule as the model's:
+by contact for pinned, by sensed compression with the same ``stance_compression`` for compliant,
+reported as ``controller_stance_rule``). Both start from the same state, the model's start point
+lifted by its section, and both count hops from apex to apex of the whole-robot CoM in flight
+(no toe on the ground, no leg in stance; the start is an apex).
 
 Per hop both give: the CoM apex height [m], the hop period [s] (apex to apex), the trunk's mean
 fore-aft speed over the hop [m/s] (its origin's displacement along the start heading / period),
-roll, pitch and yaw at the apex [rad] (ZYX), the touchdown order (first touchdown of each leg in
-the hop; legs whose first touchdowns fall within ``SIMULTANEOUS_S`` are one group) and the number
-of touchdowns (re-contacts included). Falls are each side's failure (tripedal's failure guard,
-MuJoCo's same conditions on its state).
+roll, pitch and yaw at the apex [rad] (ZYX), the touchdown order (first toe touchdown of each leg
+in the hop; legs whose first touchdowns fall within ``SIMULTANEOUS_S`` are one group), the number
+of toe touchdowns (contact onsets, re-contacts included: tripedal's ``touchdown_<leg>`` events,
+MuJoCo's new toe-floor contacts) and of the controller's stance entries (pinned: tripedal's
+touchdowns; compliant: its ``stance_<leg>`` events). Falls are each side's failure (tripedal's
+failure guard, MuJoCo's same conditions on its state), with the hop they end and the trunk's
+roll, pitch and yaw then.
 
 The comparison is over the hops both reached, and over the last half of them ("settled": the
 start transient left out): max |apex height difference| [m], max |period difference| / tripedal's
@@ -29,6 +36,7 @@ from typing import Mapping
 import numpy as np
 
 from robots.minitaur.diagnostics import rpy
+from robots.minitaur.modes import mode_sets
 from robots.model import Model
 
 ENGINES = ("mujoco",)
@@ -37,12 +45,19 @@ ENGINES = ("mujoco",)
 SIMULTANEOUS_S = 1e-9
 TARGET_APEX_HEIGHT_M = 0.005
 TARGET_PERIOD_REL = 0.03
-NOTES = (
-    "tripedal: stance toes pinned (no slip, bilateral: the ground may pull), plastic impacts, exact events",
-    "mujoco: soft unilateral contact (solref/solimp), elliptic friction cone of the stated mu, toe spheres "
-    "that roll; the controller's stance switch follows MuJoCo's contacts (a toe the controller pulls up "
-    "lifts off and lands again)",
-)
+NOTES = {
+    "pinned": "tripedal: stance toes pinned (no slip, bilateral: the ground may pull), plastic impacts, exact "
+              "events; the controller's stance set is the contact set",
+    "compliant": "tripedal: one-sided Hunt-Crossley ground (ground_stiffness, ground_damping), regularised "
+                 "Coulomb friction (slip_speed), no impacts, exact events; the controller's stance is sensed "
+                 "(compression rho - r >= stance_compression on, r back at rho while extending off)",
+    "contact": "mujoco: soft unilateral contact (solref/solimp), elliptic friction cone of the stated mu, toe spheres "
+               "that roll; the controller's stance switch follows MuJoCo's contacts (a toe the controller pulls up "
+               "lifts off and lands again)",
+    "compression": "mujoco: soft unilateral contact (solref/solimp), elliptic friction cone of the stated mu, toe "
+                   "spheres that roll; the controller's stance switch is tripedal's sensed compression rule with "
+                   "the same stance_compression, the contact flag is not read",
+}
 
 
 class CrosscheckError(ValueError):
@@ -84,8 +99,8 @@ def run_crosscheck(model: Model, params: Mapping[str, float], hops: int, engine:
     mj_wall = mj.pop("wall_time_s")
 
     yaw0 = rpy(x0[3:7])[2]
-    tri_hops = _hops(tri["apexes"], tri["touchdowns"], x0, yaw0)
-    mj_hops = _hops(mj["apexes"], mj["touchdowns"], x0, yaw0)
+    tri_hops = _hops(tri["apexes"], tri["touchdowns"], tri["stance_entries"], x0, yaw0)
+    mj_hops = _hops(mj["apexes"], mj["toe_touchdowns"], mj["stance_entries"], x0, yaw0)
     n = min(len(tri_hops), len(mj_hops))
     settled = n // 2
     report = settings.report()
@@ -95,6 +110,7 @@ def run_crosscheck(model: Model, params: Mapping[str, float], hops: int, engine:
         "hops_reached": {"tripedal": len(tri_hops), engine: len(mj_hops)},
         **_compare(tri_hops[:n], mj_hops[:n]),
         "settled": {"hops": [settled + 1, n] if n else [], **_compare(tri_hops[settled:n], mj_hops[settled:n])},
+        "controller_stance_rule": mj["controller_stance_rule"],
         **report,
         "solref_effective": [max(settings.solref[0], 2.0 * settings.timestep_s), settings.solref[1]],
         "start_state_max_abs_diff": float(np.max(np.abs(tri["x0"] - x0))),
@@ -104,7 +120,7 @@ def run_crosscheck(model: Model, params: Mapping[str, float], hops: int, engine:
                                     "max_toe_slip_m", "max_friction_ratio")},
         "per_hop": [{"hop": k + 1, "tripedal": tri_hops[k] if k < len(tri_hops) else None,
                      engine: mj_hops[k] if k < len(mj_hops) else None} for k in range(max(len(tri_hops), len(mj_hops)))],
-        "notes": list(NOTES),
+        "notes": [NOTES[model.options.get("contact", "pinned")], NOTES[mj["controller_stance_rule"]["rule"]]],
         "runtime_s": {"tripedal": tri_wall, engine: mj_wall, "total": time.perf_counter() - started},
     }
     s = result["settled"]
@@ -123,14 +139,24 @@ def _tripedal(model: Model, params: Mapping[str, float], hops: int) -> dict:
 
     sec, kept = model.section, {}
 
+    def gained(e, which):      # the legs an event adds to the contact (0) or stance (1) set
+        if e.next_mode is None:
+            return []
+        before, after = mode_sets(e.mode)[which], mode_sets(e.next_mode)[which]
+        return [leg for leg in after if leg not in before]
+
     def diagnostics(traj, p):
         kept["x0"] = np.asarray(traj.segments[0].x[0], float)
         kept["apexes"] = [(e.time, np.asarray(e.state_before, float)) for e in traj.events
                           if (e.mode, e.guard) == (sec.mode, sec.guard)]
-        kept["touchdowns"] = [{"time": e.time, "leg": e.guard.removeprefix("touchdown_")}
-                              for e in traj.events if e.guard.startswith("touchdown_")]
-        kept["fall"] = ({"time": traj.events[-1].time, "reason": traj.events[-1].guard}
-                        if traj.status == "failure" and traj.events else None)
+        kept["touchdowns"] = [{"time": e.time, "leg": leg} for e in traj.events for leg in gained(e, 0)]
+        kept["stance_entries"] = [{"time": e.time, "leg": leg} for e in traj.events for leg in gained(e, 1)]
+        kept["fall"] = None
+        if traj.status == "failure" and traj.events:
+            last = traj.events[-1]
+            angles = rpy(np.asarray(last.state_before, float)[3:7])
+            kept["fall"] = {"time": last.time, "reason": last.guard, "hop": len(kept["apexes"]) + 1,
+                            **dict(zip(("roll_rad", "pitch_rad", "yaw_rad"), map(float, angles)))}
         return model.diagnostics(traj, p) if model.diagnostics is not None else {}
 
     sim = run_simulation(dataclasses.replace(model, diagnostics=diagnostics), params, hops=hops, animation=False)
@@ -140,14 +166,16 @@ def _tripedal(model: Model, params: Mapping[str, float], hops: int) -> dict:
         apexes.append({"time": t, "com_height_m": height, "trunk_x_m": float(x[0]), "trunk_y_m": float(x[1]),
                        "roll_rad": roll, "pitch_rad": pitch, "yaw_rad": yaw})
     physics = sim.get("physics") or {}
-    return {"apexes": apexes, "touchdowns": kept["touchdowns"], "fall": kept["fall"], "x0": kept["x0"],
+    return {"apexes": apexes, "touchdowns": kept["touchdowns"], "stance_entries": kept["stance_entries"],
+            "fall": kept["fall"], "x0": kept["x0"],
             "status": sim["status"], "stopped": sim["stopped"],
             "physics": {k: physics[k] for k in ("fore_aft_speed", "yaw_drift", "friction_coefficient_needed",
                                                 "min_normal_force", "ground_must_pull", "contact") if k in physics}}
 
 
-def _hops(apexes: list[dict], touchdowns: list[dict], x0: np.ndarray, yaw0: float) -> list[dict]:
-    """Per-hop facts (module docstring) from one side's apexes and touchdowns."""
+def _hops(apexes: list[dict], touchdowns: list[dict], entries: list[dict], x0: np.ndarray,
+          yaw0: float) -> list[dict]:
+    """Per-hop facts (module docstring) from one side's apexes, toe touchdowns and stance entries."""
     out, t_prev, xy_prev = [], 0.0, np.asarray(x0[:2], float)
     heading = np.array([math.cos(yaw0), math.sin(yaw0)])
     yaw_prev = yaw0
@@ -156,11 +184,13 @@ def _hops(apexes: list[dict], touchdowns: list[dict], x0: np.ndarray, yaw0: floa
         xy = np.array([a["trunk_x_m"], a["trunk_y_m"]])
         yaw = yaw_prev + math.remainder(a["yaw_rad"] - yaw_prev, 2 * math.pi)    # unwrapped
         in_hop = [td for td in touchdowns if t_prev < td["time"] <= a["time"]]
+        stance_entries = sum(t_prev < e["time"] <= a["time"] for e in entries)
         out.append({"apex_time_s": a["time"], "apex_height_m": a["com_height_m"], "period_s": period,
                     "fore_aft_speed_m_s": float(heading @ (xy - xy_prev)) / period if period > 0 else 0.0,
                     "trunk_x_m": a["trunk_x_m"], "trunk_y_m": a["trunk_y_m"],
                     "roll_rad": a["roll_rad"], "pitch_rad": a["pitch_rad"], "yaw_rad": yaw,
-                    "touchdown_order": _order(in_hop), "touchdowns": len(in_hop)})
+                    "touchdown_order": _order(in_hop), "touchdowns": len(in_hop),
+                    "stance_entries": stance_entries})
         t_prev, xy_prev, yaw_prev = a["time"], xy, yaw
     return out
 
@@ -221,6 +251,7 @@ def format_crosscheck(result: dict) -> str:
         f"  {e}: timestep {result['timestep_s']:g} s, solref {_v(result['solref'])} (effective "
         f"{_v(result['solref_effective'])}), solimp {_v(result['solimp'])}, toe radius {result['toe_radius_m']:g} m, "
         f"friction {result['friction']:g}, cone {result['cone']}, condim {result['condim']}",
+        f"  {e} controller stance: {_rule_text(result['controller_stance_rule'])}",
     ]
     for label, part in (("all hops", result), (f"settled (hops {'-'.join(map(str, result['settled']['hops']))})",
                                                result["settled"])):
@@ -248,15 +279,18 @@ def format_crosscheck(result: dict) -> str:
                  f"friction needed {tr.get('friction_coefficient_needed', float('nan')):.2f}, min normal force "
                  f"{f_min if f_min is not None else float('nan'):.1f} N")
     lines.append(f"  {'hop':>3s}  {'apex tri':>9s} {'apex ' + e:>11s}  {'T tri':>7s} {'T ' + e:>9s}  "
-                 f"{'vx tri':>7s} {'vx ' + e:>9s}  touchdowns tri | {e}")
+                 f"{'vx tri':>7s} {'vx ' + e:>9s}  {'roll/pitch tri':>14s} {e:>11s} [deg]  "
+                 f"touchdowns (toe/stance) tri | {e}")
     for row in result["per_hop"]:
         a, b = row["tripedal"], row[e]
         cells = []
         for key, fmt in (("apex_height_m", "{:9.4f}"), ("period_s", "{:7.4f}"), ("fore_aft_speed_m_s", "{:7.3f}")):
             cells.append(fmt.format(a[key]) if a else " " * len(fmt.format(0.0)))
             cells.append((" " * 2 + fmt.format(b[key])) if b else " " * (2 + len(fmt.format(0.0))))
+        angles = [_angles_text(a).rjust(14), _angles_text(b).rjust(11)]
         order = f"{_order_text(a)} | {_order_text(b)}"
-        lines.append(f"  {row['hop']:3d}  {cells[0]} {cells[1]}  {cells[2]} {cells[3]}  {cells[4]} {cells[5]}  {order}")
+        lines.append(f"  {row['hop']:3d}  {cells[0]} {cells[1]}  {cells[2]} {cells[3]}  {cells[4]} {cells[5]}  "
+                     f"{angles[0]} {angles[1]}        {order}")
     r = result["runtime_s"]
     lines.append(f"  runtime: tripedal {r['tripedal']:.1f} s, {e} {r[e]:.1f} s")
     return "\n".join(lines)
@@ -267,10 +301,25 @@ def _v(values) -> str:
 
 
 def _fall(fall) -> str:
-    return "none" if fall is None else f"{fall['reason']} at {fall['time']:.3f} s"
+    if fall is None:
+        return "none"
+    text = f"{fall['reason']} at {fall['time']:.3f} s"
+    if "hop" in fall:
+        text += (f" (hop {fall['hop']}, roll/pitch/yaw {math.degrees(fall['roll_rad']):.1f}/"
+                 f"{math.degrees(fall['pitch_rad']):.1f}/{math.degrees(fall['yaw_rad']):.1f} deg)")
+    return text
+
+
+def _rule_text(rule: dict) -> str:
+    return f"{rule['rule']} (enter: {rule['enter']}; leave: {rule['leave']})"
+
+
+def _angles_text(hop) -> str:
+    return "-" if hop is None else f"{math.degrees(hop['roll_rad']):.1f}/{math.degrees(hop['pitch_rad']):.1f}"
 
 
 def _order_text(hop) -> str:
     if hop is None:
         return "-"
-    return " > ".join("=".join(g) for g in hop["touchdown_order"]) + f" ({hop['touchdowns']})"
+    return (" > ".join("=".join(g) for g in hop["touchdown_order"]) or "none") + \
+        f" ({hop['touchdowns']}/{hop['stance_entries']})"

@@ -151,8 +151,58 @@ def test_a_short_run_hops_like_tripedal():
                 "settled", "target"):
         assert key in result
     assert result["cone"] == "elliptic" and result["condim"] == 3 and result["friction"] == 0.8
+    assert result["controller_stance_rule"]["rule"] == "contact" and result["controller_stance_rule"]["as_tripedal"]
+    assert all(row["tripedal"]["touchdowns"] == row["tripedal"]["stance_entries"] for row in result["per_hop"])
     assert json.loads(json_text(result))["hops_compared"] == 3
     assert "target" in format_crosscheck(result)
+
+
+def test_stance_rule_follows_the_model():
+    pinned = get_model("minitaur", gait="tripedal-vertical")
+    compliant = get_model("minitaur", gait="tripedal-vertical", contact="compliant")
+    rule = ms.controller_stance_rule(hybrid_of(pinned), pinned.resolve({}))
+    assert rule["rule"] == "contact" and rule["stance_compression_m"] is None
+    params = compliant.resolve({"stance_compression": 0.005})
+    rule = ms.controller_stance_rule(hybrid_of(compliant), params)
+    assert rule["rule"] == "compression" and rule["stance_compression_m"] == 0.005 and rule["as_tripedal"]
+    assert not ms.controller_stance_rule(hybrid_of(compliant), params, "contact")["as_tripedal"]
+    with pytest.raises(ms.MujocoSimError, match="stance_rule"):
+        ms.controller_stance_rule(hybrid_of(compliant), params, "flag")
+    with pytest.raises(ms.MujocoSimError, match="stance_compression"):
+        ms.controller_stance_rule(hybrid_of(compliant), params, stance_compression=-1.0)
+
+
+def test_sensed_stance_never_reads_the_contact_flag():
+    """Under the compression rule a threshold no landing reaches keeps every leg in flight
+    control although the toes land (MuJoCo only, a fraction of a second)."""
+    model = get_model("minitaur", gait="tripedal-vertical", contact="compliant")
+    params = model.resolve({"stance_compression": 0.05})
+    result = ms.simulate_mujoco(hybrid_of(model), ms.lifted_start(model, params), params, 1, t_max=0.15)
+    assert result["controller_stance_rule"]["rule"] == "compression"
+    assert result["stance_entries"] == [] and result["stance_exits"] == []
+    assert {td["leg"] for td in result["toe_touchdowns"]} == {"LF", "LB", "RB"}
+
+
+def test_a_short_compliant_run_uses_the_sensed_rule_and_agrees_at_first_apex():
+    """Compliant ground, stance_compression = 6.5 mm (tripedal's compliant robot hops 4 times
+    there): MuJoCo runs the same sensed rule, and the first apex agrees within 5 mm (measured:
+    1.7 mm) and its roll and pitch within 5 deg (measured: 3.2 and 0.3 deg); both sides count
+    their toe touchdowns (tripedal's touchdown events, MuJoCo's contact onsets, which chatter)
+    apart from the controller's stance entries."""
+    model = get_model("minitaur", gait="tripedal-vertical", contact="compliant")
+    result = run_crosscheck(model, model.resolve({"stance_compression": 0.0065}), 2)
+    rule = result["controller_stance_rule"]
+    assert rule["rule"] == "compression" and rule["stance_compression_m"] == 0.0065 and rule["as_tripedal"]
+    assert result["options"]["contact"] == "compliant" and result["hops_compared"] == 2
+    first = result["per_hop"][0]
+    tri, mj = first["tripedal"], first["mujoco"]
+    assert abs(tri["apex_height_m"] - mj["apex_height_m"]) < 0.005
+    assert abs(tri["roll_rad"] - mj["roll_rad"]) < math.radians(5.0)
+    assert abs(tri["pitch_rad"] - mj["pitch_rad"]) < math.radians(5.0)
+    for side in (tri, mj):
+        assert side["touchdowns"] >= 3 and 1 <= side["stance_entries"] <= 3
+    assert tri["touchdown_order"] == mj["touchdown_order"] == [["LB", "LF", "RB"]]
+    assert "compression" in format_crosscheck(result)
 
 
 @pytest.mark.parametrize("argv, needle", [
