@@ -35,7 +35,7 @@ is the parameter file's (6.173 kg). Section = apex in flight, in reduced coordin
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from functools import lru_cache
 from typing import Mapping
 
@@ -82,6 +82,15 @@ SOLVE_POLICY = SolvePolicy(
     continuation_method="natural", continuation_step=0.25,
     description=f"settling {SETTLING_HOPS} hops from the start pose, then Newton with the exact Jacobian and "
                 f"the cross-checks (a few minutes)")
+
+
+#: The compliant ground is stiff (contact time constants ~1e-4 s): its maps integrate with BDF and
+#: Newton iterations instead of Adams. Measured (Dec 2026): the map's value then agrees with the
+#: event-driven simulation to 4e-10 and costs 0.12 s a hop; its exact Jacobian (CVODES forward
+#: sensitivities) fails on some stance segments (CV_CONV_FAILURE / CV_TOO_MUCH_WORK), an open item.
+COMPLIANT_INTEGRATOR = {**ROBOT_INTEGRATOR, "max_num_steps": 200000, "linear_multistep_method": "bdf",
+                        "nonlinear_solver_iteration": "newton"}
+COMPLIANT_SOLVE_POLICY = replace(SOLVE_POLICY, integrator_options=COMPLIANT_INTEGRATOR)
 
 
 def _missing_leg(text: str):
@@ -237,7 +246,8 @@ def model_from_hybrid(h: MinitaurHybrid, options: Mapping[str, object] | None = 
     return Model(name="minitaur", system=h.system, section=h.section, parameters=h.parameters,
                  initial_guess=guess, start=start, apex_height=apex_height,
                  diagnostics=lambda traj, params: diagnostics(h.robot, traj, params), max_period=2.0, notes=notes,
-                 options=dict(options), solve=SOLVE_POLICY, orbit_summary=orbit_summary,
+                 options=dict(options), solve=COMPLIANT_SOLVE_POLICY if h.contact == "compliant" else SOLVE_POLICY,
+                 orbit_summary=orbit_summary,
                  trajectory_columns=trajectory_columns(h), plot_panels=plot_panels(h.legs),
                  skeleton=skeleton(h.pin_model, h.params))
 

@@ -159,3 +159,10 @@ def test_bad_contact_input_exits_2(capsys, argv):
     assert main(argv) == 2
     err = capsys.readouterr().err
     assert "Traceback" not in err and err.strip()
+
+
+def test_no_vertical_orbit_on_the_compliant_ground_is_exit_3_with_the_reason(capsys):
+    # measured: at the defaults the robot rolls onto a knee in its first hop (issue 11, item 8)
+    assert main(["fixed-point", "minitaur", "--contact", "compliant"]) == 3
+    err = capsys.readouterr().err
+    assert "settling simulation" in err and "touched the ground" in err
