@@ -13,22 +13,24 @@ Per toe at world position p (the toe frame, z = 0 on the ground) and world veloc
 
 * penetration delta = -p_z [m] and its rate delta' = -u_z [m/s] (only while the toe is in
   contact, i.e. in a mode that lists it);
-* normal force (Hunt & Crossley 1975, J. Appl. Mech. 42: 440-445)
+* normal force (Hunt & Crossley 1975, J. Appl. Mech. 42: 440-445), never pulling:
 
-      F_n = k delta^(3/2) (1 + alpha delta')     [N],
+      F_n = k delta^(3/2) max(1 + alpha delta', 0)     [N],
 
   k = ``ground_stiffness`` [N/m^1.5], alpha = ``ground_damping`` [s/m]. F_n is 0 at touchdown
-  (delta = 0): the force is continuous, no impact. The toe leaves contact when
-  delta (1 + alpha delta') crosses zero downwards (:func:`separation`): at delta = 0 with the toe
-  rising, or earlier if it separates faster than 1/alpha (F_n would turn negative). So F_n >= 0
-  everywhere the law is used: the ground never pulls.
+  (delta = 0): the force is continuous, no impact. A toe that rises faster than 1/alpha feels
+  no force (the surface recovers more slowly than the toe leaves: F_n reaches zero there) and
+  leaves contact when it is back at the ground's level, delta = 0 (:func:`separation`). A
+  contact toe therefore never sits below the ground in the air (which would let it sink through
+  unseen: a touchdown guard cannot cross zero downwards from below). The max(., 0) is a kink
+  of the vector field inside the mode, met only on fast separations.
 * friction: regularised Coulomb,
 
       F_t = -mu F_n u_t / sqrt(|u_t|^2 + v_s^2)     [N],
 
   u_t = (u_x, u_y) the toe's tangential velocity, v_s = ``slip_speed`` [m/s]. |F_t| < mu F_n
   always (the cone holds strictly); a toe "sticks" by creeping at |u_t| ~ v_s |F_t| / (mu F_n)
-  and "slides" (friction at the cone within 1 %) when |u_t| > 7 v_s. v_s -> 0 is rigid Coulomb;
+  and "slides" (friction at the cone within 1 % (1.005 %: 1 - 7/sqrt(50))) when |u_t| > 7 v_s. v_s -> 0 is rigid Coulomb;
   the reports give the creep so its size can be judged.
 
 Defaults (:data:`GROUND_DEFAULTS`) and why: k = 6e5 N/m^1.5 gives 1 mm of static penetration under
@@ -54,21 +56,22 @@ SLIDING_RATIO = 7.0
 
 
 def normal_force(position, velocity, stiffness, damping):
-    """F_n [N] of one toe (Hunt-Crossley) from its world position and velocity (3-vectors, SX).
+    """F_n [N] of one toe (Hunt-Crossley, clipped at 0) from its world position and velocity
+    (3-vectors, SX).
 
     Only meaningful in contact (delta >= 0); the penetration is clipped at 0 so that the
     expression is real on either side of the touchdown guard."""
     delta = ca.fmax(-position[2], 0.0)
     # delta^1.5 as a power, not delta * sqrt(delta): the latter's derivative is 0/0 at touchdown
     # (delta = 0), which the sensitivities of the map evaluate
-    return stiffness * ca.power(delta, 1.5) * (1.0 + damping * (-velocity[2]))
+    return stiffness * ca.power(delta, 1.5) * ca.fmax(1.0 + damping * (-velocity[2]), 0.0)
 
 
-def separation(position, velocity, damping):
-    """The liftoff guard delta (1 + alpha delta') [m]: positive in contact, crossing zero
-    downwards where the toe leaves (delta = 0 rising, or F_n reaching zero)."""
-    delta = -position[2]
-    return delta * (1.0 + damping * (-velocity[2]))
+def separation(position, velocity=None, damping=None):
+    """The liftoff guard: the penetration delta = -p_z [m], crossing zero downwards where the toe
+    is back at the ground's level (``velocity`` and ``damping`` are not used: the force has
+    reached zero by then, see the module docstring)."""
+    return -position[2]
 
 
 def toe_force(position, velocity, friction, stiffness, damping, slip_speed):

@@ -44,8 +44,10 @@ in stance; every pair of subsets is a mode (64 for three legs), named
 
 * ``touchdown_<leg>``: toe height, FALLING -> the toe on the ground; identity reset (the ground
   force starts at 0: no impact).
-* ``liftoff_<leg>``: the separation delta (1 + alpha delta') of ground.py, FALLING -> the toe in
-  the air; identity reset. Liftoff is a contact event only, never a controller rule.
+* ``liftoff_<leg>``: the penetration delta (ground.separation), FALLING -> the toe in the air;
+  identity reset. The normal force has reached zero by then (ground.py clips the Hunt-Crossley
+  force at 0 for a toe rising faster than 1/alpha), so a toe is never left below the ground in
+  the air. Liftoff is a contact event only, never a controller rule.
 * ``stance_<leg>`` (controller): compression rho - r minus ``stance_compression``, RISING -> the
   leg's controller in stance. ``swing_<leg>``: r - rho, RISING (back at rest length while
   extending) -> the controller in flight. The hysteresis (enter at 3 mm, leave at 0) is what a
@@ -216,7 +218,6 @@ def hybrid_system(h) -> HybridSystem:
 
 def _compliant_guards(h, contact: tuple[str, ...], stance: tuple[str, ...]) -> tuple[Guard, ...]:
     legs = h.legs
-    damping = h.parameter_names.index("ground_damping")
     on = h.parameter_names.index("stance_compression")
 
     def toe(x, leg):
@@ -233,7 +234,7 @@ def _compliant_guards(h, contact: tuple[str, ...], stance: tuple[str, ...]) -> t
         if leg in contact:
             guards.append(Guard(
                 f"liftoff_{leg}",
-                (lambda leg: lambda x, p: ground.separation(*toe(x, leg), p[damping]))(leg),
+                (lambda leg: lambda x, p: ground.separation(toe(x, leg)[0]))(leg),
                 FALLING, next_mode=compliant_mode_name(ordered(set(contact) - {leg}), stance)))
         else:
             guards.append(Guard(

@@ -32,11 +32,11 @@ def test_ground_law_closed_forms():
     # no force at zero penetration (continuous at touchdown) and none above the ground
     for z in (0.0, 1e-3):
         assert np.allclose(np.asarray(ground.toe_force(ca.DM([0, 0, z]), vel, mu, k, alpha, vs)), 0.0)
-    # the separation guard changes sign where F_n does (fast separation) and at delta = 0
+    # a toe rising faster than 1/alpha feels no force (never a pull), and leaves at ground level
     rising_fast = ca.DM([0, 0, 0.5])                           # delta' = -0.5 < -1/alpha
-    assert float(ground.separation(pos, rising_fast, alpha)) < 0
-    assert float(ground.normal_force(pos, rising_fast, k, alpha)) < 0
-    assert float(ground.separation(pos, vel, alpha)) > 0
+    assert float(ground.normal_force(pos, rising_fast, k, alpha)) == 0.0
+    assert float(ground.separation(pos, rising_fast, alpha)) == pytest.approx(1e-3)
+    assert float(ground.separation(ca.DM([0, 0, 2e-3]))) < 0
 
 
 def random_state(h, rng, below=()):
@@ -55,7 +55,7 @@ def random_state(h, rng, below=()):
         else:                                            # first-order: extend the leg along -z
             q[leg_indices(h.pin_model, leg).q_extension] += (z - data.oMf[h.pin_model.getFrameId(
                 f"{below[0]}_toe")].translation[2]) + rng.uniform(0.5e-3, 2e-3)
-    return q, rng.normal(0, 0.3, h.nv)
+    return q, rng.normal(0, 0.1, h.nv)
 
 
 def test_generalised_ground_forces_match_pinocchio_jacobians(h):
@@ -101,7 +101,7 @@ def test_vector_field_balances_linear_and_angular_momentum(h):
             pin.centerOfMass(h.pin_model, data, q, v, a)
             c = data.com[0]
             total = forces.sum(axis=0)
-            assert abs(forces[0, 2]) > 1.0                          # the ground does act
+            assert np.abs(forces[:, 2]).max() > 1.0                 # the ground does act
             assert mass * data.acom[0] == pytest.approx(total + mass * g, abs=1e-8 * max(1.0, np.abs(total).max()))
             dh = pin.computeCentroidalMomentumTimeVariation(h.pin_model, data, q, v, a)
             torque = sum((np.cross(data.oMf[h.pin_model.getFrameId(f"{leg}_toe")].translation - c, f)

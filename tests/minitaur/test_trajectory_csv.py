@@ -15,12 +15,12 @@ Tolerances.
   velocity is *not* small: it is the rate of the ground's compression, the landing speed
   (0.63 m/s here) decaying to 0 as the toe sinks in. What is small is the normal travel: the
   penetration -z stays within [0, 5 mm] (stated tolerance; 2.6 mm at the peak force, 1.5 body
-  weights), u_z <= 1/alpha (faster separation would make the ground pull, and liftoff fires
-  first), and F_z = k delta^1.5 (1 - alpha u_z) holds row by row (to 1e-9 relative, the CSV's 12
+  weights), F_z >= 0 (a toe rising faster than 1/alpha feels no force: the ground never pulls),
+  and F_z = k delta^1.5 max(1 - alpha u_z, 0) holds row by row (to 1e-9 relative, the CSV's 12
   digits).
 * Sliding toes: the regularised law F_t = -mu F_z u_t / sqrt(|u_t|^2 + v_s^2) holds row by row
   (1e-9 relative), and then F_t = -mu F_z u_t / |u_t| within the fraction 1 - 7/sqrt(50) = 1.005 %
-  of mu F_z that |u_t| > 7 v_s guarantees (ground.py rounds this to "1 %").
+  of mu F_z that |u_t| > 7 v_s guarantees (ground.py says "1 %").
 * Momentum balances between events, on samples of one segment (same mode), EDGE samples clear of
   its ends. The table samples each segment on a uniform grid of ``dense_points`` points, spacing
   h = duration / (dense_points - 1): 1.6e-5 ... 3.8e-4 s pinned (200 points), 1.5e-7 ... 6.5e-5 s
@@ -249,8 +249,8 @@ def test_compliant_sticking_toes_creep_and_sink_only(compliant):
             delta, fz = -float(r[f"{leg}_toe_z_m"]), float(r[f"{leg}_force_z_N"])
             assert math.hypot(u[0], u[1]) <= SLIDING_RATIO * vs           # the definition of stick
             assert -1e-9 <= delta <= PENETRATION_MAX, (r["time_s"], leg, delta)
-            assert u[2] <= 1.0 / alpha + 1e-9                             # the ground never pulls
-            law = k * max(delta, 0.0) ** 1.5 * (1.0 - alpha * u[2])
+            assert fz >= 0.0                                              # the ground never pulls
+            law = k * max(delta, 0.0) ** 1.5 * max(1.0 - alpha * u[2], 0.0)
             assert fz == pytest.approx(law, rel=LAW_RTOL, abs=1e-9)
     assert n > 1000
 
