@@ -51,6 +51,9 @@ GROUND_DEFAULTS = {
                                   "F_t = -mu F_n u_t / sqrt(|u_t|^2 + v_s^2)"),
 }
 
+#: m; below it sqrt(delta) is held at sqrt(DELTA_FLOOR) (a force below 1e-23 N: nothing)
+DELTA_FLOOR = 1e-30
+
 #: A toe counts as sliding when |u_t| > SLIDING_RATIO v_s: its friction is then within 1 % of mu F_n.
 SLIDING_RATIO = 7.0
 
@@ -62,9 +65,13 @@ def normal_force(position, velocity, stiffness, damping):
     Only meaningful in contact (delta >= 0); the penetration is clipped at 0 so that the
     expression is real on either side of the touchdown guard."""
     delta = ca.fmax(-position[2], 0.0)
-    # delta^1.5 as a power, not delta * sqrt(delta): the latter's derivative is 0/0 at touchdown
-    # (delta = 0), which the sensitivities of the map evaluate
-    return stiffness * ca.power(delta, 1.5) * ca.fmax(1.0 + damping * (-velocity[2]), 0.0)
+    # delta^1.5 = delta_+ sqrt(max(delta, DELTA_FLOOR)): its first AND second derivatives are
+    # finite everywhere (0 off the ground). CVODES' Newton iteration on the sensitivity equations
+    # differentiates the vector field twice; delta * sqrt(delta) is 0/0 at delta = 0 and
+    # power(delta, 1.5) has an infinite / NaN second derivative at and below 0, either of which
+    # stops the map's Jacobian (CV_CONV_FAILURE, CV_TOO_MUCH_WORK).
+    root = ca.sqrt(ca.fmax(-position[2], DELTA_FLOOR))
+    return stiffness * delta * root * ca.fmax(1.0 + damping * (-velocity[2]), 0.0)
 
 
 def separation(position, velocity=None, damping=None):

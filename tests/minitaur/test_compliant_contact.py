@@ -166,3 +166,41 @@ def test_no_vertical_orbit_on_the_compliant_ground_is_exit_3_with_the_reason(cap
     assert main(["fixed-point", "minitaur", "--contact", "compliant"]) == 3
     err = capsys.readouterr().err
     assert "settling simulation" in err and "touched the ground" in err
+
+
+def test_ground_law_has_finite_second_derivatives_on_and_off_the_ground():
+    # CVODES' Newton iteration on the sensitivity equations differentiates the vector field twice:
+    # a NaN or inf there (delta*sqrt(delta) at 0, power(delta, 1.5) below 0) stops the Jacobian
+    z, w = ca.SX.sym("z"), ca.SX.sym("w")
+    X = ca.vertcat(z, w)
+    f = ground.normal_force(ca.vertcat(0, 0, z), ca.vertcat(0, 0, w), 6e5, 5.0)
+    fn = ca.Function("f", [X], [f, ca.jacobian(f, X), ca.hessian(f, X)[0]])
+    for point in ([1e-3, 0.1], [0.0, -0.1], [-1e-3, 0.1], [-1e-3, -0.3]):
+        for out in fn(point):
+            assert np.all(np.isfinite(np.asarray(out)))
+
+
+def test_compliant_map_jacobian_matches_finite_differences_and_saltation():
+    """One hop of the compliant robot (11 segments: touchdowns, sensed stance and swing switches,
+    a re-landing toe, liftoffs): the exact Jacobian against central differences and against the
+    product of flow Jacobians and saltation matrices, and the map against the simulation."""
+    from robots.minitaur.hybrid import COMPLIANT_INTEGRATOR
+    from stability.floquet import finite_difference_jacobian, relative_error, saltation_jacobian
+    from stability.orbit import first_return, section_points, simulated_map
+    from stability.poincare import poincare_map
+    model = get_model("minitaur", contact="compliant")
+    params = model.resolve({"stance_compression": 0.0065})
+    p = model.vector(params)
+    zs, _ = section_points(model.system, model.section, model.start_point(params), p, 1, t_max_per_return=2.0,
+                           events_per_return=40)
+    traj = first_return(model.system, model.section, zs[0], p, t_max=2.0, max_events=60)
+    guards = [t.guard for t in traj.sequence()]
+    assert {"stance_LF", "swing_LF", "liftoff_LF", "touchdown_LF"} <= set(guards) and len(guards) >= 10
+    pmap = poincare_map(model.system, model.section, traj.sequence(), integrator_options=COMPLIANT_INTEGRATOR)
+    T = traj.durations()
+    value = pmap.with_jacobian(zs[0], p, T)
+    z_sim, _ = simulated_map(model.system, model.section, zs[0], p, t_max=2.0, max_events=60)
+    assert np.abs(value.z_next - z_sim).max() < 1e-9              # measured 4.5e-11
+    # FD step 1e-6 on a map computed to 1e-12: error ~ 1e-12/1e-6 + 1e-12 |P'''|; measured 5.7e-7
+    assert relative_error(value.jacobian, finite_difference_jacobian(pmap, zs[0], p, T, 1e-6)) < 5e-6
+    assert relative_error(value.jacobian, saltation_jacobian(pmap, zs[0], p, T)) < 1e-8   # measured 5.7e-10
