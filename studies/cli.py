@@ -343,13 +343,16 @@ def cmd_export(args) -> int:
 
     if args.model != "minitaur":
         raise UsageError(f"export writes the robot only: MODEL must be minitaur, got {args.model!r}")
-    h = hybrid_of(_model(args))
+    model = _model(args)
+    h = hybrid_of(model)
+    friction = float(model.resolve(parse_sets(args.set))["friction"])     # checked: exit 2 if bad
+    options = {"friction": friction} if args.format == "mjcf" else {}
     try:
-        path = write_export(args.format, args.out, h.params, h.gait.missing_leg)
+        path = write_export(args.format, args.out, h.params, h.gait.missing_leg, **options)
     except ExportError as exc:
         raise UsageError(str(exc)) from None
-    print(f"tripedal: export: {args.format} of the minitaur (missing leg {h.gait.missing_leg}) -> {path}",
-          file=sys.stderr)
+    print(f"tripedal: export: {args.format} of the minitaur (missing leg {h.gait.missing_leg}"
+          + (f", friction {friction:g}" if options else "") + f") -> {path}", file=sys.stderr)
     return 0
 
 

@@ -45,8 +45,8 @@ import casadi as ca
 
 #: name -> (default, unit, description) of the compliant ground's parameters.
 GROUND_DEFAULTS = {
-    "ground_stiffness": (6.0e5, "N/m^1.5", "Hunt-Crossley stiffness k of F_n = k delta^1.5 (1 + alpha delta')"),
-    "ground_damping": (5.0, "s/m", "Hunt-Crossley damping alpha of F_n = k delta^1.5 (1 + alpha delta')"),
+    "ground_stiffness": (6.0e5, "N/m^1.5", "Hunt-Crossley stiffness k of F_n = k delta^1.5 max(1 + alpha delta', 0)"),
+    "ground_damping": (5.0, "s/m", "Hunt-Crossley damping alpha of F_n = k delta^1.5 max(1 + alpha delta', 0)"),
     "slip_speed": (5.0e-3, "m/s", "regularisation speed v_s of Coulomb friction "
                                   "F_t = -mu F_n u_t / sqrt(|u_t|^2 + v_s^2)"),
 }

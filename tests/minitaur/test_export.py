@@ -358,3 +358,14 @@ def test_a_failed_export_keeps_the_previous_file(tmp_path, monkeypatch):
     with pytest.raises(OSError, match="simulated"):
         ex.write_export("urdf", target, PARAMS, "LB")
     assert target.read_text() == before and os.listdir(tmp_path) == ["robot.urdf"]
+
+
+def test_the_cli_export_carries_the_models_friction(tmp_path, capsys):
+    from studies.cli import main
+    out = tmp_path / "m.xml"
+    assert main(["export", "minitaur", "--format", "mjcf", "--set", "friction=1.2", "--out", str(out)]) == 0
+    text = out.read_text()
+    assert 'friction="1.2 ' in text and 'friction="0.8 ' not in text
+    bad = tmp_path / "bad.xml"
+    assert main(["export", "minitaur", "--format", "mjcf", "--set", "friction=0", "--out", str(bad)]) == 2
+    assert not bad.exists() and "friction" in capsys.readouterr().err
