@@ -136,8 +136,10 @@ def decay_check(fp: FixedPoint, hops: int, perturbation: float = 1e-3, *, t_max:
     rng = np.random.default_rng(seed)
     direction = rng.standard_normal(fp.section.nz)
     z_off = fp.z + perturbation * direction / np.abs(direction).max()
-    z_hops, traj = section_points(fp.system, fp.section, z_off, fp.parameters, hops, t_max_per_return=t_max,
+    k = fp.returns                        # a period-k orbit: one "hop" of P^k is k returns
+    z_hops, traj = section_points(fp.system, fp.section, z_off, fp.parameters, hops * k, t_max_per_return=t_max,
                                   rtol=rtol, events_per_return=events_per_return)
+    z_hops = z_hops[k - 1::k]
     dev = np.vstack([z_off, z_hops]) - fp.z
     norms = np.abs(dev).max(axis=1)
     slowest = fp.multipliers[0].value

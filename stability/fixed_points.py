@@ -93,8 +93,11 @@ def fixed_point(system: HybridSystem, section: Section, parameters, z_guess, *,
                 tol: float = 1e-11, max_iter: int = 40, t_max: float = 10.0, max_events: int = 200,
                 integrator: str = "cvodes", integrator_options: dict | None = None,
                 check: bool = True, fd_step: float = 1e-5, max_step: float | None = None,
-                decay_hops: int = 0, decay_perturbation: float = 1e-3, events_per_return: int = 20) -> FixedPoint:
-    """The fixed point of the return map to ``section`` near ``z_guess``.
+                decay_hops: int = 0, decay_perturbation: float = 1e-3, events_per_return: int = 20,
+                returns: int = 1) -> FixedPoint:
+    """The fixed point of the return map to ``section`` near ``z_guess``; with ``returns`` = k > 1,
+    of its k-th iterate P^k (a period-k orbit: the map's mode sequence spans k returns, t_max and
+    max_events are per return, the decay check counts iterates of P^k).
 
     ``check`` adds :func:`stability.checks.cross_checks` to ``FixedPoint.checks`` (residual,
     exact Jacobian vs central finite differences and vs the saltation product, the map's value
@@ -109,7 +112,8 @@ def fixed_point(system: HybridSystem, section: Section, parameters, z_guess, *,
     timings: dict = {"map_jacobian_evaluations": []}
     t0 = time.perf_counter()
     try:
-        traj = first_return(system, section, z, p, t_max=t_max, max_events=max_events, rtol=SEED_RTOL)
+        traj = first_return(system, section, z, p, t_max=t_max, max_events=max_events, rtol=SEED_RTOL,
+                            returns=returns)
     except SimulationError as exc:
         raise NoFixedPoint(f"cannot seed Newton: {exc}") from None
     timings["seed_simulation"] = time.perf_counter() - t0
@@ -130,7 +134,7 @@ def fixed_point(system: HybridSystem, section: Section, parameters, z_guess, *,
             z_last = z if getattr(exc, "z_last", None) is None else exc.z_last
             try:
                 traj = first_return(system, section, z_last, p, t_max=t_max, max_events=max_events,
-                                    rtol=SEED_RTOL)
+                                    rtol=SEED_RTOL, returns=returns)
             except SimulationError:
                 raise NoFixedPoint(str(exc), getattr(exc, "residual", float("nan"))) from None
             if traj.sequence() == sequence:
@@ -142,7 +146,7 @@ def fixed_point(system: HybridSystem, section: Section, parameters, z_guess, *,
             # the orbit re-simulated: its mode sequence must be Newton's; with checks it is
             # also the independent value of the map, so then it runs at full accuracy
             orbit = first_return(system, section, z_star, p, t_max=t_max, max_events=max_events,
-                                 rtol=1e-10 if check else SEED_RTOL)
+                                 rtol=1e-10 if check else SEED_RTOL, returns=returns)
         except SimulationError as exc:
             raise SequenceChanged(f"Newton converged along {sequence} to {z_star.tolist()}, but the flow "
                                   f"from there does not return: {exc}", 0.0) from None
@@ -159,7 +163,7 @@ def fixed_point(system: HybridSystem, section: Section, parameters, z_guess, *,
         residual = float(np.abs(value.z_next - z_star).max())
         fp = FixedPoint(system, section, p, z_star, sequence, durations, value.jacobian,
                         floquet_multipliers(value.jacobian), residual, iterations, notes=notes, orbit=orbit,
-                        timings=timings)
+                        timings=timings, returns=returns)
         if check:
             fp.checks = cross_checks(pmap, fp, fd_step=fd_step, decay_hops=decay_hops,
                                      decay_perturbation=decay_perturbation, t_max=t_max, timings=timings,

@@ -45,6 +45,9 @@ class FixedPoint:
     orbit: Trajectory | None = None
     #: seconds: ``seed_simulation``, ``newton`` and ``map_jacobian_evaluations`` (one per evaluation)
     timings: dict = field(default_factory=dict)
+    #: returns to the section per period: 1 for a fixed point of P, k for one of P^k (a
+    #: period-k orbit; its multipliers are those of P^k, its ``period`` spans the k returns)
+    returns: int = 1
 
     @property
     def period(self) -> float:
@@ -64,18 +67,22 @@ class FixedPoint:
 
 
 def first_return(system: HybridSystem, section: Section, z, p, *, t_max: float = 10.0,
-                 max_events: int = 200, **sim_options) -> Trajectory:
-    """Simulate from the section point ``z`` until the section's guard fires again.
+                 max_events: int = 200, returns: int = 1, **sim_options) -> Trajectory:
+    """Simulate from the section point ``z`` until the section's guard fires again (``returns``
+    times: then ``t_max`` and ``max_events`` are per return).
 
     Raises a :class:`SimulationError` (guard not reached, too many events, a
     failure event) with a message that names what happened.
     """
+    if returns < 1:
+        raise ValueError(f"returns must be >= 1, got {returns!r}")
+    t_max, max_events = t_max * returns, max_events * returns
     x0 = numeric_section(system, section).lift(z, p)
     if not np.all(np.isfinite(x0)):
         raise FailureEvent(f"{dict(zip(section.coordinate_names, np.asarray(z, float).tolist()))} is outside the "
                            f"section's domain: its lift gives the state {x0.tolist()}")
     traj = simulate(system, x0, p, section.mode, t_max=t_max, stop_at=(section.mode, section.guard),
-                    start_guard=section.guard, max_events=max_events, **sim_options)
+                    stop_count=returns, start_guard=section.guard, max_events=max_events, **sim_options)
     if traj.status == "failure":
         raise FailureEvent(f"from {section.coordinate_names} = {np.round(z, 12).tolist()}: {traj.reason}")
     if traj.status != "stopped":

@@ -106,6 +106,10 @@ def cmd_fixed_point(args) -> int:
     params = model.resolve(parse_sets(args.set))
     if args.staged and not args.from_gait:
         raise UsageError("--staged needs --from-gait GAIT")
+    if args.returns < 1:
+        raise UsageError(f"--returns must be >= 1, got {args.returns}")
+    if args.returns != 1 and (args.all or args.from_gait):
+        raise UsageError("--returns K > 1 goes with the plain search only (not --all or --from-gait)")
     if args.from_gait:
         if args.all:
             raise UsageError("--all and --from-gait: give one")
@@ -150,7 +154,7 @@ def cmd_fixed_point(args) -> int:
         return 0
     else:
         print(f"tripedal: {model.name}: {model.solve.description}", file=sys.stderr)
-        report = orbit_report(model, params, find_orbit(model, params))
+        report = orbit_report(model, params, find_orbit(model, params, returns=args.returns))
     if args.json:
         _print_json(report)
     else:
@@ -438,6 +442,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--staged", action="store_true",
                    help="with --from-gait: move the controller constants and rest lengths first, the leg angles "
                         "last (says which group stops the path)")
+    p.add_argument("--returns", type=int, default=1, metavar="K",
+                   help="a period-K orbit: a fixed point of the K-th return map P^K (default 1)")
     p.set_defaults(func=cmd_fixed_point)
 
     p = model_command("sweep", "fixed points and spectra over a 1-D or 2-D parameter grid (resumable)")

@@ -122,3 +122,20 @@ def test_all_fixed_points_and_no_orbit():
     found = find_all_orbits(MODEL, params(kt=3.0, c=3.2))
     assert len(found) == 1 and found[0].stable
     assert find_all_orbits(MODEL, params(kt=0.0, c=3.2)) == []
+
+
+def test_a_period_two_search_finds_the_same_orbit_with_squared_multipliers(capsys):
+    """returns=2 (a fixed point of P^2, the mode sequence spanning two returns): the period-1
+    orbit again, its multiplier squared, its period doubled, every cross-check passing."""
+    from robots.registry import get_model
+    from studies.jobs.orbit import find_orbit
+    model = get_model("hopper")
+    params = model.resolve({"kt": 3.0, "c": 11.9})
+    one, two = find_orbit(model, params), find_orbit(model, params, returns=2)
+    assert two.returns == 2 and len(two.sequence) == 2 * len(one.sequence)
+    assert two.z == pytest.approx(one.z, abs=1e-10)
+    assert two.period == pytest.approx(2 * one.period, rel=1e-10)
+    assert two.multipliers[0].value == pytest.approx(one.multipliers[0].value ** 2, abs=1e-9)
+    assert two.checks["multipliers_fd_max_abs_diff"] < 1e-7 and two.checks["map_vs_simulation_max_abs_err"] < 1e-9
+    from studies.cli import main
+    assert main(["fixed-point", "hopper", "--set", "kt=3", "--set", "c=11.9", "--returns", "0"]) == 2

@@ -60,12 +60,16 @@ def settle(model: Model, params: Mapping[str, float]) -> tuple[np.ndarray, float
     return zs, time.perf_counter() - t0
 
 
-def find_orbit(model: Model, params: Mapping[str, float], guess=None, *, check: bool = True) -> FixedPoint:
+def find_orbit(model: Model, params: Mapping[str, float], guess=None, *, check: bool = True,
+               returns: int = 1) -> FixedPoint:
     """The model's periodic orbit at ``params`` (see the module docstring); raises NoFixedPoint
     or SimulationError with the reason. ``guess`` (section coordinates) replaces the policy's seed.
-    The settling run's points, if any, are kept in ``fp.checks["decay"]`` (its settling rate)."""
+    The settling run's points, if any, are kept in ``fp.checks["decay"]`` (its settling rate).
+    ``returns`` = k > 1: a period-k orbit (a fixed point of P^k), seeded the same way."""
     policy = model.solve
     opts = _options(model, check)
+    if returns != 1:
+        opts["returns"] = int(returns)
     p = model.vector(params)
     settled, settle_time = None, 0.0
     if guess is not None:
@@ -90,7 +94,7 @@ def find_orbit(model: Model, params: Mapping[str, float], guess=None, *, check: 
         fp = min(pool, key=lambda f: float(np.abs(f.z - z0).max()))
     if settled is not None:
         fp.timings["settle_simulation"] = settle_time
-        if "decay" in fp.checks:
+        if "decay" in fp.checks and fp.returns == 1:
             deviation = np.abs(settled - fp.z).max(axis=1)
             fp.checks["decay"]["settling_deviation_max_abs_per_hop"] = deviation
             fp.checks["decay"]["settling_fitted_rate_last_10_hops"] = decay_rate(deviation, skip=len(deviation) - 10)
@@ -118,7 +122,8 @@ def orbit_report(model: Model, params: Mapping[str, float], fp: FixedPoint) -> d
     displacement and heading change), ``timings_s``: where the time went.
     """
     orbit = first_return(model.system, model.section, fp.z, fp.parameters, t_max=model.max_period,
-                         dense_points=model.solve.diagnostic_points)
+                         dense_points=model.solve.diagnostic_points, returns=fp.returns,
+                         max_events=model.solve.max_events_per_return * 2)
     scale = IMPACT_ZERO * max(1.0, float(np.abs(fp.jacobian).max()))
     report = {
         "model": model.name,
@@ -128,6 +133,7 @@ def orbit_report(model: Model, params: Mapping[str, float], fp: FixedPoint) -> d
         "section_units": {c.name: c.unit for c in fp.section.coordinates},
         "apex_height": model.apex_height(fp.z, params),
         "period": fp.period,
+        "returns": fp.returns,
         "segment_durations": [float(d) for d in fp.durations],
         "multipliers": [m.as_dict() for m in fp.multipliers],
         "max_abs_multiplier": fp.max_abs_multiplier,
@@ -172,7 +178,9 @@ def format_orbit(report: dict) -> str:
     for name, value in report["section"].items():
         lines.append(f"  section {name:>12s} = {value:.10g} {units.get(name, '')}")
     lines.append(f"  apex height         = {report['apex_height']:.10g} m")
-    lines.append(f"  period              = {report['period']:.10g} s")
+    lines.append(f"  period              = {report['period']:.10g} s"
+                 + (f" ({report['returns']} returns to the section: multipliers of P^{report['returns']})"
+                    if report.get("returns", 1) != 1 else ""))
     mults = [m for m in report["multipliers"] if not m.get("impact_zero")]
     shown = ", ".join(f"{m['re']:.8g}{m['im']:+.4g}j" if m["im"] else f"{m['re']:.8g}" for m in mults)
     zeros = report["impact_zeros"]
