@@ -204,3 +204,28 @@ def test_compliant_map_jacobian_matches_finite_differences_and_saltation():
     # FD step 1e-6 on a map computed to 1e-12: error ~ 1e-12/1e-6 + 1e-12 |P'''|; measured 5.7e-7
     assert relative_error(value.jacobian, finite_difference_jacobian(pmap, zs[0], p, T, 1e-6)) < 5e-6
     assert relative_error(value.jacobian, saltation_jacobian(pmap, zs[0], p, T)) < 1e-8   # measured 5.7e-10
+
+
+@pytest.mark.slow
+def test_the_vertical_pronk_on_the_compliant_ground_is_a_stable_period_three_orbit():
+    """Measured Dec 2026 (README, issue 11): at mu = 0.8 with the controller entering stance at
+    6.5 mm of compression, the settled pronk repeats every 3 hops; P^3 has a stable fixed point
+    (max |multiplier| 0.5227, real and negative), every cross-check passing, the ground admissible
+    (no pull, friction inside the cone, toes sliding). About 7 minutes."""
+    from studies.jobs.orbit import find_orbit
+    model = get_model("minitaur", contact="compliant")
+    params = model.resolve({"stance_compression": 0.0065})
+    fp = find_orbit(model, params, returns=3)
+    assert fp.returns == 3 and fp.stable
+    slowest = fp.multipliers[0].value
+    assert abs(slowest.imag) < 1e-9 and slowest.real == pytest.approx(-0.5227, abs=1e-3)
+    assert fp.period == pytest.approx(0.7677, abs=1e-3)
+    c = fp.checks
+    assert c["residual"] < 1e-10 and c["simulation_mode_sequence_matches"] and not c["piecewise_smooth"]
+    assert c["multipliers_fd_max_abs_diff"] < 1e-5                 # measured 6.9e-7
+    assert c["multipliers_saltation_max_abs_diff"] < 1e-8          # measured 6.0e-10
+    assert c["map_vs_simulation_max_abs_err"] < 1e-8               # measured 7.5e-10
+    ratio = c["decay"]["slowest_component_ratio_median_hops_1_15"]
+    assert complex(ratio).real == pytest.approx(slowest.real, abs=1e-3)   # a simulation, not the Jacobian
+    contact = model.diagnostics(fp.orbit, params)["contact"]
+    assert contact["admissible"] and contact["sliding"]
