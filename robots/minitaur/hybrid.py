@@ -194,12 +194,14 @@ def model(gait: str = DEFAULT_GAIT, calibration: str = DEFAULT_CALIBRATION, miss
 
 def orbit_summary(fp, orbit, params) -> dict:
     """The robot's facts of one period: per-hop displacement and heading change (the section's lift
-    starts at x = y = 0, heading 0), speeds, turning radius."""
+    starts at x = y = 0, heading 0; a period-k orbit's are means over its k hops), speeds, turning
+    radius."""
     xf = orbit.final_state
+    hops = getattr(fp, "returns", 1)                   # a period-k orbit spans k hops: per-hop means
     dpsi = float(2.0 * math.atan2(xf[5], xf[6]))       # swing-twist heading 2 atan2(qz, qw)
     step = math.hypot(xf[0], xf[1])
-    return {"yaw_change_per_hop": dpsi, "forward_displacement_per_hop": float(xf[0]),
-            "lateral_drift_per_hop": float(xf[1]), "fore_aft_speed": float(xf[0] / fp.period),
+    return {"yaw_change_per_hop": dpsi / hops, "forward_displacement_per_hop": float(xf[0]) / hops,
+            "lateral_drift_per_hop": float(xf[1]) / hops, "fore_aft_speed": float(xf[0] / fp.period),
             "lateral_speed": float(xf[1] / fp.period),
             "turning_radius": float(step / (2 * abs(math.sin(dpsi / 2)))) if abs(dpsi) > 1e-12 else None}
 
