@@ -211,7 +211,7 @@ def test_the_vertical_pronk_on_the_compliant_ground_is_a_stable_period_three_orb
     """Measured Dec 2026 (README, issue 11): at mu = 0.8 with the controller entering stance at
     6.5 mm of compression, the settled pronk repeats every 3 hops; P^3 has a stable fixed point
     (max |multiplier| 0.5227, real and negative), every cross-check passing, the ground admissible
-    (no pull, friction inside the cone, toes sliding). About 7 minutes."""
+    (no pull, friction inside the cone, toes sliding). 7 minutes from the CLI, 14 under pytest here."""
     from studies.jobs.orbit import find_orbit
     model = get_model("minitaur", contact="compliant")
     params = model.resolve({"stance_compression": 0.0065})
