@@ -233,3 +233,28 @@ def labels_hold(labels, lam: np.ndarray, sigma: np.ndarray, mu: np.ndarray, tol_
         if lab == STICK and np.isinf(mu[i]) and f[0] <= tol_value and np.linalg.norm(f[1:]) > tol_value:
             return False  # mu = inf still transmits no friction without a normal value
     return True
+
+
+def group_equivalent(M: np.ndarray, kept, scale: float, rtol: float = 1e-7):
+    """Labellings whose velocity (or acceleration) change dv agree in the energy norm of M to
+    ``rtol * scale``, grouped: a list of (representative, group). The representative is the
+    group's labelling with the most LEAVE, then STICK labels (the least sliding)."""
+    norm_m = lambda x: float(np.sqrt(max(x @ M @ x, 0.0)))  # noqa: E731
+    groups: list[list] = []
+    for sol in kept:
+        for grp in groups:
+            if norm_m(sol.dv - grp[0].dv) <= rtol * scale:
+                grp.append(sol)
+                break
+        else:
+            groups.append([sol])
+    return [(max(grp, key=lambda s: (s.labels.count(LEAVE), s.labels.count(STICK))), grp) for grp in groups]
+
+
+def direction_array(k: int, directions) -> np.ndarray:
+    """The slip directions of k toes as a (k, 2) array, NaN rows where a toe has none."""
+    out = np.full((k, 2), np.nan)
+    for i, d in enumerate(directions):
+        if d is not None:
+            out[i] = d
+    return out

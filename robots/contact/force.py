@@ -60,6 +60,8 @@ from robots.contact._core import (
     SLIDE,
     STICK,
     DelassusProblem,
+    direction_array,
+    group_equivalent,
     labels_hold,
     LabelledSolve,
     friction_array,
@@ -237,21 +239,9 @@ def _admissible(sol: LabelledSolve, problem, onset, c_scale, g_norm, tol) -> boo
 def _group(problem, kept, a_free, mu) -> list[ForceSolution]:
     norm_m = lambda x: float(np.sqrt(max(x @ problem.M @ x, 0.0)))  # noqa: E731
     scale = max(norm_m(a_free), max((norm_m(s.dv) for s in kept), default=0.0), 1e-300)
-    groups: list[list[LabelledSolve]] = []
-    for sol in kept:
-        for grp in groups:
-            if norm_m(sol.dv - grp[0].dv) <= 1e-7 * scale:
-                grp.append(sol)
-                break
-        else:
-            groups.append([sol])
     out = []
-    for grp in groups:
-        rep = max(grp, key=lambda s: (s.labels.count(LEAVE), s.labels.count(STICK)))
-        dirs = np.full((problem.k, 2), np.nan)
-        for i, d in enumerate(rep.directions):
-            if d is not None:
-                dirs[i] = d
+    for rep, grp in group_equivalent(problem.M, kept, scale):
+        dirs = direction_array(problem.k, rep.directions)
         sol = ForceSolution(
             labels=rep.labels,
             a=a_free + rep.dv,

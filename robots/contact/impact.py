@@ -76,6 +76,8 @@ from robots.contact._core import (
     SLIDE,
     STICK,
     DelassusProblem,
+    direction_array,
+    group_equivalent,
     labels_hold,
     LabelledSolve,
     friction_array,
@@ -290,24 +292,11 @@ def _admissible(sol, problem, u_scale, g_norm, tol) -> bool:
 
 
 def _group(problem, kept, v_minus) -> list[ImpactSolution]:
-    norm_m = lambda x: float(np.sqrt(max(x @ problem.M @ x, 0.0)))  # noqa: E731
-    scale = max(norm_m(v_minus), 1e-300)
-    groups: list[list[LabelledSolve]] = []
-    for sol in kept:
-        for grp in groups:
-            if norm_m(sol.dv - grp[0].dv) <= 1e-7 * scale:
-                grp.append(sol)
-                break
-        else:
-            groups.append([sol])
+    scale = max(float(np.sqrt(max(v_minus @ problem.M @ v_minus, 0.0))), 1e-300)
     out = []
-    for grp in groups:
-        rep = max(grp, key=lambda s: (s.labels.count(LEAVE), s.labels.count(STICK)))
+    for rep, grp in group_equivalent(problem.M, kept, scale):
         v_plus = v_minus + rep.dv
-        dirs = np.full((problem.k, 2), np.nan)
-        for i, d in enumerate(rep.directions):
-            if d is not None:
-                dirs[i] = d
+        dirs = direction_array(problem.k, rep.directions)
         out.append(
             ImpactSolution(
                 labels=rep.labels,

@@ -95,7 +95,7 @@ def diagnostics(h: MinitaurRobot, trajectory, params: Mapping[str, float]) -> di
     if not compliant:
         for e in trajectory.events:
             if e.guard.startswith("touchdown_"):
-                legs_after = mode_sets(e.next_mode)[0] if getattr(e, "next_mode", None) else None
+                legs_after = mode_sets(e.next_mode)[0] if e.next_mode else ()
                 if legs_after:
                     q, v = e.state_before[: h.nq], e.state_before[h.nq:]
                     _, imp = h.impulse_function(legs_after)(q, v)

@@ -74,10 +74,9 @@ def normal_force(position, velocity, stiffness, damping):
     return stiffness * delta * root * ca.fmax(1.0 + damping * (-velocity[2]), 0.0)
 
 
-def separation(position, velocity=None, damping=None):
+def separation(position):
     """The liftoff guard: the penetration delta = -p_z [m], crossing zero downwards where the toe
-    is back at the ground's level (``velocity`` and ``damping`` are not used: the force has
-    reached zero by then, see the module docstring)."""
+    is back at the ground's level (the force has reached zero by then, see the module docstring)."""
     return -position[2]
 
 
@@ -87,9 +86,3 @@ def toe_force(position, velocity, friction, stiffness, damping, slip_speed):
     ut = velocity[0:2]
     scale = friction * fn / ca.sqrt(ca.sumsqr(ut) + slip_speed**2)
     return ca.vertcat(-scale * ut[0], -scale * ut[1], fn)
-
-
-def friction_utilisation(tangential_speed, slip_speed):
-    """|F_t| / (mu F_n) of the regularised law at tangential speed |u_t| (numbers or SX)."""
-    return tangential_speed / ca.sqrt(tangential_speed**2 + slip_speed**2) if isinstance(tangential_speed, ca.SX) \
-        else tangential_speed / (tangential_speed**2 + slip_speed**2) ** 0.5

@@ -201,18 +201,12 @@ class MinitaurRobot:
                               angle_frame=self.gait.angle_frame)
 
     def contact_function(self, stance) -> ca.Function:
-        key = ("contact", tuple(stance))
-        if key not in self._numeric:
-            self._numeric[key] = cd.contact_dynamics_function(self.pin_model, stance,
-                                                              solver=contact_solver_for(stance, self.gait))
-        return self._numeric[key]
+        return self._cached(("contact", tuple(stance)), lambda: cd.contact_dynamics_function(
+            self.pin_model, stance, solver=contact_solver_for(stance, self.gait)))
 
     def impulse_function(self, stance) -> ca.Function:
-        key = ("impulse", tuple(stance))
-        if key not in self._numeric:
-            self._numeric[key] = cd.impulse_dynamics_function(self.pin_model, stance,
-                                                              solver=contact_solver_for(stance, self.gait))
-        return self._numeric[key]
+        return self._cached(("impulse", tuple(stance)), lambda: cd.impulse_dynamics_function(
+            self.pin_model, stance, solver=contact_solver_for(stance, self.gait)))
 
     def _cached(self, key, build):
         if key not in self._numeric:

@@ -35,7 +35,7 @@ def test_ground_law_closed_forms():
     # a toe rising faster than 1/alpha feels no force (never a pull), and leaves at ground level
     rising_fast = ca.DM([0, 0, 0.5])                           # delta' = -0.5 < -1/alpha
     assert float(ground.normal_force(pos, rising_fast, k, alpha)) == 0.0
-    assert float(ground.separation(pos, rising_fast, alpha)) == pytest.approx(1e-3)
+    assert float(ground.separation(pos)) == pytest.approx(1e-3)
     assert float(ground.separation(ca.DM([0, 0, 2e-3]))) < 0
 
 
