@@ -21,7 +21,7 @@ import numpy as np
 from scipy.integrate import DOP853, LSODA, RK45, BDF, Radau
 from scipy.optimize import brentq
 
-from .system import FALLING, RISING, HybridSystem, ModeSequence, Transition, as_vector, numeric
+from .system import FALLING, RISING, HybridSystem, ModeSequence, OutcomeUndefined, Transition, as_vector, numeric
 
 METHODS = {"DOP853": DOP853, "RK45": RK45, "LSODA": LSODA, "BDF": BDF, "Radau": Radau}
 
@@ -167,6 +167,14 @@ def simulate(system: HybridSystem, x0, parameters, mode: str, *, t_max: float,
                 traj.status, traj.reason = "time_limit", f"t_max = {t_max} s reached in mode {mode!r}"
                 break
             simultaneous = False
+        fired = g_hit.name   # the guard of the mode that fired (a chosen guard's branch differs)
+        if g_hit.chosen:
+            try:
+                g_hit = m.guard(g_hit.choose(x_event, p))
+            except OutcomeUndefined as exc:
+                traj.events.append(Event(t_event, mode, g_hit.name, None, x_event, x_event.copy(), simultaneous))
+                traj.status, traj.reason = "failure", f"event {mode}.{g_hit.name}: {exc}"
+                break
         key = (mode, g_hit.name)
         x_after = np.asarray(num.resets[key](x_event, p)).reshape(-1)
         event = Event(t_event, mode, g_hit.name, g_hit.next_mode, x_event, x_after, simultaneous)
@@ -179,12 +187,12 @@ def simulate(system: HybridSystem, x0, parameters, mode: str, *, t_max: float,
             traj.status = "failure"
             traj.reason = g_hit.failure or f"event {mode}.{g_hit.name}: condition '{failed}' violated"
             break
-        if stop_at == (mode, g_hit.name):
+        if stop_at in ((mode, g_hit.name), (mode, fired)):
             hits += 1
             if hits >= stop_count:
                 traj.status = "stopped"
                 break
-        disarmed = {g_hit.name} if g_hit.next_mode == mode else set()
+        disarmed = {fired} if g_hit.next_mode == mode else set()
         mode, x, t = g_hit.next_mode, x_after, t_event
     return traj
 

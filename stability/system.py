@@ -42,6 +42,21 @@ class Guard:
     with ``failure`` as the reason.  ``conditions`` are ``(name, fn)`` pairs
     evaluated at the event: a negative value stops the simulation with a
     failure naming the condition (e.g. SLIP liftoff with backward velocity).
+
+    Outcomes chosen at the event (``choose`` and ``branch``). Where what
+    happens after a crossing depends on the state there (which toes stick,
+    slide or leave in an impact), the guard gives ``choose(x, p) -> name``, a
+    *numeric* function of the state at the crossing (NumPy arrays), and
+    ``branch(name) -> Guard``, which builds the outcome: a guard with the
+    same function and direction and its own name (the guard's name, a space,
+    then the outcome), next mode and reset. The simulation fires the guard,
+    asks ``choose`` and records the branch (its name is what the event and
+    the mode sequence hold), so the Poincaré map, held on that sequence,
+    differentiates the branch's smooth reset; the choice itself is constant
+    near an orbit whose outcomes are strict (a branch switch is a non-smooth
+    point, like a grazing). ``choose`` raises :class:`OutcomeUndefined` where
+    no outcome, or more than one, is consistent; the simulation stops there
+    with a failure that names it. Such a guard needs no ``next_mode``.
     """
 
     name: str
@@ -51,12 +66,25 @@ class Guard:
     reset: SymbolicFn | None = None
     failure: str | None = None
     conditions: tuple[tuple[str, SymbolicFn], ...] = ()
+    choose: Callable[[np.ndarray, np.ndarray], str] | None = field(default=None, compare=False)
+    branch: Callable[[str], "Guard"] | None = field(default=None, compare=False)
 
     def __post_init__(self):
         if self.direction not in (FALLING, RISING, EITHER):
             raise ValueError(f"guard {self.name!r}: direction must be -1, 0 or +1, got {self.direction!r}")
-        if self.next_mode is None and self.failure is None:
-            raise ValueError(f"guard {self.name!r}: give next_mode or a failure reason")
+        if (self.choose is None) != (self.branch is None):
+            raise ValueError(f"guard {self.name!r}: give both choose and branch, or neither")
+        if self.next_mode is None and self.failure is None and self.choose is None:
+            raise ValueError(f"guard {self.name!r}: give next_mode, a failure reason or choose/branch")
+
+    @property
+    def chosen(self) -> bool:
+        """Whether the outcome of this guard is chosen at the event (see the class docstring)."""
+        return self.choose is not None
+
+
+class OutcomeUndefined(RuntimeError):
+    """A guard's ``choose`` found no consistent outcome, or several (the message says which)."""
 
 
 @dataclass(frozen=True)
@@ -74,9 +102,17 @@ class Mode:
     flow: Callable[[ca.SX, ca.SX, ca.SX], ca.SX] | None = None
 
     def guard(self, name: str) -> Guard:
+        """The guard ``name`` of this mode, or the branch ``name`` of a chosen guard
+        (branch names start with their guard's name and a space)."""
         for g in self.guards:
             if g.name == name:
                 return g
+        for g in self.guards:
+            if g.chosen and name.startswith(g.name + " "):
+                b = g.branch(name)
+                if b.name != name or b.chosen:
+                    raise ValueError(f"guard {self.name}.{g.name}: branch({name!r}) gave {b.name!r}")
+                return b
         raise KeyError(f"mode {self.name!r} has no guard {name!r}; it has {[g.name for g in self.guards]}")
 
 
@@ -252,61 +288,112 @@ def _dense_function(name, inputs, output, kind="vector") -> FastFunction:
     return FastFunction(_dense(name, inputs, output), kind)
 
 
-@dataclass
+class _OnDemand(dict):
+    """A dict whose missing entries are built by ``load(key)`` (which must store them)."""
+
+    def __init__(self, load):
+        super().__init__()
+        self._load = load
+
+    def __missing__(self, key):
+        self._load(key)
+        return dict.__getitem__(self, key)
+
+    def get(self, key, default=None):
+        try:
+            return self[key]
+        except KeyError:
+            return default
+
+
 class NumericSystem:
-    """Numeric functions of a system, built once and shared.
+    """Numeric functions of a system, built on first use and shared.
 
     Kept separate from :class:`HybridSystem` so that the system stays a
-    plain, picklable value; this cache is rebuilt per process.  The functions
-    the simulation calls at every step (each mode's vector field and guards)
-    are compiled per mode under ``compile`` ("never", "auto", "always"; None:
+    plain, picklable value; this cache is rebuilt per process.  A mode's
+    functions are built the first time the mode is used (a robot with
+    hundreds of contact modes visits a few), a guard's reset and conditions
+    the first time the guard fires (a chosen guard's branches, see
+    :class:`Guard`, only when chosen).  The functions the simulation calls
+    at every step (each mode's vector field and guards) are compiled per
+    mode under ``compile`` ("never", "auto", "always"; None:
     ``$TRIPEDAL_COMPILE``, see ``stability.compiled``); the ones called once
     per event (Jacobians, resets, conditions) stay in CasADi's VM.
+
+    Entries: ``vector_fields``, ``jacobians``, ``mode_guards`` (every guard
+    of a mode as one vector function) and ``flows`` (closed-form flows
+    (x0, t, p) -> x(t), None where the mode has none) by mode name;
+    ``guards``, ``guard_gradients``, ``resets``, ``reset_jacobians`` and
+    ``conditions`` by (mode, guard or branch name).
     """
 
-    system: HybridSystem
-    vector_fields: dict = field(default_factory=dict)
-    jacobians: dict = field(default_factory=dict)
-    guards: dict = field(default_factory=dict)
-    guard_gradients: dict = field(default_factory=dict)
-    resets: dict = field(default_factory=dict)
-    reset_jacobians: dict = field(default_factory=dict)
-    conditions: dict = field(default_factory=dict)
-    flows: dict = field(default_factory=dict)        # closed-form flows: (x0, t, p) -> x(t)
-    mode_guards: dict = field(default_factory=dict)  # every guard of a mode as one vector function
+    def __init__(self, system: HybridSystem, compile: str | None = None):
+        self.system, self.compile = system, compile
+        self._x, self._p = system.symbols()
+        by_mode = self._build_mode
+        by_guard = self._build_guard
+        self.vector_fields, self.jacobians = _OnDemand(by_mode), _OnDemand(by_mode)
+        self.mode_guards, self.flows = _OnDemand(by_mode), _OnDemand(by_mode)
+        self.guards, self.guard_gradients = _OnDemand(by_guard), _OnDemand(by_guard)
+        self.resets, self.reset_jacobians = _OnDemand(by_guard), _OnDemand(by_guard)
+        self.conditions = _OnDemand(by_guard)
 
     @classmethod
     def build(cls, system: HybridSystem, compile: str | None = None) -> "NumericSystem":
-        x, p = system.symbols()
-        out = cls(system)
-        for mode in system.modes.values():
-            f = mode.vector_field(x, p)
-            guard_values = [g.function(x, p) for g in mode.guards]
-            hot = [_dense(f"f_{mode.name}", [x, p], f),
-                   _dense(f"guards_{mode.name}", [x, p], ca.vertcat(*guard_values) if mode.guards
-                          else ca.SX.zeros(0, 1))]
-            hot += [_dense(f"g_{mode.name}_{g.name}", [x, p], gx) for g, gx in zip(mode.guards, guard_values)]
-            hot = compile_functions(hot, label=f"{system.name}-{mode.name}-simulation", policy=compile)
-            out.vector_fields[mode.name] = FastFunction(hot[0])
-            out.mode_guards[mode.name] = FastFunction(hot[1])
-            out.jacobians[mode.name] = _dense_function(f"df_{mode.name}", [x, p], ca.jacobian(f, x), "matrix")
-            if mode.flow is not None:
-                t = ca.SX.sym("t")
-                out.flows[mode.name] = _dense_function(f"phi_{mode.name}", [x, t, p], mode.flow(x, t, p))
-            for g, gx, g_fn in zip(mode.guards, guard_values, hot[2:]):
-                key = (mode.name, g.name)
-                out.guards[key] = FastFunction(g_fn, "scalar")
-                out.guard_gradients[key] = _dense_function(f"dg_{mode.name}_{g.name}", [x, p],
-                                                           ca.jacobian(gx, x).T)
-                r = (g.reset or identity_reset)(x, p)
-                out.resets[key] = _dense_function(f"r_{mode.name}_{g.name}", [x, p], r)
-                out.reset_jacobians[key] = _dense_function(f"dr_{mode.name}_{g.name}", [x, p],
-                                                           ca.jacobian(r, x), "matrix")
-                out.conditions[key] = [
-                    (name, _dense_function(f"c_{mode.name}_{g.name}_{name}", [x, p], fn(x, p), "scalar"))
-                    for name, fn in g.conditions
-                ]
-        return out
+        return cls(system, compile)
+
+    def _build_mode(self, name: str) -> None:
+        if name not in self.system.modes:
+            raise KeyError(f"unknown mode {name!r}")
+        x, p = self._x, self._p
+        mode = self.system.modes[name]
+        f = mode.vector_field(x, p)
+        guard_values = [g.function(x, p) for g in mode.guards]
+        hot = [_dense(f"f_{mode.name}", [x, p], f),
+               _dense(f"guards_{mode.name}", [x, p], ca.vertcat(*guard_values) if mode.guards
+                      else ca.SX.zeros(0, 1))]
+        hot += [_dense(f"g_{mode.name}_{g.name}", [x, p], gx) for g, gx in zip(mode.guards, guard_values)]
+        hot = compile_functions(hot, label=f"{self.system.name}-{mode.name}-simulation", policy=self.compile)
+        self.vector_fields[name] = FastFunction(hot[0])
+        self.mode_guards[name] = FastFunction(hot[1])
+        self.jacobians[name] = _dense_function(f"df_{mode.name}", [x, p], ca.jacobian(f, x), "matrix")
+        flow = None
+        if mode.flow is not None:
+            t = ca.SX.sym("t")
+            flow = _dense_function(f"phi_{mode.name}", [x, t, p], mode.flow(x, t, p))
+        self.flows[name] = flow
+        for g, gx, g_fn in zip(mode.guards, guard_values, hot[2:]):
+            key = (mode.name, g.name)
+            self.guards[key] = FastFunction(g_fn, "scalar")
+            self.guard_gradients[key] = _dense_function(f"dg_{mode.name}_{g.name}", [x, p], ca.jacobian(gx, x).T)
+
+    def _build_guard(self, key) -> None:
+        mode_name, guard_name = key
+        if mode_name not in self.system.modes:
+            raise KeyError(f"unknown mode {mode_name!r}")
+        mode = self.system.modes[mode_name]
+        g = mode.guard(guard_name)
+        x, p = self._x, self._p
+        if key not in dict.keys(self.guards):
+            parent = next((h for h in mode.guards if h.name == guard_name), None)
+            if parent is not None:         # a guard of the mode: built with the mode
+                self._build_mode(mode_name)
+            else:                          # a branch: its parent's zero function
+                gx = g.function(x, p)
+                self.guards[key] = _dense_function(f"g_{mode.name}_{g.name}", [x, p], gx, "scalar")
+                self.guard_gradients[key] = _dense_function(f"dg_{mode.name}_{g.name}", [x, p],
+                                                            ca.jacobian(gx, x).T)
+        if g.chosen:   # the outcome is a branch's; the parent has no reset of its own
+            for table in (self.resets, self.reset_jacobians, self.conditions):
+                dict.__setitem__(table, key, None)
+            return
+        r = (g.reset or identity_reset)(x, p)
+        self.resets[key] = _dense_function(f"r_{mode.name}_{g.name}", [x, p], r)
+        self.reset_jacobians[key] = _dense_function(f"dr_{mode.name}_{g.name}", [x, p], ca.jacobian(r, x), "matrix")
+        self.conditions[key] = [
+            (name, _dense_function(f"c_{mode.name}_{g.name}_{name}", [x, p], fn(x, p), "scalar"))
+            for name, fn in g.conditions
+        ]
 
 
 def numeric(system: HybridSystem, compile: str | None = None) -> NumericSystem:

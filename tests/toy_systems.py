@@ -56,3 +56,46 @@ def kicked_ball_with_sensor() -> tuple[HybridSystem, Section]:
     section = Section("air", "apex", (Variable("h", "m"),), lambda z, p: ca.vertcat(z[0], 0.0),
                       lambda x, p: x[0], removed=("flow direction (apex)",))
     return system, section
+
+
+def ball_with_chosen_impact() -> tuple[HybridSystem, Section]:
+    """The kicked ball whose impact law is chosen at the event (Guard.choose / Guard.branch).
+
+    Parameters (g, e_hard, e_soft, b, v_c, v_gap): an impact faster than v_c + v_gap is "hard"
+    (v+ = -e_hard v- + b), one slower than v_c - v_gap is "soft" (e_soft), and in between no law
+    is defined (choose raises OutcomeUndefined). A fixed point with impact speed b/(1 - e) in a
+    branch's range has multiplier exactly that branch's e.
+    """
+    import numpy as np
+
+    from stability.system import OutcomeUndefined
+
+    def flow(x, t, p):
+        return ca.vertcat(x[0] + x[1] * t - 0.5 * p[0] * t**2, x[1] - p[0] * t)
+
+    def impact_function(x, p):
+        return x[0]
+
+    def choose(x, p):
+        speed = -float(x[1])
+        if speed > p[4] + p[5]:
+            return "impact hard"
+        if speed < p[4] - p[5]:
+            return "impact soft"
+        raise OutcomeUndefined(f"impact speed {speed:.3f} m/s is within v_gap of v_c")
+
+    def branch(name):
+        e = {"impact hard": 1, "impact soft": 2}[name]
+        return Guard(name, impact_function, FALLING, next_mode="air",
+                     reset=lambda x, p: ca.vertcat(x[0], -p[e] * x[1] + p[3]))
+
+    air = Mode("air", lambda x, p: ca.vertcat(x[1], -p[0]), (
+        Guard("impact", impact_function, FALLING, choose=choose, branch=branch),
+        Guard("apex", lambda x, p: x[1], FALLING, next_mode="air"),
+    ), flow=flow)
+    system = HybridSystem("chosen_ball", (Variable("h", "m"), Variable("v", "m/s")),
+                          tuple(Variable(n) for n in ("g", "e_hard", "e_soft", "b", "v_c", "v_gap")),
+                          {"air": air})
+    section = Section("air", "apex", (Variable("h", "m"),), lambda z, p: ca.vertcat(z[0], 0.0),
+                      lambda x, p: x[0], removed=("flow direction (apex)",))
+    return system, section
