@@ -533,3 +533,143 @@ def _checked_contact_frames(model: pin.Model, legs: Sequence[str]) -> list[int]:
 def _stacked_contacts(tree: JointTree, frames, q, v):
     kin = point_kinematics_sx(tree, frames, q, v)
     return ca.vertcat(*[k[2] for k in kin]), ca.vertcat(*[k[3] for k in kin])
+
+
+# ----------------------------------------------------------------------------------------------
+# Rigid one-sided Coulomb contact (contact model "coulomb", robots.minitaur.coulomb)
+
+
+def _ordered_legs(model: pin.Model, stick: Sequence[str], slip: Sequence[str]) -> list[str]:
+    stick, slip = [leg_name(l) for l in stick], [leg_name(l) for l in slip]
+    overlap = sorted(set(stick) & set(slip))
+    if overlap:
+        raise ValueError(f"legs {overlap} are listed as both sticking and slipping")
+    from robots.minitaur.pinocchio_model import active_legs
+    return [leg for leg in active_legs(model) if leg in stick or leg in slip]
+
+
+def _slip_direction(velocity_t, eta):
+    """Unit slip direction of a toe's tangential velocity (2-vector), regularised:
+    s = v_t / sqrt(|v_t|^2 + eta^2). |s| = 1 - O(eta^2 / |v_t|^2) once the toe slides faster than
+    eta; s -> 0 at v_t = 0, so a toe that starts to slide from rest starts with zero friction and
+    its friction builds up within ~eta / |a_t| seconds (see robots.minitaur.coulomb)."""
+    return velocity_t / ca.sqrt(ca.sumsqr(velocity_t) + eta**2)
+
+
+def coulomb_dynamics_function(model: pin.Model, stick_legs: Sequence[str], slip_legs: Sequence[str], *,
+                              solver: str = "auto", proximal_mu: float = 1e-10,
+                              proximal_iterations: int = 16) -> ca.Function:
+    """``coulomb_dynamics(q, v, tau, mu, eta) -> (a, lambda, toe_acc)``: toes of ``stick_legs``
+    pinned (3 rows), toes of ``slip_legs`` held on the ground (normal row) while the ground pushes
+    them with lambda_n (e_z - mu s), s = the regularised slip direction of their tangential
+    velocity (:func:`_slip_direction`, ``eta`` [m/s]); the other toes fly.
+
+        M a + b = tau + J_c^T lambda,  lambda_slip = lambda_n (-mu s_x, -mu s_y, 1),
+        J_stick a + Jdot_stick v = 0,  J_n,slip a + Jdot_n,slip v = 0.
+
+    lambda (3 per contact toe, contact toes in model leg order, world axes) is the force of the
+    ground on the toe; toe_acc (3 per active leg, model order, world) is every toe's classical
+    acceleration (the leave test of a flying toe at zero gap). ``solver`` as for
+    :func:`contact_dynamics_function`, judged on the sticking toes (slipping toes add normal rows
+    only, never the redundant lateral ones).
+    """
+    from robots.minitaur.pinocchio_model import active_legs
+    tree = joint_tree(model)
+    legs = _ordered_legs(model, stick_legs, slip_legs)
+    stick = [l for l in legs if l in stick_legs]
+    all_legs = list(active_legs(model))
+    q, v, tau = _symbols(tree, "q", "v", "tau")
+    mu, eta = ca.SX.sym("mu"), ca.SX.sym("eta")
+    kin = point_kinematics_sx(tree, _point_frames(model, toe_frame_ids(model, all_legs)), q, v)
+    mass = crba_sx(tree, q)
+    bias = rnea_sx(tree, q, v, ca.SX.zeros(tree.nv, 1))
+    rows_c, rows_f, drift = [], [], []   # constraint rows A, force rows W (lambda enters as W^T lam)
+    for leg in legs:
+        _, vel, jac, dr = kin[all_legs.index(leg)]
+        if leg in stick:
+            rows_c.append(jac); rows_f.append(jac); drift.append(dr)
+        else:
+            s = _slip_direction(vel[0:2], eta)
+            rows_c.append(jac[2, :]); drift.append(dr[2])
+            rows_f.append(jac[2, :] - mu * (s[0] * jac[0, :] + s[1] * jac[1, :]))
+    if legs:
+        A, W, d = ca.vertcat(*rows_c), ca.vertcat(*rows_f), ca.vertcat(*drift)
+        solved = sp.ldl_solve(mass, ca.horzcat(tau - bias, W.T))
+        a_free, minv_wt = solved[:, 0], solved[:, 1:]
+        proximal = bool(stick) and _use_proximal(model, toe_frame_ids(model, stick), solver, proximal_mu,
+                                                 proximal_iterations)
+        delassus = A @ minv_wt
+        rhs = -(A @ a_free + d)
+        if proximal:
+            reduced = _delassus_solve(delassus, rhs, True, proximal_mu, proximal_iterations)
+        else:
+            reduced = ca.solve(delassus, rhs) if not stick or len(legs) > len(stick) else sp.ldl_solve(delassus, rhs)
+        acc = a_free + minv_wt @ reduced
+        lam, i = [], 0
+        for leg in legs:
+            if leg in stick:
+                lam.append(reduced[i:i + 3]); i += 3
+            else:
+                _, vel, _, _ = kin[all_legs.index(leg)]
+                s = _slip_direction(vel[0:2], eta)
+                lam.append(ca.vertcat(-mu * s[0] * reduced[i], -mu * s[1] * reduced[i], reduced[i])); i += 1
+        lam = ca.vertcat(*lam)
+    else:
+        acc = aba_sx(tree, q, v, tau)
+        lam = ca.SX.zeros(0, 1)
+    toe_acc = ca.vertcat(*[k[2] @ acc + k[3] for k in kin])
+    return ca.Function("coulomb_dynamics", [q, v, tau, mu, eta], [acc, lam, toe_acc],
+                       ["q", "v", "tau", "mu", "eta"], ["a", "lambda", "toe_acc"])
+
+
+def coulomb_impulse_function(model: pin.Model, stick_legs: Sequence[str], slide_legs: Sequence[str], *,
+                             solver: str = "auto", proximal_mu: float = 1e-10,
+                             proximal_iterations: int = 16) -> ca.Function:
+    """``coulomb_impulse(q, v_minus, mu, eta) -> (v_plus, impulse, toe_v)``: a plastic impact in
+    which the toes of ``stick_legs`` end at rest and the toes of ``slide_legs`` end with zero
+    normal speed while taking the tangential impulse -mu P_n s, s = the regularised unit
+    PRE-impact tangential velocity of the toe (:func:`_slip_direction`; the slip-direction rule of
+    robots.contact.impact, ``slip_rule="pre"``); every other toe takes no impulse.
+
+    impulse: 3 per impacting toe (model leg order, world axes, the ground on the robot);
+    toe_v: 3 per active leg (model order, world), after the impact.
+    """
+    from robots.minitaur.pinocchio_model import active_legs
+    tree = joint_tree(model)
+    legs = _ordered_legs(model, stick_legs, slide_legs)
+    if not legs:
+        raise ValueError("coulomb_impulse_function: give at least one sticking or sliding toe")
+    stick = [l for l in legs if l in stick_legs]
+    all_legs = list(active_legs(model))
+    q, v_minus = _symbols(tree, "q", "v_minus")
+    mu, eta = ca.SX.sym("mu"), ca.SX.sym("eta")
+    kin = point_kinematics_sx(tree, _point_frames(model, toe_frame_ids(model, all_legs)), q, v_minus)
+    rows_c, rows_f, dirs = [], [], {}
+    for leg in legs:
+        _, vel, jac, _ = kin[all_legs.index(leg)]
+        if leg in stick:
+            rows_c.append(jac); rows_f.append(jac)
+        else:
+            s = dirs[leg] = _slip_direction(vel[0:2], eta)
+            rows_c.append(jac[2, :])
+            rows_f.append(jac[2, :] - mu * (s[0] * jac[0, :] + s[1] * jac[1, :]))
+    A, W = ca.vertcat(*rows_c), ca.vertcat(*rows_f)
+    minv_wt = sp.ldl_solve(crba_sx(tree, q), W.T)
+    delassus, rhs = A @ minv_wt, -(A @ v_minus)
+    proximal = bool(stick) and _use_proximal(model, toe_frame_ids(model, stick), solver, proximal_mu,
+                                             proximal_iterations)
+    if proximal:
+        reduced = _delassus_solve(delassus, rhs, True, proximal_mu, proximal_iterations)
+    else:
+        reduced = ca.solve(delassus, rhs) if len(legs) > len(stick) else sp.ldl_solve(delassus, rhs)
+    v_plus = v_minus + minv_wt @ reduced
+    impulse, i = [], 0
+    for leg in legs:
+        if leg in stick:
+            impulse.append(reduced[i:i + 3]); i += 3
+        else:
+            s = dirs[leg]
+            impulse.append(ca.vertcat(-mu * s[0] * reduced[i], -mu * s[1] * reduced[i], reduced[i])); i += 1
+    toe_v = ca.vertcat(*[k[2] @ v_plus for k in kin])
+    return ca.Function("coulomb_impulse", [q, v_minus, mu, eta], [v_plus, ca.vertcat(*impulse), toe_v],
+                       ["q", "v_minus", "mu", "eta"], ["v_plus", "impulse", "toe_v"])
