@@ -349,7 +349,9 @@ def _delassus_solve(delassus, rhs, proximal: bool, proximal_mu: float, iteration
     if not proximal:
         return sp.ldl_solve(delassus, rhs)
     n = delassus.shape[0]
-    g_sq = delassus @ delassus
+    # normal equations G^T G (G itself is symmetric for pinned toes; with slipping toes the
+    # reduced Delassus matrix A M^-1 W^T is not, and G G would be wrong)
+    g_sq = delassus.T @ delassus
     scale = ca.trace(g_sq) / n  # makes mu unit-free
     # Nonstationary iterated Tikhonov: mu_k = max(1e-2 * 10^-k, proximal_mu). A large mu first
     # converges the well-determined directions while the error is large; a small mu last
@@ -362,7 +364,7 @@ def _delassus_solve(delassus, rhs, proximal: bool, proximal_mu: float, iteration
         mu = max(_FIRST_RELATIVE_MU * 10.0**-k, proximal_mu)
         if mu not in factors:
             factors[mu] = sp.ldl_factor(g_sq + mu * scale * ca.SX.eye(n))
-        lam = lam + sp.ldl_substitute(factors[mu], delassus @ (rhs - delassus @ lam))
+        lam = lam + sp.ldl_substitute(factors[mu], delassus.T @ (rhs - delassus @ lam))
     return lam
 
 
@@ -539,13 +541,18 @@ def _stacked_contacts(tree: JointTree, frames, q, v):
 # Rigid one-sided Coulomb contact (contact model "coulomb", robots.minitaur.coulomb)
 
 
-def _ordered_legs(model: pin.Model, stick: Sequence[str], slip: Sequence[str]) -> list[str]:
+def _ordered_legs(model: pin.Model, stick: Sequence[str], slip: Sequence[str]):
+    """(contact legs in model order, sticking legs), names normalised; a leg the model lacks
+    raises (as for the pinned contact functions)."""
     stick, slip = [leg_name(l) for l in stick], [leg_name(l) for l in slip]
     overlap = sorted(set(stick) & set(slip))
     if overlap:
         raise ValueError(f"legs {overlap} are listed as both sticking and slipping")
+    if stick or slip:
+        _checked_contact_frames(model, stick + slip)
     from robots.minitaur.pinocchio_model import active_legs
-    return [leg for leg in active_legs(model) if leg in stick or leg in slip]
+    legs = [leg for leg in active_legs(model) if leg in stick or leg in slip]
+    return legs, [leg for leg in legs if leg in stick]
 
 
 def _slip_direction(velocity_t, eta):
@@ -575,8 +582,7 @@ def coulomb_dynamics_function(model: pin.Model, stick_legs: Sequence[str], slip_
     """
     from robots.minitaur.pinocchio_model import active_legs
     tree = joint_tree(model)
-    legs = _ordered_legs(model, stick_legs, slip_legs)
-    stick = [l for l in legs if l in stick_legs]
+    legs, stick = _ordered_legs(model, stick_legs, slip_legs)
     all_legs = list(active_legs(model))
     q, v, tau = _symbols(tree, "q", "v", "tau")
     mu, eta = ca.SX.sym("mu"), ca.SX.sym("eta")
@@ -636,10 +642,9 @@ def coulomb_impulse_function(model: pin.Model, stick_legs: Sequence[str], slide_
     """
     from robots.minitaur.pinocchio_model import active_legs
     tree = joint_tree(model)
-    legs = _ordered_legs(model, stick_legs, slide_legs)
+    legs, stick = _ordered_legs(model, stick_legs, slide_legs)
     if not legs:
         raise ValueError("coulomb_impulse_function: give at least one sticking or sliding toe")
-    stick = [l for l in legs if l in stick_legs]
     all_legs = list(active_legs(model))
     q, v_minus = _symbols(tree, "q", "v_minus")
     mu, eta = ca.SX.sym("mu"), ca.SX.sym("eta")
