@@ -148,11 +148,17 @@ def touchdown_impact(
     ``v_minus`` (nv) pre-impact velocity, ``mu`` scalar or (k,). ``slip_speed_tol`` [m/s]: a
     tangential speed at or below it counts as zero (see the slip-direction rule). ``tol``:
     relative tolerance of the sign, cone and equation checks. ``slip_rule``: "pre" (the
-    slip-direction rule of the module docstring) or "post" (Coulomb's maximal dissipation on
-    the post-impact velocity, s_i = J_t,i v+ / |J_t,i v+|: the law of Pinocchio's NCP).
+    slip-direction rule of the module docstring), "post" (Coulomb's maximal dissipation on
+    the post-impact velocity, s_i = J_t,i v+ / |J_t,i v+|: the law of Pinocchio's NCP) or
+    "mixed": per sliding toe either direction of "pre" (its pre-impact velocity, or at zero
+    speed its sticking impulse), or along its sticking impulse even when it moves (every
+    combination enumerated; a toe may take the second only if its sticking impulse is outside
+    the cone). "mixed" is the fallback of the rigid Coulomb robot (robots.minitaur.coulomb)
+    where no labelling is consistent with "pre": unlike "post" its directions are explicit
+    functions of the state, so the reset it gives is smooth and differentiable.
     """
-    if slip_rule not in ("pre", "post"):
-        raise ValueError(f"slip_rule = {slip_rule!r}; expected 'pre' or 'post'")
+    if slip_rule not in ("pre", "post", "mixed"):
+        raise ValueError(f"slip_rule = {slip_rule!r}; expected 'pre', 'post' or 'mixed'")
     v_minus = np.asarray(v_minus, dtype=float).ravel()
     J = stack_rows(J_n, J_t)
     k = J.shape[0] // 3
@@ -168,6 +174,15 @@ def touchdown_impact(
     for labels in itertools.product(*[_label_options(m) for m in mu]):
         if slip_rule == "post":
             kept += _solve_labelling_post(problem, labels, u_scale, g_norm, tol)
+            continue
+        if slip_rule == "mixed":
+            moving = [i for i, lab in enumerate(labels) if lab == SLIDE and mu[i] > 0 and speed[i] > slip_speed_tol]
+            for along_stick in itertools.product((False, True), repeat=len(moving)):
+                speed_rule = speed.copy()
+                speed_rule[[i for i, a in zip(moving, along_stick) if a]] = 0.0   # the zero-speed rule
+                sol = _solve_labelling(problem, labels, speed_rule, slip_speed_tol, u_scale, g_norm, tol)
+                if sol is not None:
+                    kept.append(sol)
             continue
         sol = _solve_labelling(problem, labels, speed, slip_speed_tol, u_scale, g_norm, tol)
         if sol is not None:
@@ -216,9 +231,31 @@ def _solve_labelling_post(problem, labels, u_scale, g_norm, tol):
     ]
     starts = [np.array(c) for c in itertools.islice(itertools.product(*per_toe), 27)]
     starts += [starts[0] + off for off in (0.5 * np.pi, np.pi, 1.5 * np.pi)]
+    # a ring of joint rotations: hybr from the starts above missed a root at one robot state
+    # (found with scipy 1.17; the residual is 2 pi periodic in each angle)
+    starts += [starts[0] + off for off in np.linspace(0.0, 2.0 * np.pi, 13)[1:-1] if not np.isclose(off % (0.5 * np.pi), 0.0)]
     found = []
-    for phi0 in starts:
+
+    def ncp_start():
+        # last resort: the slip directions of Pinocchio's own NCP solution (ADMM), then checked
+        # by this labelling's equations like any start (measured: hybr missed an all-sliding root
+        # at one robot state from every other start)
+        from robots.contact.pinocchio_terms import pinocchio_ncp
+        if getattr(problem, "_ncp_sigma", None) is None:   # one NCP solve per impact problem
+            problem._ncp_sigma = np.asarray(pinocchio_ncp(problem.G, problem.c, problem.mu).sigma).reshape(k, 3)
+        sig = problem._ncp_sigma
+        return np.array([np.arctan2(sig[i, 2], sig[i, 1]) for i in slides])
+
+    starts = list(starts)
+    tried_ncp = False
+    while starts:
+        phi0 = starts.pop(0)
+        if not starts and not found and not tried_ncp:
+            tried_ncp = True
+            starts.append(ncp_start())
         root = so.root(residual, phi0, method="hybr", tol=1e-14)
+        if np.max(np.abs(residual(root.x))) > 1e-11:
+            root = so.root(residual, root.x, method="lm", tol=1e-15)
         if np.max(np.abs(residual(root.x))) > 1e-11:
             continue
         sol = problem.solve(labels, dirs_of(root.x))
