@@ -8,6 +8,7 @@ Poincaré map, so a model never writes the same physics twice.
 """
 from __future__ import annotations
 
+import re
 from dataclasses import dataclass, field
 from typing import Callable, Mapping, Sequence
 
@@ -276,7 +277,7 @@ class FastFunction:
 
 def _identifier(text: str) -> str:
     """A CasADi Function name from free text (condition names may be sentences)."""
-    out = "".join(ch if ch.isalnum() else "_" for ch in text)
+    out = re.sub(r"_+", "_", "".join(ch if ch.isalnum() else "_" for ch in text)).rstrip("_")
     return out if out[:1].isalpha() else f"f_{out}"
 
 
@@ -330,23 +331,29 @@ class NumericSystem:
     def __init__(self, system: HybridSystem, compile: str | None = None):
         self.system, self.compile = system, compile
         self._x, self._p = system.symbols()
-        by_mode = self._build_mode
-        by_guard = self._build_guard
-        self.vector_fields, self.jacobians = _OnDemand(by_mode), _OnDemand(by_mode)
-        self.mode_guards, self.flows = _OnDemand(by_mode), _OnDemand(by_mode)
-        self.guards, self.guard_gradients = _OnDemand(by_guard), _OnDemand(by_guard)
-        self.resets, self.reset_jacobians = _OnDemand(by_guard), _OnDemand(by_guard)
-        self.conditions = _OnDemand(by_guard)
+        hot = self._build_mode
+        self.vector_fields, self.mode_guards = _OnDemand(hot), _OnDemand(hot)
+        self.jacobians = _OnDemand(self._build_jacobian)
+        self.flows = _OnDemand(self._build_flow)
+        self.guards = _OnDemand(self._build_guard)
+        self.guard_gradients = _OnDemand(self._build_guard_gradient)
+        self.resets = _OnDemand(self._build_reset)
+        self.reset_jacobians = _OnDemand(self._build_reset_jacobian)
+        self.conditions = _OnDemand(self._build_conditions)
 
     @classmethod
     def build(cls, system: HybridSystem, compile: str | None = None) -> "NumericSystem":
         return cls(system, compile)
 
-    def _build_mode(self, name: str) -> None:
+    def _mode(self, name: str) -> Mode:
         if name not in self.system.modes:
             raise KeyError(f"unknown mode {name!r}")
+        return self.system.modes[name]
+
+    def _build_mode(self, name: str) -> None:
+        """The functions the simulation calls at every step: compiled together per mode."""
         x, p = self._x, self._p
-        mode = self.system.modes[name]
+        mode = self._mode(name)
         f = mode.vector_field(x, p)
         guard_values = [g.function(x, p) for g in mode.guards]
         hot = [_dense(f"f_{mode.name}", [x, p], f),
@@ -356,42 +363,58 @@ class NumericSystem:
         hot = compile_functions(hot, label=f"{self.system.name}-{mode.name}-simulation", policy=self.compile)
         self.vector_fields[name] = FastFunction(hot[0])
         self.mode_guards[name] = FastFunction(hot[1])
-        self.jacobians[name] = _dense_function(f"df_{mode.name}", [x, p], ca.jacobian(f, x), "matrix")
+        for g, g_fn in zip(mode.guards, hot[2:]):
+            self.guards[(mode.name, g.name)] = FastFunction(g_fn, "scalar")
+
+    def _build_jacobian(self, name: str) -> None:
+        x, p = self._x, self._p
+        self.jacobians[name] = _dense_function(f"df_{name}", [x, p], ca.jacobian(self._mode(name).vector_field(x, p), x),
+                                               "matrix")
+
+    def _build_flow(self, name: str) -> None:
+        mode = self._mode(name)
         flow = None
         if mode.flow is not None:
             t = ca.SX.sym("t")
-            flow = _dense_function(f"phi_{mode.name}", [x, t, p], mode.flow(x, t, p))
+            flow = _dense_function(f"phi_{name}", [self._x, t, self._p], mode.flow(self._x, t, self._p))
         self.flows[name] = flow
-        for g, gx, g_fn in zip(mode.guards, guard_values, hot[2:]):
-            key = (mode.name, g.name)
-            self.guards[key] = FastFunction(g_fn, "scalar")
-            self.guard_gradients[key] = _dense_function(f"dg_{mode.name}_{g.name}", [x, p], ca.jacobian(gx, x).T)
 
     def _build_guard(self, key) -> None:
         mode_name, guard_name = key
-        if mode_name not in self.system.modes:
-            raise KeyError(f"unknown mode {mode_name!r}")
-        mode = self.system.modes[mode_name]
+        mode = self._mode(mode_name)
         g = mode.guard(guard_name)
+        if any(h.name == guard_name for h in mode.guards):   # a guard of the mode: built with the mode
+            self._build_mode(mode_name)
+        else:                                                 # a branch: its parent's zero function
+            self.guards[key] = _dense_function(f"g_{mode_name}_{guard_name}", [self._x, self._p],
+                                               g.function(self._x, self._p), "scalar")
+
+    def _build_guard_gradient(self, key) -> None:
+        mode_name, guard_name = key
+        g = self._mode(mode_name).guard(guard_name)
         x, p = self._x, self._p
-        if key not in dict.keys(self.guards):
-            parent = next((h for h in mode.guards if h.name == guard_name), None)
-            if parent is not None:         # a guard of the mode: built with the mode
-                self._build_mode(mode_name)
-            else:                          # a branch: its parent's zero function
-                gx = g.function(x, p)
-                self.guards[key] = _dense_function(f"g_{mode.name}_{g.name}", [x, p], gx, "scalar")
-                self.guard_gradients[key] = _dense_function(f"dg_{mode.name}_{g.name}", [x, p],
-                                                            ca.jacobian(gx, x).T)
-        if g.chosen:   # the outcome is a branch's; the parent has no reset of its own
-            for table in (self.resets, self.reset_jacobians, self.conditions):
-                dict.__setitem__(table, key, None)
-            return
-        r = (g.reset or identity_reset)(x, p)
-        self.resets[key] = _dense_function(f"r_{mode.name}_{g.name}", [x, p], r)
-        self.reset_jacobians[key] = _dense_function(f"dr_{mode.name}_{g.name}", [x, p], ca.jacobian(r, x), "matrix")
+        self.guard_gradients[key] = _dense_function(f"dg_{mode_name}_{guard_name}", [x, p],
+                                                    ca.jacobian(g.function(x, p), x).T)
+
+    def _reset_expression(self, key):
+        """The guard's reset at the symbols, or None for a chosen guard (its branches reset)."""
+        g = self._mode(key[0]).guard(key[1])
+        return None if g.chosen else (g.reset or identity_reset)(self._x, self._p)
+
+    def _build_reset(self, key) -> None:
+        r = self._reset_expression(key)
+        dict.__setitem__(self.resets, key, None if r is None else
+                         _dense_function(f"r_{key[0]}_{key[1]}", [self._x, self._p], r))
+
+    def _build_reset_jacobian(self, key) -> None:
+        r = self._reset_expression(key)
+        dict.__setitem__(self.reset_jacobians, key, None if r is None else
+                         _dense_function(f"dr_{key[0]}_{key[1]}", [self._x, self._p], ca.jacobian(r, self._x), "matrix"))
+
+    def _build_conditions(self, key) -> None:
+        g = self._mode(key[0]).guard(key[1])
         self.conditions[key] = [
-            (name, _dense_function(f"c_{mode.name}_{g.name}_{name}", [x, p], fn(x, p), "scalar"))
+            (name, _dense_function(f"c_{key[0]}_{key[1]}_{name}", [self._x, self._p], fn(self._x, self._p), "scalar"))
             for name, fn in g.conditions
         ]
 

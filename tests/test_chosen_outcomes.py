@@ -78,7 +78,7 @@ def test_branches_are_built_only_when_chosen():
     simulate(system, [_h_star(0.5), 0.0], _params(), "air", t_max=0.5, start_guard="apex")
     assert ("air", "impact hard") in dict.keys(num.resets)
     assert ("air", "impact soft") not in dict.keys(num.resets)
-    assert dict.__getitem__(num.resets, ("air", "impact")) is None
+    assert num.resets[("air", "impact")] is None   # the parent of chosen outcomes resets nothing
 
 
 def test_guard_needs_both_choose_and_branch():

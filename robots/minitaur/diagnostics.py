@@ -22,6 +22,9 @@ from robots.minitaur.robot import MinitaurRobot
 #: robot's weight (3 N): near touchdown and liftoff the normal force passes through 0 while the
 #: tangential force does not, so the plain ratio is unbounded there (reported separately).
 NORMAL_FORCE_FLOOR = 0.05
+#: Sliding toes of the rigid Coulomb ground are on the cone (utilisation 1 to ~1e-12, or
+#: 1 - (SLIP_REGULARISATION / slip speed)^2 / 2): utilisation counts as within mu up to this.
+UTILISATION_TOL = 1e-6
 
 
 def rpy(quat_xyzw) -> tuple[float, float, float]:
@@ -37,13 +40,13 @@ def diagnostics(h: MinitaurRobot, trajectory, params: Mapping[str, float]) -> di
     ``contact`` (the admissibility of the ground, same keys for both contact models):
     ``model``, ``friction`` (mu), ``min_normal_force_N`` and ``min_normal_force_at`` (t, leg)
     (negative: the ground would have to pull), ``min_normal_impulse_Ns`` (the smallest toe impulse
-    of the touchdown impacts; pinned only, the compliant ground has no impacts: None),
+    of the touchdown impacts; pinned and coulomb, the compliant ground has no impacts: None),
     ``max_friction_utilisation`` max |F_t| / (mu F_n) over stance samples whose normal force is at
     least NORMAL_FORCE_FLOOR of the weight (> 1: the orbit needs more friction than mu; the
     compliant law keeps it < 1), ``sliding`` (per toe and interval, compliant only: where
-    |u_t| > ground.SLIDING_RATIO v_s, friction within 1 % of the cone; the pinned toes cannot
-    slide), ``max_creep_speed_m_s`` (compliant: the largest tangential toe speed while not
-    sliding), ``events_per_hop`` (events / apexes) and ``max_events_per_hop``, ``admissible``
+    |u_t| > ground.SLIDING_RATIO v_s, friction within 1 % of the cone; coulomb: where the mode
+    labels the toe ``slip``; the pinned toes cannot slide), ``max_creep_speed_m_s`` (compliant:
+    the largest tangential toe speed while not sliding; coulomb: of a sticking toe, ~0), ``events_per_hop`` (events / apexes) and ``max_events_per_hop``, ``admissible``
     (no pull beyond -1e-9 N and utilisation <= 1). These replace the former top-level
     ``min_normal_force`` and ``min_normal_force_at``.
 
@@ -56,13 +59,19 @@ def diagnostics(h: MinitaurRobot, trajectory, params: Mapping[str, float]) -> di
     mu = float(params["friction"])
     floor = NORMAL_FORCE_FLOOR * h.params.total_mass_kg * h.params.gravity_m_s2
     compliant = h.contact == "compliant"
+    coulomb = h.contact == "coulomb"
     slip_speed = float(params["slip_speed"]) if compliant else None
     mu_needed, mu_all, f_min, f_min_at = 0.0, 0.0, math.inf, None
     creep, sliding, open_slides = 0.0, [], {}
     for seg in trajectory.segments:
         stance = mode_sets(seg.mode)[0]
         if not stance:
+            for leg in list(open_slides):
+                sliding.append(open_slides.pop(leg))
             continue
+        if coulomb:
+            from robots.minitaur.coulomb import mode_labels
+            labels = mode_labels(seg.mode)[0]
         fn = h.mode_outputs(seg.mode)
         for t, x in zip(seg.t, seg.x):
             lam = h.unpack_outputs(seg.mode, fn(x, p))["lambda"]
@@ -74,6 +83,19 @@ def diagnostics(h: MinitaurRobot, trajectory, params: Mapping[str, float]) -> di
                     mu_all = max(mu_all, ratio)
                 if f[2] >= floor:
                     mu_needed = max(mu_needed, ratio)
+            if coulomb:
+                _, vel = h.toe_state(*h.split(x), list(stance))
+                vel = np.asarray(vel)
+                for j, leg in enumerate(stance):
+                    speed = float(np.hypot(vel[0, j], vel[1, j]))
+                    if labels[leg] == "slip":
+                        span = open_slides.setdefault(leg, {"leg": leg, "start": float(t), "max_speed_m_s": 0.0})
+                        span["end"] = float(t)
+                        span["max_speed_m_s"] = max(span["max_speed_m_s"], speed)
+                    else:
+                        creep = max(creep, speed)
+                        if leg in open_slides:
+                            sliding.append(open_slides.pop(leg))
             if compliant:
                 _, vel = h.toe_state(*h.split(x), list(stance))
                 vel = np.asarray(vel)
@@ -92,7 +114,11 @@ def diagnostics(h: MinitaurRobot, trajectory, params: Mapping[str, float]) -> di
                 sliding.append(open_slides.pop(leg))
     sliding += list(open_slides.values())
     impulses = []
-    if not compliant:
+    if coulomb:
+        from robots.minitaur.coulomb import event_impulses
+        for e in trajectory.events:
+            impulses += [float(imp[2]) for _, imp in event_impulses(h, e, p)]
+    elif not compliant:
         for e in trajectory.events:
             if e.guard.startswith("touchdown_"):
                 legs_after = mode_sets(e.next_mode)[0] if e.next_mode else ()
@@ -117,15 +143,16 @@ def diagnostics(h: MinitaurRobot, trajectory, params: Mapping[str, float]) -> di
         "min_normal_impulse_Ns": min(impulses) if impulses else None,
         "max_friction_utilisation": mu_needed / mu,
         "sliding": sliding,
-        "max_creep_speed_m_s": creep if compliant else None,
+        "max_creep_speed_m_s": creep if (compliant or coulomb) else None,
         "events_per_hop": len(trajectory.events) / apex_count if apex_count else float(len(trajectory.events)),
         "max_events_per_hop": max(per_hop) if per_hop else 0,
     }
     contact["admissible"] = bool((contact["min_normal_force_N"] is None or contact["min_normal_force_N"] >= -1e-9)
                                  and (contact["min_normal_impulse_Ns"] is None or contact["min_normal_impulse_Ns"] >= -1e-9)
-                                 and contact["max_friction_utilisation"] <= 1.0)
-    liftoffs = [{"time": e.time, "leg": e.guard.rsplit("_", 1)[1],
-                 "reason": "normal force" if e.guard.startswith("liftoff_force") else "extension at rest length"}
+                                 and contact["max_friction_utilisation"] <= 1.0 + UTILISATION_TOL)
+    liftoffs = [{"time": e.time, "leg": e.guard.split(" ")[0].rsplit("_", 1)[1],
+                 "reason": ("normal force" if e.guard.startswith("liftoff_force") or coulomb
+                            else "extension at rest length")}
                 for e in trajectory.events if e.guard.startswith("liftoff_")]
     touchdowns = [e for e in trajectory.events if e.guard.startswith("touchdown_")]
     losses = [kinetic_energy(h, e.state_before) - kinetic_energy(h, e.state_after) for e in touchdowns]

@@ -45,6 +45,7 @@ import numpy as np
 from robots.minitaur import casadi_dynamics as cd
 from robots.minitaur.diagnostics import diagnostics
 from robots.minitaur.gaits import DEFAULT, Gait, load_gait
+from robots.minitaur.coulomb import coulomb_hybrid_system
 from robots.minitaur.modes import compliant_hybrid_system, hybrid_system
 from robots.minitaur.parameters import MinitaurParameters
 from robots.minitaur.robot import CONTACT_MODELS, DEFAULT_GAIT, MinitaurRobot, build_robot
@@ -104,9 +105,11 @@ OPTIONS = (
     ModelOption("calibration", f"how u_j becomes a leg force (default {DEFAULT_CALIBRATION})", DEFAULT_CALIBRATION,
                 choices=("voltage", "template")),
     ModelOption("missing_leg", "LF, LB, RF, RB or none (default: the gait's)", DEFAULT, parse=_missing_leg),
-    ModelOption("contact", f"the ground: pinned (bilateral no-slip toes, an idealisation; default) or compliant "
-                f"(one-sided Hunt-Crossley normal force, regularised Coulomb friction mu = friction, the "
-                f"controller's stance sensed from leg compression)", DEFAULT_CONTACT, choices=CONTACT_MODELS),
+    ModelOption("contact", f"the ground: pinned (bilateral no-slip toes, an idealisation; default), compliant "
+                f"(one-sided Hunt-Crossley normal force, regularised Coulomb friction mu = friction) or coulomb "
+                f"(rigid one-sided toes, Coulomb friction mu, frictional impacts; the stick/slip/leave set solved at "
+                f"every event); under compliant and coulomb the controller's stance is sensed from leg compression",
+                DEFAULT_CONTACT, choices=CONTACT_MODELS),
 )
 
 
@@ -142,7 +145,10 @@ def build_hybrid(gait=DEFAULT_GAIT, calibration: str = DEFAULT_CALIBRATION, miss
                  contact: str = DEFAULT_CONTACT) -> MinitaurHybrid:
     """The robot's :class:`MinitaurHybrid` (system, section and shared pieces) for one gait."""
     robot = build_robot(gait, calibration, missing_leg, params=params, phase=phase, contact=contact)
-    system = compliant_hybrid_system(robot) if contact == "compliant" else hybrid_system(robot)
+    if contact == "coulomb":
+        system = coulomb_hybrid_system(robot)
+    else:
+        system = compliant_hybrid_system(robot) if contact == "compliant" else hybrid_system(robot)
     return MinitaurHybrid(robot, system, apex_section(robot))
 
 
@@ -241,9 +247,12 @@ def model_from_hybrid(h: MinitaurHybrid, options: Mapping[str, object] | None = 
         "AD phase: x1 = chi_bar - rho_bar, x2 = chi_bar'/omega_ss, cos = x2/|x| (template convention)",
         "apex_height = whole-robot CoM height (m); diagnostics also give the trunk and height-marker heights",
         "simultaneous touchdowns are resolved toe by toe (the engine marks them 'simultaneous')",
-        ("contact = compliant: one-sided Hunt-Crossley ground, regularised Coulomb friction (robots.minitaur.ground); "
-         "the controller's stance switch is sensed leg compression with hysteresis" if h.contact == "compliant" else
-         "contact = pinned: bilateral no-slip toes (an idealisation); friction only scores the friction needed"),
+        {"compliant": "contact = compliant: one-sided Hunt-Crossley ground, regularised Coulomb friction "
+                      "(robots.minitaur.ground); the controller's stance switch is sensed leg compression with hysteresis",
+         "coulomb": "contact = coulomb: rigid one-sided toes with Coulomb friction; impacts and contact sets solved at "
+                    "every event (robots.minitaur.coulomb); the controller's stance switch is sensed leg compression",
+         "pinned": "contact = pinned: bilateral no-slip toes (an idealisation); friction only scores the friction needed",
+         }[h.contact],
     )
     return Model(name="minitaur", system=h.system, section=h.section, parameters=h.parameters,
                  initial_guess=guess, start=start, apex_height=apex_height,

@@ -104,8 +104,8 @@ def mode_sets(name: str) -> tuple[tuple[str, ...], tuple[str, ...]]:
     if "/" not in name:
         legs = mode_legs(name)
         return legs, legs
-    contact, stance = name.split("/")
-    return (() if contact == "air" else tuple(contact.split("+")),
+    contact, stance = name.split("/")   # a coulomb toe is written LEG:stick or LEG:slip
+    return (() if contact == "air" else tuple(tok.split(":")[0] for tok in contact.split("+")),
             () if stance == "swing" else tuple(stance.split("+")))
 
 
@@ -169,8 +169,13 @@ def _failure_guards(h) -> list[Guard]:
 
 def _touchdown_clearance(h, x, p, stance, leg):
     """Toe height + the lift-off margin of TOUCHDOWN_LOOKAHEAD (z'' under the current mode)."""
+    return touchdown_clearance(h, x, p, leg, h.vector_field(x, p, stance))
+
+
+def touchdown_clearance(h, x, p, leg, f):
+    """Toe height + the lift-off margin of TOUCHDOWN_LOOKAHEAD, z'' along the vector field f."""
     position, velocity = h.toe_state(*h.split(x), [leg])
-    z_ddot = ca.jtimes(velocity[2], x, h.vector_field(x, p, stance))
+    z_ddot = ca.jtimes(velocity[2], x, f)
     rising = ca.fmin(ca.fmax(1.0 + velocity[2] / LANDING_SPEED, 0.0), 1.0)
     return position[2] + 0.5 * TOUCHDOWN_LOOKAHEAD**2 * ca.fmax(z_ddot, 0.0) * rising
 

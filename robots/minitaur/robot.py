@@ -59,7 +59,7 @@ from stability.system import FastFunction
 
 DEFAULT_GAIT = "tripedal-vertical"
 TIP_OVER_LIMIT = math.radians(60.0)
-CONTACT_MODELS = ("pinned", "compliant")
+CONTACT_MODELS = ("pinned", "compliant", "coulomb")
 #: mu: the low end of the 0.8-1.5 range the Minitaur sim-to-real work randomises foot friction over
 #: (Tan et al., RSS 2018; FROST's Minitaur example uses 0.6), see MINITAUR_FACTS.md
 DEFAULT_FRICTION = 0.8
@@ -121,6 +121,7 @@ def parameter_table(gait, legs: Sequence[str], contact: str = "pinned") -> tuple
     if contact == "compliant":
         out += [Parameter(name, unit, default, description, positive=True)
                 for name, (default, unit, description) in GROUND_DEFAULTS.items()]
+    if contact in ("compliant", "coulomb"):
         out.append(Parameter("stance_compression", "m", STANCE_COMPRESSION,
                              "leg compression rho - r at which a leg's controller enters stance",
                              positive=True, maximum=0.05))
@@ -263,6 +264,9 @@ class MinitaurRobot:
         contact, stance = mode_sets(mode)
         if self.contact == "compliant":
             return self.compliant_dynamics(x, p, contact, stance)
+        if self.contact == "coulomb":
+            from robots.minitaur import coulomb
+            return coulomb.dynamics(self, x, p, *coulomb.mode_labels(mode))
         return self.dynamics(x, p, contact)
 
     def configuration_rate(self, q, v):
@@ -329,8 +333,9 @@ class MinitaurRobot:
             parts = [lam, ctrl.tau, *[ctrl.leg_force[l] for l in self.legs],
                      *[ctrl.motor_currents[l] for l in self.legs],
                      ctrl.electrical_power, ctrl.joule_heat, ctrl.mechanical_power]
+            from stability.system import _identifier
             tag = mode.replace('+', '_').replace('/', '_c_')
-            return FastFunction(ca.Function(f"out_{tag}", [x, p], [ca.densify(ca.vertcat(*parts))]))
+            return FastFunction(ca.Function(_identifier(f"out_{tag}"), [x, p], [ca.densify(ca.vertcat(*parts))]))
         return self._cached(("outputs", mode), build)
 
     def unpack_outputs(self, mode: str, values: np.ndarray) -> dict:

@@ -14,7 +14,8 @@ along -z. The trajectory's state is x = (q, v), Pinocchio's layout (nq then nv).
   ``_leg_force_N``; ``_current_{0,1}_A`` the motor currents;
   ``_contact`` one of ``flight`` / ``stick`` / ``slip``: ``flight`` when the mode does not put
   the toe on the ground; with ``pinned`` contact a ground toe is always ``stick`` (bilateral, no
-  slip); with ``compliant`` contact it is ``slip`` when its tangential speed
+  slip); with ``coulomb`` contact it is the mode's label of the toe (robots.minitaur.coulomb);
+  with ``compliant`` contact it is ``slip`` when its tangential speed
   |u_t| = |(u_x, u_y)| > ground.SLIDING_RATIO * slip_speed (friction within 1 % of mu F_n,
   :mod:`robots.minitaur.ground`) and ``stick`` otherwise (creeping at |u_t| <= 7 v_s);
   ``_toe_{x,y,z}_m`` and ``_toe_v{x,y,z}_m_s`` the toe point's world position and velocity.
@@ -63,6 +64,14 @@ def contact_label(on_ground: bool, toe_velocity, slip_speed: float | None) -> st
     return "slip" if float(np.hypot(toe_velocity[0], toe_velocity[1])) > SLIDING_RATIO * slip_speed else "stick"
 
 
+def _mode_labels(h, mode: str):
+    """leg -> stick/slip of a rigid Coulomb mode (its labels are the mode's); None otherwise."""
+    if h.contact != "coulomb":
+        return None
+    from robots.minitaur.coulomb import mode_labels
+    return mode_labels(mode)[0]
+
+
 def trajectory_rows(h, traj, p) -> tuple[list[str], list[list]]:
     """Header and rows of ``traj`` for the :class:`~robots.minitaur.hybrid.MinitaurHybrid` ``h``
     at the parameter vector ``p``."""
@@ -83,11 +92,13 @@ def trajectory_rows(h, traj, p) -> tuple[list[str], list[list]]:
             toe_p, toe_v = (np.asarray(a, dtype=float) for a in h.toe_state(q, v, h.legs))
             momentum = pin.computeCentroidalMomentum(h.pin_model, data, qn, v)   # also sets com, vcom
             row = [float(t), seg.mode, q[0], q[1], q[2], roll, pitch, yaw, vel[0], vel[1], vel[2], v[3], v[4], v[5]]
+            labels = _mode_labels(h, seg.mode)
             for j, leg in enumerate(h.legs):
                 f = out["lambda"].get(leg, np.zeros(3))
+                label = (labels.get(leg, "flight") if labels is not None
+                         else contact_label(leg in on_ground, toe_v[:, j], slip_speed))
                 row += [q[7 + 2 * j], q[8 + 2 * j], v[6 + 2 * j], v[7 + 2 * j], f[0], f[1], f[2],
-                        out["leg_force"][leg], *out["currents"][leg],
-                        contact_label(leg in on_ground, toe_v[:, j], slip_speed), *toe_p[:, j], *toe_v[:, j]]
+                        out["leg_force"][leg], *out["currents"][leg], label, *toe_p[:, j], *toe_v[:, j]]
             row += [*data.com[0], *data.vcom[0], *momentum.angular]
             row += [out["electrical_power"], out["joule_heat"]]
             rows.append(row)

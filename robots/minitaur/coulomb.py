@@ -1,0 +1,600 @@
+"""Rigid one-sided Coulomb contact (``contact = "coulomb"``): modes, guards, resets and the rule
+that picks, at every contact event, which toes stick, slip or leave.
+
+The physics (design notes: ../shared/CONTACT.md; the NumPy laws: :mod:`robots.contact`)
+--------------------------------------------------------------------------------------
+Rigid point toes on a flat ground, one-sided, with Coulomb friction mu (parameter ``friction``):
+
+* a toe in contact *sticks* (3 constraint rows, |lambda_t| <= mu lambda_n) or *slips* (its
+  normal row only; the ground pushes lambda_n (e_z - mu s), s the unit slip direction);
+* *touchdown*: a plastic, frictional impact over the landing toe and every toe already down,
+  solved by :func:`robots.contact.impact.touchdown_impact` (stated law: a toe sticks if its
+  sticking impulse is in the cone, otherwise slides along its pre-impact tangential velocity, or,
+  at rest before the impact, along its sticking impulse (label ``slide0`` in the branch name); a
+  toe whose impulse would pull leaves; uniqueness judged on the post-impact velocity). Where no
+  labelling is consistent with the pre-impact direction (about one touchdown in three of the
+  light landing toe, measured in robots.contact.impact), a sliding toe may slide along its
+  sticking impulse instead (``slide0``; touchdown_impact's ``slip_rule="mixed"``); and where
+  that fails too, Coulomb's maximal dissipation on the post-impact slip (``slip_rule="post"``,
+  Pinocchio's NCP law; ``post:<angle>`` in the branch name: the slip angle at the event, from
+  which the reset takes POST_NEWTON_STEPS Newton steps, so it stays an explicit, differentiable
+  function of the state);
+* after every event the force level picks the consistent contact set, 0 <= lambda_n _|_ a_n >= 0
+  with Coulomb's law, by :func:`robots.contact.force.contact_forces` (all labellings enumerated;
+  no solution (Painleve) or several distinct accelerations: the event's outcome is undefined and
+  the simulation stops with that failure, never a silent pick);
+* *liftoff* only when a normal force reaches zero; *stick -> slip* when the sticking force
+  reaches the cone, mu^2 lambda_n^2 - |lambda_t|^2 = 0; *slip -> stick* by the rule below.
+
+Guards of a mode (each a :class:`stability.system.Guard` whose outcome is chosen at the event:
+``choose`` runs the impact and force-level solves above, ``branch`` builds the outcome's smooth
+reset, so the Poincare map differentiates it exactly; the saltation matrices and finite
+differences check it like every other event):
+
+* ``touchdown_<leg>`` (toe in the air): toe height with the lift-off margin of
+  :mod:`robots.minitaur.modes`, FALLING; reset = the impact of the chosen labelling;
+* ``liftoff_<leg>`` (toe in contact): its normal force lambda_n, FALLING; no reset;
+* ``slip_<leg>`` (sticking toe): mu^2 lambda_n^2 - |lambda_t|^2 [N^2], FALLING; reset = the
+  slip-onset kick below;
+* ``stick_<leg>`` (slipping toe): |u_t|^2 - STICK_SPEED^2 [m^2/s^2], FALLING; reset = the
+  capture impulse below;
+* ``stance_<leg>`` / ``swing_<leg>`` (the controller, sensed leg compression with hysteresis,
+  as for the compliant ground: it never reads the contact state); the forces jump with the
+  torques, so the force level is solved again there too;
+* the failure guards of the other models, and ``apex`` in ``flight``.
+
+Rules where rigid Coulomb friction is silent (stated, since the law is not unique there)
+--------------------------------------------------------------------------------------------
+* **Slip onset (stick -> slip, or a resting toe that must slide after a reset).** At zero slip
+  speed the friction direction is that of the tangential acceleration, undefined in the slip
+  mode's vector field. The onset rule of :mod:`robots.contact.force` is used: the toe slides
+  along its sticking force, s = -lambda_t,stick / |lambda_t,stick| (at the cone boundary the
+  friction saturates in the direction it was pushing). The reset gives the toe that slip
+  velocity, ONSET_SPEED s (2 mm/s, above the capture speed so that a toe which then slows down
+  is captured, never passes through zero speed), by the smallest impulse that keeps every other
+  contact toe's constraint (energy change ~ 1/2 m_eff ONSET_SPEED^2 ~ 1e-7 J). From there the friction
+  is mu lambda_n against the actual slip velocity. The force level is solved at the kicked
+  state: it must find the toe sliding consistently (the onset is admissible only if the toe
+  then accelerates along s, as force.py checks).
+* **Return to stick (slip -> stick).** The slip speed reaching zero is two conditions in 3-D
+  and the direction is undefined there. The rule: the toe is captured when its slip speed falls
+  to STICK_SPEED (1 mm/s), by a plastic tangential impulse that stops it while every other toe
+  keeps its constraint (the same impact law, this toe sticking; energy lost ~ 1/2 m_eff
+  STICK_SPEED^2 ~ 1e-8 J, the impulse ~ m_eff STICK_SPEED ~ 1e-4 N s). Then the force level
+  decides: stick if the sticking force is inside the cone, otherwise it slides on from rest by
+  the onset rule. The guard |u_t|^2 - STICK_SPEED^2 is smooth and so is the capture impulse:
+  the map through it is differentiable and its Jacobian is checked by finite differences.
+  The same threshold holds after every event: a contact toe slower than STICK_SPEED is at rest
+  for the force level, and the outcome's reset stops it exactly if it sticks (a plastic
+  impulse over the outcome's labelling: zero for toes already at rest) or kicks it if it slides.
+* **Slip direction while sliding**: s = u_t / sqrt(|u_t|^2 + SLIP_REGULARISATION^2), exact
+  Coulomb to (1e-7 / 1e-4)^2 = 1e-6 relative above the onset speed; the regularisation only
+  keeps the vector field finite should a slip speed pass through zero.
+
+What is not covered: simultaneous slip onsets of two toes after one event (their sticking forces
+are coupled), and impacts or force levels with no or several consistent outcomes; they stop the
+simulation with a named failure (OutcomeUndefined) rather than guess.
+
+Mode names: ``"<contact toes>/<stance legs>"``, a contact toe written ``LEG:stick`` or
+``LEG:slip`` (``"LF:stick+RB:slip/LF+RB"``), ``air`` / ``swing`` for empty sets and ``flight``
+when both are empty. :func:`robots.minitaur.modes.mode_sets` reads them.
+"""
+from __future__ import annotations
+
+import itertools
+import re
+from typing import Mapping, Sequence
+
+import casadi as ca
+import numpy as np
+
+from robots.contact.force import contact_forces
+from robots.contact.impact import touchdown_impact
+from robots.minitaur import casadi_dynamics as cd
+from robots.minitaur.pinocchio_model import leg_indices, toe_frame_ids
+from stability.system import FALLING, RISING, Guard, HybridSystem, Mode, OutcomeUndefined, Variable
+
+STICK, SLIP = "stick", "slip"
+STICK_SPEED = 1.0e-3          #: m/s, a slipping toe this slow is captured; slower toes are at rest
+ONSET_SPEED = 2.0e-3          #: m/s, the slip speed a toe is given at slip onset (> STICK_SPEED)
+SLIP_REGULARISATION = 1.0e-7  #: m/s, eta of the slip direction u_t / sqrt(|u_t|^2 + eta^2)
+IMPACT_REST_SPEED = 1.0e-5    #: m/s, a toe sliding into an impact slower than this: outcome undefined
+TOGETHER_GAP = 1e-9           #: m, an air toe this close to the ground lands with the one that touches down
+SOLVE_TOL = 1e-9              #: relative tolerance of the impact and force-level consistency checks
+
+
+# ----------------------------------------------------------------------------------------------
+# Mode names
+
+
+def mode_name(labels: Mapping[str, str], stance: Sequence[str], legs: Sequence[str]) -> str:
+    """The mode of contact ``labels`` (leg -> stick/slip; absent legs fly) and controller
+    ``stance`` legs, both written in model leg order."""
+    contact = "+".join(f"{leg}:{labels[leg]}" for leg in legs if leg in labels)
+    stance = "+".join(leg for leg in legs if leg in stance)
+    if not contact and not stance:
+        return "flight"
+    return f"{contact or 'air'}/{stance or 'swing'}"
+
+
+def mode_labels(name: str) -> tuple[dict[str, str], tuple[str, ...]]:
+    """(leg -> stick/slip of the toes in contact, controller stance legs) of a mode name."""
+    if name == "flight":
+        return {}, ()
+    contact, stance = name.split("/")
+    labels = {} if contact == "air" else dict(tok.split(":") for tok in contact.split("+"))
+    return labels, (() if stance == "swing" else tuple(stance.split("+")))
+
+
+# ----------------------------------------------------------------------------------------------
+# Symbolic pieces (the robot h: a MinitaurRobot)
+
+
+def _split(labels):
+    return (tuple(l for l, s in labels.items() if s == STICK), tuple(l for l, s in labels.items() if s == SLIP))
+
+
+def dynamics(h, x, p, labels: Mapping[str, str], stance):
+    """(a, lambda (3 per contact toe, model order, world), controller output) of a labelling."""
+    q, v = h.split(x)
+    ctrl = h.controller(q, v, stance, p)
+    stick, slip = _split(labels)
+    fn = h._cached(("coulomb", tuple(sorted(stick)), tuple(sorted(slip))), lambda: cd.coulomb_dynamics_function(
+        h.pin_model, stick, slip, solver=_solver(h, stick)))
+    a, lam, _ = fn(q, v, ctrl.tau, h.parameter(p, "friction"), SLIP_REGULARISATION)
+    return a, lam, ctrl
+
+
+def _solver(h, stick):
+    from robots.minitaur.robot import contact_solver_for
+    return contact_solver_for(stick, h.gait) if stick else "auto"
+
+
+def vector_field(h, x, p, labels, stance):
+    q, v = h.split(x)
+    return ca.vertcat(h.configuration_rate(q, v), dynamics(h, x, p, labels, stance)[0])
+
+
+def _contact_legs(h, labels):
+    return [leg for leg in h.legs if leg in labels]
+
+
+POST_NEWTON_STEPS = 4  #: unrolled Newton steps of the post-impact slip angles (from the event's root)
+
+
+def _post_functions(h, stick, slide, slide0, post):
+    """(x, p, phi) -> (residual, its phi-Jacobian, v+) of the post-impact rule: the slip angles
+    phi of the ``post`` toes solve s(phi) x u_t+(phi) = 0 (s along the toe's post-impact slip)."""
+    def build():
+        xs, ps = ca.SX.sym("x", h.nq + h.nv), ca.SX.sym("p", len(h.parameters))
+        phi = ca.SX.sym("phi", len(post))
+        fixed = {leg: ca.vertcat(ca.cos(phi[j]), ca.sin(phi[j])) for j, leg in enumerate(post)}
+        v_plus, imp = _impact_solve(h, xs, ps, stick, slide, slide0, fixed=fixed)
+        q = xs[:h.nq]
+        _, u = h.toe_state(q, v_plus, list(post))
+        res = ca.vertcat(*[ca.cos(phi[j]) * u[1, j] - ca.sin(phi[j]) * u[0, j] for j in range(len(post))])
+        return ca.Function("post_rule", [xs, ps, phi], [res, ca.jacobian(res, phi), v_plus, imp])
+    return h._cached(("coulomb_post", stick, slide, slide0, post), build)
+
+
+def _impact(h, x, p, stick, slide, slide0=(), post=None):
+    """x with the post-impact velocity of the labelling: toes of ``stick`` end at rest, toes of
+    ``slide`` and ``slide0`` end with zero normal speed and take -mu P_n s: s the regularised
+    pre-impact tangential velocity (``slide``) or, for toes at rest before the impact
+    (``slide0``), s = -P_t,stick / |P_t,stick| of the same labelling with those toes sticking
+    (the rules of robots.contact.impact, slip_rule="pre")."""
+    return ca.vertcat(h.split(x)[0], _impact_solve(h, x, p, stick, slide, slide0, post=post)[0])
+
+
+def _impact_solve(h, x, p, stick, slide, slide0=(), fixed=None, post=None):
+    """(v+, impulses (3 per impacting toe, model order, world)) of :func:`_impact`. ``fixed``:
+    leg -> given slip direction; ``post``: leg -> the slip angle [rad] of the post-impact rule
+    at the event (Pinocchio's NCP law): the angles are then POST_NEWTON_STEPS Newton steps from
+    it on s x u_t+ = 0, an explicit function of the state whose value and derivatives converge
+    quadratically to those of the implicit rule (the implicit-function derivative) nearby."""
+    if post:
+        legs_post = tuple(l for l in h.legs if l in post)
+        fn = _post_functions(h, tuple(stick), tuple(slide), tuple(slide0), legs_post)
+        phi = ca.DM([post[l] for l in legs_post])
+        for _ in range(POST_NEWTON_STEPS):
+            res, jac, _, _ = fn(x, p, phi)
+            phi = phi - ca.solve(jac, res)
+        _, _, v_plus, imp = fn(x, p, phi)
+        return v_plus, imp
+    fixed = fixed or {}
+    q, v = h.split(x)
+    tree = cd.joint_tree(h.pin_model)
+    kin = cd.point_kinematics_sx(tree, cd._point_frames(h.pin_model, toe_frame_ids(h.pin_model, list(h.legs))), q, v)
+    mass = cd.crba_sx(tree, q)
+    mu = h.parameter(p, "friction")
+    dirs = {}
+    if slide0:
+        _, aux = _impact_solve(h, x, p, tuple(stick) + tuple(slide0), slide)
+        legs_aux = [l for l in h.legs if l in stick or l in slide or l in slide0]
+        for leg in slide0:
+            j = legs_aux.index(leg)
+            pt = aux[3 * j:3 * j + 2]
+            dirs[leg] = -pt / ca.sqrt(ca.sumsqr(pt))
+    legs = [l for l in h.legs if l in stick or l in slide or l in slide0 or l in fixed]
+    dirs.update(fixed)
+    rows_c, rows_f = [], []
+    for leg in legs:
+        _, vel, jac, _ = kin[h.legs.index(leg)]
+        if leg in stick:
+            rows_c.append(jac); rows_f.append(jac)
+            continue
+        if leg in slide:
+            dirs[leg] = cd._slip_direction(vel[0:2], SLIP_REGULARISATION)
+        sd = dirs[leg]
+        rows_c.append(jac[2, :])
+        rows_f.append(jac[2, :] - mu * (sd[0] * jac[0, :] + sd[1] * jac[1, :]))
+    A, W = ca.vertcat(*rows_c), ca.vertcat(*rows_f)
+    minv_wt = cd.sp.ldl_solve(mass, W.T)
+    stick_only = len(legs) == len(stick)
+    if stick and _solver(h, tuple(stick)) == "proximal":   # redundant sticking rows: min-norm
+        reduced = cd._delassus_solve(A @ minv_wt, -(A @ v), True, 1e-10, 16)
+    elif stick_only:
+        reduced = cd.sp.ldl_solve(A @ minv_wt, -(A @ v))
+    else:
+        reduced = ca.solve(A @ minv_wt, -(A @ v))
+    impulses, i = [], 0
+    for leg in legs:
+        if leg in stick:
+            impulses.append(reduced[i:i + 3]); i += 3
+        else:
+            sd = dirs[leg]
+            impulses.append(ca.vertcat(-mu * sd[0] * reduced[i], -mu * sd[1] * reduced[i], reduced[i])); i += 1
+    return v + minv_wt @ reduced, ca.vertcat(*impulses)
+
+
+def _targeted_velocity(h, x, rows_target, stick_for_rank):
+    """x with v changed by the least-kinetic-energy impulse through the given toe rows so that
+    each listed toe row velocity takes its target: [(leg, axes, target 3-vector)]."""
+    q, v = h.split(x)
+    tree = cd.joint_tree(h.pin_model)
+    kin = cd.point_kinematics_sx(tree, cd._point_frames(h.pin_model, toe_frame_ids(h.pin_model, list(h.legs))), q, v)
+    rows, targets = [], []
+    for leg, axes, target in rows_target:
+        jac = kin[h.legs.index(leg)][2]
+        for k in axes:
+            rows.append(jac[k, :]); targets.append(target[k])
+    A = ca.vertcat(*rows)
+    minv_at = cd.sp.ldl_solve(cd.crba_sx(tree, q), A.T)
+    proximal = _solver(h, stick_for_rank) == "proximal" if stick_for_rank else False
+    delta = cd._delassus_solve(A @ minv_at, ca.vertcat(*targets) - A @ v, proximal, 1e-10, 16)
+    return ca.vertcat(q, v + minv_at @ delta)
+
+
+def _onset_kick(h, x, p, labels, stance, onsets):
+    """The slip-onset reset: each toe of ``onsets`` (sticking in ``labels``) is given the slip
+    velocity ONSET_SPEED s, s = -lambda_t,stick / |lambda_t,stick| (its sticking force in
+    ``labels``); every other contact toe keeps its constraint (stick: 3 rows, slip: normal)."""
+    _, lam, _ = dynamics(h, x, p, labels, stance)
+    contact = _contact_legs(h, labels)
+    rows = []
+    for leg in contact:
+        j = contact.index(leg)
+        if leg in onsets:
+            lt = lam[3 * j:3 * j + 2]
+            s = -lt / ca.sqrt(ca.sumsqr(lt))
+            rows.append((leg, (0, 1, 2), ca.vertcat(ONSET_SPEED * s[0], ONSET_SPEED * s[1], 0.0)))
+        elif labels[leg] == STICK:
+            rows.append((leg, (0, 1, 2), ca.DM.zeros(3)))
+        else:
+            rows.append((leg, (2,), ca.DM.zeros(3)))
+    stick = tuple(l for l in contact if labels[l] == STICK and l not in onsets)
+    return _targeted_velocity(h, x, rows, stick)
+
+
+def _capture(h, x, p, labels, leg):
+    """The slip -> stick capture impulse of ``leg`` (plastic: the toe stops, sticking toes stay,
+    slipping toes keep zero normal speed and take friction along their slip)."""
+    stick, slip = _split(labels)
+    return _impact(h, x, p, tuple(stick) + (leg,), tuple(l for l in slip if l != leg))
+
+
+# ----------------------------------------------------------------------------------------------
+# The numeric choice at an event
+
+
+def _terms(h, stance):
+    """Numeric (x, p) -> (M, b, tau, J (3n x nv, all toes, world), drift (3n), toe positions
+    (3n), toe velocities (3n)) under the controller in ``stance``."""
+    def build():
+        model = h.pin_model
+        tree = cd.joint_tree(model)
+        x, p = ca.SX.sym("x", h.nq + h.nv), ca.SX.sym("p", len(h.parameters))
+        q, v = h.split(x)
+        ctrl = h.controller(q, v, stance, p)
+        kin = cd.point_kinematics_sx(tree, cd._point_frames(model, toe_frame_ids(model, list(h.legs))), q, v)
+        return ca.Function("coulomb_terms", [x, p], [
+            cd.crba_sx(tree, q), cd.rnea_sx(tree, q, v, ca.SX.zeros(h.nv, 1)), ctrl.tau,
+            ca.vertcat(*[k[2] for k in kin]), ca.vertcat(*[k[3] for k in kin]),
+            ca.vertcat(*[k[0] for k in kin]), ca.vertcat(*[k[1] for k in kin])])
+    fn = h._cached(("coulomb_terms", tuple(stance)), build)
+
+    def call(x, p):
+        return [np.asarray(o, dtype=float) for o in fn(x, p)]
+    return call
+
+
+def _rows(J, legs_all, legs, axis):
+    return np.vstack([J[3 * legs_all.index(l) + axis] for l in legs]) if legs else np.zeros((0, J.shape[1]))
+
+
+def _tangential(J, legs_all, legs):
+    return np.vstack([J[3 * legs_all.index(l) + k] for l in legs for k in (0, 1)]) if legs else np.zeros((0, J.shape[1]))
+
+
+def force_level(h, x, p, candidates, stance, where: str) -> dict[str, str]:
+    """The consistent contact set at state x among the toes ``candidates`` (on the ground with
+    zero normal speed): leg -> stick/slip for the toes that stay (the others leave). Raises
+    OutcomeUndefined (Painleve: none, or several distinct accelerations)."""
+    if not candidates:
+        return {}
+    M, b, tau, J, drift, _, vel = _terms(h, stance)(x, p)
+    legs = list(h.legs)
+    cand = [l for l in legs if l in candidates]
+    v = np.asarray(x[h.nq:], dtype=float)
+    d = drift.reshape(-1)
+    res = contact_forces(M, b.reshape(-1), tau.reshape(-1), _rows(J, legs, cand, 2), _tangential(J, legs, cand),
+                         np.array([d[3 * legs.index(l) + 2] for l in cand]),
+                         np.array([d[3 * legs.index(l) + k] for l in cand for k in (0, 1)]),
+                         v, float(h.parameter(p, "friction")), slip_speed_tol=STICK_SPEED, tol=SOLVE_TOL)
+    if res.kind != "unique":
+        detail = ("no labelling is consistent (Painleve inconsistency)" if res.kind == "inconsistent" else
+                  f"{len(res.solutions)} distinct consistent accelerations "
+                  f"({[s.labels for s in res.solutions]})")
+        raise OutcomeUndefined(f"force level after {where} over {cand}: {detail}")
+    return {leg: (STICK if lab == "stick" else SLIP) for leg, lab in zip(cand, res.labels) if lab != "leave"}
+
+
+def _resting_slides(h, x, p, labels, stance):
+    """Toes labelled slip whose tangential speed is at rest (they need the onset kick)."""
+    vel = _terms(h, stance)(x, p)[6].reshape(-1)
+    legs = list(h.legs)
+    return tuple(l for l in legs if labels.get(l) == SLIP
+                 and np.hypot(vel[3 * legs.index(l)], vel[3 * legs.index(l) + 1]) <= STICK_SPEED)
+
+
+def _numeric_reset(h, key, build):
+    def make():
+        x, p = ca.SX.sym("x", h.nq + h.nv), ca.SX.sym("p", len(h.parameters))
+        return ca.Function("coulomb_reset", [x, p], [build(x, p)])
+    fn = h._cached(("coulomb_reset", key), make)
+    return lambda x, p: np.asarray(fn(x, p), dtype=float).reshape(-1)
+
+
+def _impact_code(labels_by_leg):
+    return ",".join(f"{leg}={lab}" for leg, lab in labels_by_leg)
+
+
+def _parse_branch(name):
+    """(parent, impact labels or None, next mode, onset legs) of a branch name
+    ``"<parent> [LF=stick,RB=slide] -> <mode> onset LB+RB"`` (bracket and onset optional)."""
+    m = re.fullmatch(r"(\S+)(?: \[([^\]]*)\])? -> (\S+)(?: onset (\S+))?", name)
+    if m is None:
+        raise KeyError(f"not a coulomb branch name: {name!r}")
+    impact = None if m.group(2) is None else [tuple(t.split("=")) for t in m.group(2).split(",") if t]
+    return m.group(1), impact, m.group(3), (tuple(m.group(4).split("+")) if m.group(4) else ())
+
+
+class _Event:
+    """One contact guard of a mode: its function, its base reset and the numeric choice."""
+
+    def __init__(self, h, name, labels, stance, kind, leg, function, direction):
+        self.h, self.name, self.labels, self.stance = h, name, dict(labels), tuple(stance)
+        self.kind, self.leg, self.function, self.direction = kind, leg, function, direction
+        self.mode = mode_name(labels, stance, h.legs)
+
+    def next_stance(self):
+        if self.kind == "stance":
+            return tuple(l for l in self.h.legs if l in self.stance or l == self.leg)
+        if self.kind == "swing":
+            return tuple(l for l in self.stance if l != self.leg)
+        return self.stance
+
+    def base_reset(self, impact):
+        """The symbolic reset before any onset kick, for the impact labelling ``impact``."""
+        h, labels, leg = self.h, self.labels, self.leg
+        if self.kind == "touchdown":
+            stick = tuple(l for l, lab in impact if lab == "stick")
+            slide = tuple(l for l, lab in impact if lab == "slide")
+            slide0 = tuple(l for l, lab in impact if lab == "slide0")
+            post = {l: float(lab.split(":")[1]) for l, lab in impact if lab.startswith("post:")}
+            if not stick and not slide and not slide0 and not post:
+                return lambda x, p: x
+            return lambda x, p: _impact(h, x, p, stick, slide, slide0, post)
+        if self.kind == "slip":
+            return lambda x, p: _onset_kick(h, x, p, labels, self.stance, (leg,))
+        if self.kind == "stick":
+            return lambda x, p: _capture(h, x, p, labels, leg)
+        return lambda x, p: x
+
+    def base_labels(self, impact):
+        """The contact labels right after the base reset (the onset toe slips, the captured toe
+        sticks, the leaving toe flies); for a touchdown, the impact's stick/slide toes."""
+        labels = dict(self.labels)
+        if self.kind == "touchdown":
+            return {l: (STICK if lab == "stick" else SLIP) for l, lab in impact if lab != "leave"}
+        if self.kind == "liftoff":
+            labels.pop(self.leg)
+        elif self.kind == "slip":
+            labels[self.leg] = SLIP
+        elif self.kind == "stick":
+            labels[self.leg] = STICK
+        return labels
+
+    def choose(self, x, p) -> str:
+        h = self.h
+        impact = None
+        if self.kind == "touchdown":
+            impact = self._solve_impact(x, p)
+        base_key = (self.mode, self.name, None if impact is None else tuple(impact))
+        x1 = _numeric_reset(h, ("base",) + base_key, self.base_reset(impact))(x, p)
+        candidates = tuple(self.base_labels(impact))
+        where = f"{self.mode}.{self.name}"
+        stance = self.next_stance()
+        labels = force_level(h, x1, p, candidates, stance, where)
+        onsets = _resting_slides(h, x1, p, labels, stance)
+        if len(onsets) > 1:
+            raise OutcomeUndefined(f"{where}: toes {list(onsets)} start to slide from rest together "
+                                   f"(coupled slip onsets are not modelled)")
+        name = self.name + ("" if impact is None else f" [{_impact_code(impact)}]")
+        name += f" -> {mode_name(labels, stance, h.legs)}"
+        return name + (f" onset {'+'.join(onsets)}" if onsets else "")
+
+    def _solve_impact(self, x, p):
+        h = self.h
+        M, _, _, J, _, pos, vel = _terms(h, self.stance)(x, p)
+        legs = list(h.legs)
+        z, vz = pos.reshape(-1)[2::3], vel.reshape(-1)[2::3]
+        # toes landing at the same instant (coplanar toes dropped together) impact together:
+        # a frictional impact of a set is not the composition of its toes' impacts
+        cand = [l for i, l in enumerate(legs) if l in self.labels or l == self.leg
+                or (abs(z[i]) <= TOGETHER_GAP and vz[i] <= 0.0)]
+        v = np.asarray(x[h.nq:], dtype=float)
+        res = touchdown_impact(M, _rows(J, legs, cand, 2), _tangential(J, legs, cand), v,
+                               float(h.parameter(p, "friction")), slip_speed_tol=IMPACT_REST_SPEED,
+                               tol=SOLVE_TOL, slip_rule="pre")
+        where = f"{self.mode}.{self.name}"
+        along_stick = False
+        if res.kind == "none":
+            # no labelling consistent with the pre-impact slip direction (measured: about one
+            # touchdown in three of the light landing toe, robots.contact.impact): every sliding
+            # toe slides along its sticking impulse (the zero-speed rule for all toes)
+            res = touchdown_impact(M, _rows(J, legs, cand, 2), _tangential(J, legs, cand), v,
+                                   float(h.parameter(p, "friction")), slip_speed_tol=IMPACT_REST_SPEED,
+                                   tol=SOLVE_TOL, slip_rule="mixed")
+            along_stick = True
+        if res.kind == "none":
+            # last: Coulomb's maximal dissipation on the post-impact slip (Pinocchio's NCP law)
+            res = touchdown_impact(M, _rows(J, legs, cand, 2), _tangential(J, legs, cand), v,
+                                   float(h.parameter(p, "friction")), slip_speed_tol=IMPACT_REST_SPEED,
+                                   tol=SOLVE_TOL, slip_rule="post")
+            if res.kind == "unique":
+                dirs = res.solutions[0].slip_directions
+                return [(l, f"post:{float(np.arctan2(dirs[i][1], dirs[i][0])):.17g}" if lab == "slide" else lab)
+                        for i, (l, lab) in enumerate(zip(cand, res.labels))]
+        if res.kind == "none":
+            raise OutcomeUndefined(f"{where}: no impact over {cand} is consistent with the stated law "
+                                   f"(sliding along the pre-impact velocity, along the sticking impulse, "
+                                   f"or against the post-impact slip)")
+        if res.kind != "unique":
+            raise OutcomeUndefined(f"{where}: {len(res.solutions)} distinct post-impact velocities over {cand} "
+                                   f"({[s.labels for s in res.solutions]})")
+        u = vel.reshape(-1)
+        out = []
+        for i, (l, lab) in enumerate(zip(cand, res.labels)):
+            j = legs.index(l)
+            ut = u[3 * j:3 * j + 2]
+            speed = float(np.hypot(*ut))
+            if lab == "slide" and (speed <= IMPACT_REST_SPEED or (
+                    along_stick and float(res.solutions[0].slip_directions[i] @ ut) < (1 - 1e-9) * speed)):
+                lab = "slide0"   # slides along its sticking impulse (at rest before, or the fallback)
+            out.append((l, lab))
+        return out
+
+    def branch(self, name) -> Guard:
+        parent, impact, next_mode, onsets = _parse_branch(name)
+        if parent != self.name:
+            raise KeyError(f"branch {name!r} is not an outcome of {self.name!r}")
+        h = self.h
+        base = self.base_reset(impact)
+        labels, stance = mode_labels(next_mode)
+        pre = {l: (STICK if l in onsets else lab) for l, lab in labels.items()}
+        stick, slip = _split(pre)
+
+        def settle(x, p):
+            # toes at rest (slower than STICK_SPEED) that stick are stopped exactly; those that
+            # start to slide get the onset kick (the module docstring's rules)
+            x = base(x, p)
+            if stick or slip:
+                x = _impact(h, x, p, stick, slip)
+            return _onset_kick(h, x, p, pre, stance, onsets) if onsets else x
+        reset = settle
+        return Guard(name, self.function, self.direction, next_mode=next_mode, reset=reset)
+
+    def guard(self) -> Guard:
+        return Guard(self.name, self.function, self.direction, choose=self.choose, branch=self.branch)
+
+
+def _guards(h, labels, stance):
+    from robots.minitaur.modes import _failure_guards, touchdown_clearance
+    legs = h.legs
+    contact = _contact_legs(h, labels)
+    on = h.parameter_names.index("stance_compression")
+    events = []
+
+    def lam(x, p):
+        return dynamics(h, x, p, labels, stance)[1]
+
+    for leg in legs:
+        idx = leg_indices(h.pin_model, leg)
+        rest = h.parameter_names.index(f"rest_length_{leg}")
+        if leg in labels:
+            j = contact.index(leg)
+            events.append(_Event(h, f"liftoff_{leg}", labels, stance, "liftoff", leg,
+                                 (lambda j: lambda x, p: lam(x, p)[3 * j + 2])(j), FALLING))
+            if labels[leg] == STICK:
+                def cone(x, p, j=j):
+                    f = lam(x, p)
+                    mu = h.parameter(p, "friction")
+                    return mu**2 * f[3 * j + 2]**2 - f[3 * j]**2 - f[3 * j + 1]**2
+                events.append(_Event(h, f"slip_{leg}", labels, stance, "slip", leg, cone, FALLING))
+            else:
+                def slow(x, p, leg=leg):
+                    _, vel = h.toe_state(*h.split(x), [leg])
+                    return vel[0]**2 + vel[1]**2 - STICK_SPEED**2
+                events.append(_Event(h, f"stick_{leg}", labels, stance, "stick", leg, slow, FALLING))
+        else:
+            events.append(_Event(h, f"touchdown_{leg}", labels, stance, "touchdown", leg,
+                                 (lambda leg: lambda x, p: touchdown_clearance(
+                                     h, x, p, leg, vector_field(h, x, p, labels, stance)))(leg), FALLING))
+        if leg in stance:
+            events.append(_Event(h, f"swing_{leg}", labels, stance, "swing", leg,
+                                 (lambda idx, rest: lambda x, p: x[idx.q_extension] - p[rest])(idx, rest), RISING))
+        else:
+            events.append(_Event(h, f"stance_{leg}", labels, stance, "stance", leg,
+                                 (lambda idx, rest: lambda x, p: p[rest] - x[idx.q_extension] - p[on])(idx, rest),
+                                 RISING))
+    guards = [e.guard() for e in events] + _failure_guards(h)
+    if not labels and not stance:
+        guards.append(Guard("apex", lambda x, p: h.com_velocity(*h.split(x))[2], FALLING, next_mode="flight"))
+    return tuple(guards)
+
+
+def coulomb_hybrid_system(h) -> HybridSystem:
+    """The robot's :class:`HybridSystem` on the rigid Coulomb ground: every (contact labelling,
+    controller stance set) a mode (3^n 2^n: 216 for three legs; their functions are built when
+    first visited)."""
+    from robots.minitaur.modes import state_variables
+    legs = h.legs
+    subsets = [c for k in range(len(legs) + 1) for c in itertools.combinations(legs, k)]
+    labellings = [dict(zip(legs, combo)) for combo in itertools.product((None, STICK, SLIP), repeat=len(legs))]
+    modes = {}
+    for raw in labellings:
+        labels = {l: s for l, s in raw.items() if s is not None}
+        for stance in subsets:
+            name = mode_name(labels, stance, legs)
+            modes[name] = Mode(name, (lambda lb, st: lambda x, p: vector_field(h, x, p, lb, st))(labels, stance),
+                               _guards(h, labels, stance))
+    return HybridSystem("minitaur", states=state_variables(h),
+                        parameters=tuple(Variable(p.name, p.unit, p.description) for p in h.parameters), modes=modes)
+
+
+def event_impulses(h, event, p) -> list[tuple[str, np.ndarray]]:
+    """(leg, impulse [N s], world) of each toe in a touchdown event's impact (empty otherwise)."""
+    if not event.guard.startswith("touchdown_") or " [" not in event.guard:
+        return []
+    _, impact, _, _ = _parse_branch(event.guard)
+    sets = {lab: tuple(l for l, b in impact if b == lab) for lab in ("stick", "slide", "slide0")}
+    post = {l: float(b.split(":")[1]) for l, b in impact if b.startswith("post:")}
+    if not any(sets.values()) and not post:
+        return []
+    def make():
+        x, ps = ca.SX.sym("x", h.nq + h.nv), ca.SX.sym("p", len(h.parameters))
+        return ca.Function("coulomb_impulses", [x, ps], [_impact_solve(h, x, ps, *sets.values(), post=post)[1]])
+    fn = h._cached(("coulomb_impulses", tuple(impact)), make)
+    imp = np.asarray(fn(event.state_before, p), dtype=float).reshape(-1, 3)
+    return list(zip([l for l in h.legs if any(l in v for v in sets.values()) or l in post], imp))

@@ -1,0 +1,165 @@
+"""The rigid one-sided Coulomb ground (``contact = coulomb``, robots.minitaur.coulomb), checked on
+the first hop of the vertical gait dropped from its start pose (2 cm, at rest): the three toes
+land together, slide from rest, are captured, slip again, lift off; every kind of contact event
+happens in it.
+
+Independent routes: Pinocchio's kinetic energy and toe velocities at the events, the momentum
+balances of the trajectory CSV (the same checks as tests/minitaur/test_trajectory_csv.py, from
+the CSV alone), and Coulomb's law row by row.
+
+Tolerances: sticking toes move at most STICK_TOL = 1e-8 m/s (the capture impulse and the impact
+stop them exactly; what remains is integration drift, ~1e-11) and their force stays in the cone
+to 1e-9 relative; sliding toes carry mu F_z against their slip to 1e-6 relative (the slip
+direction's regularisation eta = 1e-7 m/s at slip speeds >= 1 mm/s gives <= 5e-9); normal forces
+>= -1e-6 N (the force level picks the set, liftoff fires at 0); momentum balances as
+test_trajectory_csv.py (1e-3 m g).
+"""
+from __future__ import annotations
+
+import csv
+import math
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from robots.minitaur import coulomb
+from robots.minitaur.diagnostics import kinetic_energy
+from robots.minitaur.hybrid import hybrid_of
+from robots.minitaur.modes import mode_sets
+from robots.minitaur.pinocchio_model import toe_frame_ids
+from robots.registry import get_model
+from stability.simulate import simulate
+from stability.system import numeric_section
+from studies.jobs.simulate import run_simulation
+from tests.minitaur.test_trajectory_csv import Run, balance_residuals, vec
+
+SETTINGS = {"stance_compression": 0.0065}
+POINTS = 400
+STICK_TOL = 1e-8          #: m/s
+CONE_RTOL = 1e-9
+SLIP_RTOL = 1e-6
+PULL_TOL = 1e-6           #: N
+
+
+@pytest.fixture(scope="module")
+def hop(tmp_path_factory):
+    model = get_model("minitaur", gait="tripedal-vertical", contact="coulomb")
+    params = model.resolve(SETTINGS)
+    out = tmp_path_factory.mktemp("coulomb")
+    result = run_simulation(model, params, hops=1, out_dir=out, dense_points=POINTS, animation=False)
+    assert result["status"] == "stopped", result
+    h = hybrid_of(model).robot
+    with open(out / "trajectory.csv", newline="") as f:
+        rows = list(csv.DictReader(f))
+    legs = [c[: -len("_contact")] for c in rows[0] if c.endswith("_contact")]
+    run = Run(rows, legs, pin.computeTotalMass(h.pin_model), np.array(h.pin_model.gravity.linear), dict(params))
+    # the same hop as a Trajectory, for the event checks (the system's functions are built by now)
+    p = model.vector(params)
+    sec = model.section
+    x0 = numeric_section(model.system, sec).lift(model.start_point(params), p)
+    traj = simulate(model.system, x0, p, sec.mode, t_max=model.max_period, stop_at=(sec.mode, sec.guard),
+                    start_guard=sec.guard, max_events=model.solve.max_events_per_return * 2)
+    assert [e.guard for e in traj.events] == [e["guard"] for e in result["events"]]
+    return run, result, h, traj, params
+
+
+def test_mode_names_round_trip():
+    legs = ("LF", "LB", "RB")
+    for labels, stance in [({}, ()), ({"LF": "stick"}, ()), ({}, ("LB",)), ({"LF": "slip", "RB": "stick"}, ("LF", "RB"))]:
+        name = coulomb.mode_name(labels, stance, legs)
+        assert coulomb.mode_labels(name) == (labels, stance)
+        assert mode_sets(name) == (tuple(l for l in legs if l in labels), stance)
+    assert coulomb.mode_name({}, (), legs) == "flight"
+
+
+def test_every_kind_of_contact_event_happens(hop):
+    """The hop is a real test of the rules: touchdowns, slip onsets, captures, liftoffs (catches: a
+    rule never exercised because an earlier event ended the run)."""
+    _, result, _, _, _ = hop
+    guards = {e["guard"].split(" ")[0].split("_")[0] for e in result["events"]}
+    assert {"touchdown", "slip", "stick", "liftoff", "apex"} <= guards
+
+
+def test_sticking_toes_do_not_move_and_stay_in_the_cone(hop):
+    run, *_ = hop
+    mu = run.params["friction"]
+    n = 0
+    for r in run.rows:
+        for leg in run.legs:
+            if r[f"{leg}_contact"] != "stick":
+                continue
+            n += 1
+            u = vec(r, leg + "_toe_v{}_m_s")
+            f = vec(r, leg + "_force_{}_N")
+            assert np.abs(u).max() <= STICK_TOL, (r["time_s"], leg, u)
+            assert abs(float(r[f"{leg}_toe_z_m"])) <= 1e-8
+            assert f[2] >= -PULL_TOL
+            assert math.hypot(f[0], f[1]) <= mu * f[2] * (1 + CONE_RTOL) + 1e-9, (r["time_s"], leg, f)
+    assert n > 200
+
+
+def test_sliding_toes_carry_coulomb_friction(hop):
+    run, *_ = hop
+    mu = run.params["friction"]
+    n = 0
+    for r in run.rows:
+        for leg in run.legs:
+            if r[f"{leg}_contact"] != "slip":
+                continue
+            u = vec(r, leg + "_toe_v{}_m_s")
+            f = vec(r, leg + "_force_{}_N")
+            speed = math.hypot(u[0], u[1])
+            assert abs(u[2]) <= STICK_TOL and abs(float(r[f"{leg}_toe_z_m"])) <= 1e-8
+            assert f[2] >= -PULL_TOL
+            assert speed >= 0.5 * coulomb.STICK_SPEED, (r["time_s"], leg, speed)
+            np.testing.assert_allclose(f[:2], -mu * f[2] * u[:2] / speed, rtol=SLIP_RTOL, atol=1e-9)
+            n += 1
+    assert n > 20
+
+
+def test_momentum_balances_between_events(hop):
+    run, *_ = hop
+    lin, ang = balance_residuals(run)
+    assert np.abs(lin).max() <= run.force_tol
+    assert np.abs(ang).max() <= run.torque_tol
+
+
+def test_impacts_dissipate_and_never_pull(hop):
+    """Every touchdown: kinetic energy does not increase (Pinocchio's), normal impulses >= 0, and
+    after it the toes the outcome puts in contact have zero normal velocity, sticking toes zero
+    velocity (Pinocchio's frame velocities)."""
+    _, result, h, traj, params = hop
+    p = np.array([params[n] for n in h.parameter_names])
+    data = h.pin_model.createData()
+    n = 0
+    for e in traj.events:
+        if not e.guard.startswith("touchdown_"):
+            continue
+        n += 1
+        assert kinetic_energy(h, e.state_after) <= kinetic_energy(h, e.state_before) * (1 + 1e-12)
+        for _, imp in coulomb.event_impulses(h, e, p):
+            assert imp[2] >= -1e-12
+        labels, _ = coulomb.mode_labels(e.next_mode)
+        q, v = e.state_after[: h.nq], e.state_after[h.nq:]
+        pin.forwardKinematics(h.pin_model, data, q, v)
+        pin.updateFramePlacements(h.pin_model, data)
+        for leg, lab in labels.items():
+            fid = toe_frame_ids(h.pin_model, [leg])[0]
+            u = pin.getFrameVelocity(h.pin_model, data, fid, pin.LOCAL_WORLD_ALIGNED).linear
+            assert abs(u[2]) <= 1e-9
+            if lab == "stick":
+                assert np.abs(u).max() <= 1e-9
+    assert n >= 1
+
+
+def test_report_states_the_contact_admissibility(hop):
+    _, result, *_ = hop
+    contact = result["physics"]["contact"]
+    assert contact["model"] == "coulomb"
+    assert contact["min_normal_force_N"] >= -PULL_TOL
+    assert contact["min_normal_impulse_Ns"] >= -1e-12
+    assert contact["max_friction_utilisation"] <= 1 + 1e-6
+    assert contact["sliding"], "the toes slide on this hop"
+    assert contact["max_creep_speed_m_s"] <= STICK_TOL
+    assert contact["admissible"]
