@@ -99,6 +99,7 @@ STICK_SPEED = 1.0e-3          #: m/s, a slipping toe this slow is captured; slow
 ONSET_SPEED = 2.0e-3          #: m/s, the slip speed a toe is given at slip onset (> STICK_SPEED)
 SLIP_REGULARISATION = 1.0e-7  #: m/s, eta of the slip direction u_t / sqrt(|u_t|^2 + eta^2)
 IMPACT_REST_SPEED = 1.0e-5    #: m/s, a toe sliding into an impact slower than this: outcome undefined
+GRAZING_SPEED = 1e-8          #: m/s, a toe at the ground leaving slower than this is a force-level candidate
 TOGETHER_GAP = 1e-9           #: m, an air toe this close to the ground lands with the one that touches down
 SOLVE_TOL = 1e-9              #: relative tolerance of the impact and force-level consistency checks
 
@@ -433,6 +434,13 @@ class _Event:
         base_key = (self.mode, self.name, None if impact is None else tuple(impact))
         x1 = _numeric_reset(h, ("base",) + base_key, self.base_reset(impact))(x, p)
         candidates = tuple(self.base_labels(impact))
+        if impact is not None:
+            # a toe the impact leaves at zero normal speed (it landed grazing, or took no impulse)
+            # is still at the ground: the force level decides whether it stays (else the
+            # touchdown fires again at once, and again: a Zeno chatter, measured)
+            vel = _terms(h, self.stance)(x1, p)[6].reshape(-1)
+            candidates += tuple(l for l, lab in impact if lab == "leave"
+                                and abs(vel[3 * h.legs.index(l) + 2]) <= GRAZING_SPEED)
         where = f"{self.mode}.{self.name}"
         stance = self.next_stance()
         labels = force_level(h, x1, p, candidates, stance, where)

@@ -257,16 +257,20 @@ def _fall(h, q: np.ndarray, knees: FastFunction, tip_over: float) -> str | None:
     return None
 
 
+#: tripedal contact models whose controller senses stance from leg compression (robots.minitaur.modes)
+SENSED_CONTACTS = ("compliant", "coulomb")
+
+
 def controller_stance_rule(h, params: Mapping[str, float], rule: str | None = None,
                            stance_compression: float | None = None) -> dict:
     """The controller's stance rule MuJoCo runs robot ``h`` under (module docstring), as a report
     states it: ``rule`` (default: the tripedal model's, ``"compression"`` for ``contact =
-    compliant``, ``"contact"`` for ``pinned``), its enter and leave conditions and, for
+    compliant`` or ``coulomb``, ``"contact"`` for ``pinned``), its enter and leave conditions and, for
     ``"compression"``, the threshold [m] (default: ``params["stance_compression"]``, else the
     robot's default)."""
     model_contact = getattr(h, "contact", "pinned")
     if rule is None:
-        rule = "compression" if model_contact == "compliant" else "contact"
+        rule = "compression" if model_contact in SENSED_CONTACTS else "contact"
     if rule not in STANCE_RULES:
         raise MujocoSimError(f"stance_rule = {rule!r}: expected one of {', '.join(STANCE_RULES)}")
     leave = "r >= rho while r' > 0 (extension at rest length)"
@@ -274,14 +278,14 @@ def controller_stance_rule(h, params: Mapping[str, float], rule: str | None = No
         return {"rule": "contact", "enter": "MuJoCo reports the toe in contact (leg armed)",
                 "leave": f"contact lost, or {leave}; a leg leaving by extension on the ground is disarmed "
                          f"until its contact is lost", "stance_compression_m": None,
-                "model_contact": model_contact, "as_tripedal": model_contact != "compliant"}
+                "model_contact": model_contact, "as_tripedal": model_contact not in SENSED_CONTACTS}
     if stance_compression is None:
         from robots.minitaur.robot import STANCE_COMPRESSION
         stance_compression = params.get("stance_compression", STANCE_COMPRESSION)
     _check_positive("stance_compression", stance_compression, " m")
     sc = float(stance_compression)
     return {"rule": "compression", "enter": f"rho - r >= stance_compression = {sc:g} m", "leave": leave,
-            "stance_compression_m": sc, "model_contact": model_contact, "as_tripedal": model_contact == "compliant"}
+            "stance_compression_m": sc, "model_contact": model_contact, "as_tripedal": model_contact in SENSED_CONTACTS}
 
 
 def simulate_mujoco(h, x0, params: Mapping[str, float], hops: int, t_max: float,

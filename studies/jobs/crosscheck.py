@@ -51,6 +51,9 @@ NOTES = {
     "compliant": "tripedal: one-sided Hunt-Crossley ground (ground_stiffness, ground_damping), regularised "
                  "Coulomb friction (slip_speed), no impacts, exact events; the controller's stance is sensed "
                  "(compression rho - r >= stance_compression on, r back at rho while extending off)",
+    "coulomb": "tripedal: rigid one-sided toes, Coulomb friction mu, frictional plastic impacts, the stick/slip/leave "
+               "set solved at every event (robots.minitaur.coulomb); the controller's stance is sensed "
+               "(compression rho - r >= stance_compression on, r back at rho while extending off)",
     "contact": "mujoco: soft unilateral contact (solref/solimp), elliptic friction cone of the stated mu, toe spheres "
                "that roll; the controller's stance switch follows MuJoCo's contacts (a toe the controller pulls up "
                "lifts off and lands again)",

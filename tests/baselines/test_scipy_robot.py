@@ -71,15 +71,32 @@ def test_start_is_the_models_start(start, tripedal_model):
     assert start[2] > 0.15
 
 
+def _grouped(events):
+    """Events as (time, guards) groups: events within EVENT_TIME_TOL are one instant, and the
+    order inside one is the tie-break of the last bits of their roots (it changed between NumPy /
+    SciPy releases for the baseline), not physics; the mode after each instant is kept."""
+    groups = []
+    for t, mode, guard in events:
+        if groups and t - groups[-1][0] <= EVENT_TIME_TOL:
+            groups[-1][1].add(guard)
+        else:
+            groups.append((t, {guard}, []))
+        groups[-1][2].append(mode)
+    return [(t, frozenset(g), modes[0]) for t, g, modes in groups]
+
+
 def test_event_sequence_and_times_agree(tripedal_hop, baseline_hop):
     assert tripedal_hop.status == "stopped" and baseline_hop["status"] == "stopped"
-    ours = [(e.mode, e.guard) for e in tripedal_hop.events]
-    theirs = [(mode, guard) for _, mode, guard in baseline_hop["events"]]
-    assert ours == theirs
-    # the coplanar start toes land together, in leg order, then the staggered liftoffs
-    assert theirs[:3] == [("flight", "touchdown_LF"), ("LF", "touchdown_LB"), ("LF+LB", "touchdown_RB")]
-    assert theirs[-1] == ("flight", "apex")
-    dt = np.array([e.time for e in tripedal_hop.events]) - np.array([t for t, _, _ in baseline_hop["events"]])
+    ours = _grouped([(e.time, e.mode, e.guard) for e in tripedal_hop.events])
+    theirs = _grouped(list(baseline_hop["events"]))
+    assert [(g, m) for _, g, m in ours] == [(g, m) for _, g, m in theirs]
+    # the coplanar start toes land together, then the staggered liftoffs
+    assert theirs[0][1] == {"touchdown_LF", "touchdown_LB", "touchdown_RB"} and theirs[0][2] == "flight"
+    assert theirs[-1][1:] == (frozenset({"apex"}), "flight")
+    # ours fire a simultaneous group in the mode's guard order (legs in model order)
+    assert [e.guard for e in tripedal_hop.events[:3]] == ["touchdown_LF", "touchdown_LB", "touchdown_RB"]
+    assert len(ours) == len(theirs)
+    dt = np.array([t for t, _, _ in ours]) - np.array([t for t, _, _ in theirs])
     assert np.max(np.abs(dt)) < EVENT_TIME_TOL, dt
 
 
