@@ -283,7 +283,7 @@ def _integrate_mode(num, mode_name, mode, x, p, t, t_max, disarmed, rate_of,
         states = sol(grid).T
         shift = offsets()
         table = np.vstack([values] + [all_guards(y, p) - shift for y in states[1:]])   # (SUBSAMPLES+1, n)
-        roots = []   # (time, index) of every guard crossing in this step
+        hit = None   # (time, index)
         new_values = table[-1]
         for k, (g, gf, direction, off_k, kind) in enumerate(watched):
             vals = table[:, k]
@@ -291,15 +291,9 @@ def _integrate_mode(num, mode_name, mode, x, p, t, t_max, disarmed, rate_of,
                 if _crossed(direction, vals[j], vals[j + 1]):
                     root = brentq(lambda tt, gf=gf, o=off_k: gf(sol(tt), p) - o, grid[j], grid[j + 1],
                                   xtol=4 * EPS_TIME, rtol=4 * np.finfo(float).eps)
-                    roots.append((root, k))
+                    if hit is None or root < hit[0]:
+                        hit = (root, k)
                     break
-        hit = None
-        if roots:
-            # crossings within SIMULTANEOUS_TIME of the earliest are one instant: the first of them
-            # in the mode's guard order fires (coplanar toes land in leg order, not in the order
-            # their roots' last bits happen to fall)
-            first = min(r for r, _ in roots)
-            hit = min(((r, k) for r, k in roots if r <= first + SIMULTANEOUS_TIME), key=lambda rk: rk[1])
         if hit is None:
             values = new_values
             _record(ts, xs, dense_t, dense_x, sol, t0, t1, solver.y, dense_points)

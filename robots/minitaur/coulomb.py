@@ -147,8 +147,7 @@ def dynamics(h, x, p, labels: Mapping[str, str], stance):
 
 
 def _solver(h, stick):
-    from robots.minitaur.robot import contact_solver_for
-    return contact_solver_for(stick, h.gait) if stick else "auto"
+    return h.contact_solver(stick) if stick else "auto"
 
 
 def vector_field(h, x, p, labels, stance):

@@ -201,6 +201,10 @@ class MinitaurRobot:
                               phase=self.phase, params=self.params, angle_sign=self.gait.angle_sign,
                               angle_frame=self.gait.angle_frame)
 
+    def contact_solver(self, legs) -> str:
+        """The contact solve for toes ``legs`` held in all three directions (:func:`contact_solver_for`)."""
+        return contact_solver_for(legs, self.gait)
+
     def contact_function(self, stance) -> ca.Function:
         return self._cached(("contact", tuple(stance)), lambda: cd.contact_dynamics_function(
             self.pin_model, stance, solver=contact_solver_for(stance, self.gait)))

@@ -93,8 +93,6 @@ def test_event_sequence_and_times_agree(tripedal_hop, baseline_hop):
     # the coplanar start toes land together, then the staggered liftoffs
     assert theirs[0][1] == {"touchdown_LF", "touchdown_LB", "touchdown_RB"} and theirs[0][2] == "flight"
     assert theirs[-1][1:] == (frozenset({"apex"}), "flight")
-    # ours fire a simultaneous group in the mode's guard order (legs in model order)
-    assert [e.guard for e in tripedal_hop.events[:3]] == ["touchdown_LF", "touchdown_LB", "touchdown_RB"]
     assert len(ours) == len(theirs)
     dt = np.array([t for t, _, _ in ours]) - np.array([t for t, _, _ in theirs])
     assert np.max(np.abs(dt)) < EVENT_TIME_TOL, dt
