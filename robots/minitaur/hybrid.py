@@ -62,8 +62,10 @@ START_CLEARANCE = 0.02   #: m, the start pose's toes above the ground (a small d
 #: The force calibration when none is given: the SDK's Open Loop function "uses voltage control"
 #: (paper, Appendix A); under "template" the legs fold at the paper's gains.
 DEFAULT_CALIBRATION = "voltage"
-#: The ground of an unspecified build. Issue 11 asks for rigid one-sided Coulomb contact as the
-#: default; until it exists the default stays the model every stored study and test was made with.
+#: The ground of an unspecified build. Issue 11 asks for rigid one-sided Coulomb contact
+#: (``coulomb``) as the default. It exists, but the vertical gait falls on it at every friction and
+#: stance threshold tried (README, "The ground"), so no default orbit would exist; until a named
+#: physical change restores one, the default stays the model every stored study was made with.
 DEFAULT_CONTACT = "pinned"
 #: Hops the robot is simulated from its start pose before its last apex seeds Newton.
 SETTLING_HOPS = 20

@@ -1,7 +1,8 @@
 """The Minitaur's modes, guards and resets, and the :class:`stability.system.HybridSystem` they make.
 
-Two contact models (the robot's ``contact``): ``pinned`` (below) and ``compliant`` (at the end of
-this docstring).
+Contact models (the robot's ``contact``): ``pinned`` (below), ``compliant`` (at the end of this
+docstring) and ``coulomb`` (its own module, :mod:`robots.minitaur.coulomb`, which reuses the
+failure guards and the touchdown clearance here).
 
 Pinned. Modes = which toes are in contact: every subset of the active legs, all built at once (8 for
 three legs, 16 for four), named ``"flight"`` or by their legs in model order joined by ``+``

@@ -26,6 +26,9 @@ Contact models (``contact``, a build option):
   through the toe Jacobian (``a = aba(q, v, tau + sum_j J_j^T F_j)``); no constraint, no impact.
   The controller's stance set is its own, switched on what the robot senses (leg compression,
   with hysteresis; :mod:`robots.minitaur.modes`).
+* ``"coulomb"``: rigid one-sided toes with Coulomb friction, each contact toe sticking or
+  slipping; frictional impacts and the consistent contact set are solved at every event
+  (:mod:`robots.minitaur.coulomb`); the controller's stance is sensed as for ``compliant``.
 
 Redundant contacts. Without ab/adduction, toes that coincide in the trunk's sagittal projection
 (the front or back pair of the quadruped standing symmetrically) give identical lateral
