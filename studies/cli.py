@@ -31,9 +31,11 @@ examples:
   tripedal figures --out out/figures --only kt1
   tripedal parameters hopper        (lists a model's parameters, units, defaults)
   tripedal info minitaur --gait tripedal-vertical
-  tripedal fixed-point minitaur --gait tripedal-vertical --set kst=6.5 --json
-  tripedal simulate minitaur --gait tripedal-vertical --set kst=6.5 --hops 10 --out out/robot
-  tripedal anchor --gait tripedal-vertical --vary kst=5.5:7.5:5 --out out/anchor
+  tripedal fixed-point minitaur       (rigid Coulomb ground, the default: the vertical gait falls, exit 3)
+  tripedal fixed-point minitaur --contact pinned --set kst=6.5 --json     (the paper's rigid model)
+  tripedal fixed-point minitaur --contact compliant --set stance_compression=0.0065 --returns 3
+  tripedal simulate minitaur --gait tripedal-vertical --set friction=1.5 --hops 10 --out out/robot
+  tripedal anchor --gait tripedal-vertical --contact pinned --vary kst=5.5:7.5:5 --out out/anchor
   tripedal continuation hopper --set kt=2 --set c=11.9 --parameter kt --to 7.5
   tripedal export minitaur --format mjcf --out out/minitaur.xml
   tripedal crosscheck minitaur --gait tripedal-vertical --engine mujoco --hops 20
@@ -54,6 +56,17 @@ def parse_sets(items: list[str] | None) -> dict[str, str]:
             raise UsageError(f"--set expects NAME=VALUE, got {item!r}")
         out[name.strip()] = value.strip()
     return out
+
+
+def _study_ground(args, gait, calibration) -> tuple[str | None, dict]:
+    """(contact, fixed parameters) of a robot study (anchor, cot), checked: a bad gait, --contact
+    or --set value is exit 2 before any orbit. kst is the study's varied gain, never fixed."""
+    fixed = parse_sets(args.set)
+    if "kst" in fixed:
+        raise UsageError(f"--set kst={fixed['kst']}: this study varies kst (--vary kst=START:STOP:COUNT)")
+    options = {} if args.contact is None else {"contact": args.contact}
+    get_model("minitaur", gait=gait, calibration=calibration, **options).resolve(fixed)
+    return args.contact, fixed
 
 
 def _model_name(args) -> str:
@@ -203,10 +216,11 @@ def cmd_anchor(args) -> int:
 
     kst = _gains(args)
     calibrations = ("voltage", "template") if args.calibration == "both" else (args.calibration,)
-    get_model("minitaur", gait=args.gait, calibration=calibrations[0])     # a bad gait: exit 2 before any orbit
-    print(f"tripedal: anchor: robot orbits at {len(kst)} gains x {len(calibrations)} calibration(s) "
-          f"(minutes each; resumable in {args.out})", file=sys.stderr)
-    result = anchor_study(args.gait, kst, args.out, calibrations, workers=args.workers, progress=not args.quiet)
+    contact, fixed = _study_ground(args, args.gait, calibrations[0])   # bad input: exit 2 before any orbit
+    print(f"tripedal: anchor: robot orbits at {len(kst)} gains x {len(calibrations)} calibration(s) on the "
+          f"{contact or 'default'} ground (minutes each; resumable in {args.out})", file=sys.stderr)
+    result = anchor_study(args.gait, kst, args.out, calibrations, workers=args.workers, progress=not args.quiet,
+                          contact=contact, fixed=fixed)
     out = Path(args.out)
     write_json(out / "anchor.json", result)
     files = draw_anchor(result, out / "anchor")
@@ -244,10 +258,14 @@ def cmd_cot(args) -> int:
     from studies.jobs.cot import cot_study, format_cot
     from studies.store import write_json
 
+    from studies.jobs.cot import GAITS
+
     kst = _gains(args)
-    print(f"tripedal: cot: robot orbits of 2 fore-aft gaits at {len(kst)} gains (minutes each; resumable in "
-          f"{args.out})", file=sys.stderr)
-    result = cot_study(kst, args.out, args.calibration, workers=args.workers, progress=not args.quiet)
+    contact, fixed = _study_ground(args, GAITS[0], args.calibration)
+    print(f"tripedal: cot: robot orbits of 2 fore-aft gaits at {len(kst)} gains on the {contact or 'default'} "
+          f"ground (minutes each; resumable in {args.out})", file=sys.stderr)
+    result = cot_study(kst, args.out, args.calibration, workers=args.workers, progress=not args.quiet,
+                       contact=contact, fixed=fixed)
     path = write_json(Path(args.out) / "cot.json", result)
     print(f"tripedal: cot: {path}", file=sys.stderr)
     if args.json:
@@ -475,6 +493,10 @@ def build_parser() -> argparse.ArgumentParser:
                            help="tripedal-vertical (default), tripedal-fore-aft, quadrupedal-fore-aft, or a gait file")
         p.add_argument("--vary", default=default_vary, metavar="kst=START:STOP:COUNT",
                        help=f"the gains (default {default_vary})")
+        p.add_argument("--set", action="append", metavar="NAME=VALUE",
+                       help="hold a robot parameter at a value (repeatable; e.g. friction=1.5)")
+        p.add_argument("--contact", choices={o.name: o for o in model_options("minitaur")}["contact"].choices,
+                       help="the ground: coulomb (default), compliant or pinned (the idealisation), as in fixed-point")
         p.add_argument("--calibration", choices=calibrations, default=default_calibration,
                        help=f"force calibration(s) (default {default_calibration})")
         p.add_argument("--out", default=name, metavar="DIR", help=f"results go here (default ./{name})")

@@ -87,7 +87,7 @@ def test_info_bad_gait_exit_2(capsys):
 
 
 def test_simulate_minitaur_voltage_pronks_and_writes_table_plot_animation(capsys, tmp_path):
-    code, out, _ = run(capsys, "simulate", "minitaur", "--gait", "tripedal-vertical", "--hops", "3",
+    code, out, _ = run(capsys, "simulate", "minitaur", "--gait", "tripedal-vertical", "--contact", "pinned", "--hops", "3",
                        "--out", str(tmp_path), "--json")
     result = json.loads(out)
     assert code == 0 and result["status"] == "stopped" and result["options"]["calibration"] == "voltage"
@@ -101,7 +101,8 @@ def test_simulate_minitaur_voltage_pronks_and_writes_table_plot_animation(capsys
 
 def test_simulate_minitaur_template_calibration_reports_the_failure(capsys):
     # at the paper's gains the template calibration's legs are too soft: the short leg folds
-    code, out, _ = run(capsys, "simulate", "minitaur", "--calibration", "template", "--hops", "2", "--json")
+    code, out, _ = run(capsys, "simulate", "minitaur", "--calibration", "template", "--contact", "pinned", "--hops", "2",
+                         "--json")
     result = json.loads(out)
     assert code == 0 and result["status"] == "failure" and "leg" in result["stopped"]
 

@@ -25,7 +25,7 @@ def test_hopper_writes_state_table_and_plot_no_animation(tmp_path):
 
 @pytest.fixture(scope="module")
 def minitaur():
-    return get_model("minitaur", gait="tripedal-vertical", calibration="voltage")
+    return get_model("minitaur", gait="tripedal-vertical", calibration="voltage", contact="pinned")
 
 
 def test_minitaur_voltage_pronks_and_writes_table_plot_animation(minitaur, tmp_path):
@@ -36,7 +36,7 @@ def test_minitaur_voltage_pronks_and_writes_table_plot_animation(minitaur, tmp_p
     # the leg the robot lacks is recorded by name, not as "the gait file's" sentinel; both
     # spellings build one robot
     assert result["options"]["missing_leg"] == "RF"
-    assert get_model("minitaur", missing_leg="RF") is minitaur
+    assert get_model("minitaur", missing_leg="RF", contact="pinned") is minitaur
     assert len(result["apex_heights"]) == 3 and all(0.15 < h < 0.25 for h in result["apex_heights"])
     # the generic apex height (model.apex_height of the section point) is the robot's CoM apex
     assert result["apex_heights"] == pytest.approx([a["com"] for a in result["physics"]["apex_heights"]], abs=1e-9)
@@ -75,6 +75,6 @@ def test_minitaur_skeleton_draws_trunk_legs_and_com(minitaur):
 
 def test_minitaur_template_calibration_reports_the_failure():
     # at the paper's gains the template calibration's legs are too soft: the short leg folds
-    model = get_model("minitaur", calibration="template")
+    model = get_model("minitaur", calibration="template", contact="pinned")
     result = run_simulation(model, model.resolve({}), hops=2)
     assert result["status"] == "failure" and "leg" in result["stopped"] and result["files"] == []

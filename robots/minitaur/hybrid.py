@@ -48,7 +48,7 @@ from robots.minitaur.gaits import DEFAULT, Gait, load_gait
 from robots.minitaur.coulomb import coulomb_hybrid_system
 from robots.minitaur.modes import compliant_hybrid_system, hybrid_system
 from robots.minitaur.parameters import MinitaurParameters
-from robots.minitaur.robot import CONTACT_MODELS, DEFAULT_GAIT, MinitaurRobot, build_robot
+from robots.minitaur.robot import CONTACT_MODELS, DEFAULT_CONTACT, DEFAULT_GAIT, MinitaurRobot, build_robot
 from robots.minitaur.section import apex_section
 from robots.minitaur.statics import static_pose
 from robots.minitaur.skeleton import skeleton
@@ -62,11 +62,6 @@ START_CLEARANCE = 0.02   #: m, the start pose's toes above the ground (a small d
 #: The force calibration when none is given: the SDK's Open Loop function "uses voltage control"
 #: (paper, Appendix A); under "template" the legs fold at the paper's gains.
 DEFAULT_CALIBRATION = "voltage"
-#: The ground of an unspecified build. Issue 11 asks for rigid one-sided Coulomb contact
-#: (``coulomb``) as the default. It exists, but the vertical gait falls on it at every friction and
-#: stance threshold tried (README, "The ground"), so no default orbit would exist; until a named
-#: physical change restores one, the default stays the model every stored study was made with.
-DEFAULT_CONTACT = "pinned"
 #: Hops the robot is simulated from its start pose before its last apex seeds Newton.
 SETTLING_HOPS = 20
 
@@ -107,10 +102,11 @@ OPTIONS = (
     ModelOption("calibration", f"how u_j becomes a leg force (default {DEFAULT_CALIBRATION})", DEFAULT_CALIBRATION,
                 choices=("voltage", "template")),
     ModelOption("missing_leg", "LF, LB, RF, RB or none (default: the gait's)", DEFAULT, parse=_missing_leg),
-    ModelOption("contact", f"the ground: pinned (bilateral no-slip toes, an idealisation; default), compliant "
-                f"(one-sided Hunt-Crossley normal force, regularised Coulomb friction mu = friction) or coulomb "
-                f"(rigid one-sided toes, Coulomb friction mu, frictional impacts; the stick/slip/leave set solved at "
-                f"every event); under compliant and coulomb the controller's stance is sensed from leg compression",
+    ModelOption("contact", f"the ground: coulomb (rigid one-sided toes, Coulomb friction mu = friction, frictional "
+                f"impacts; the stick/slip/leave set solved at every event; default), compliant (one-sided "
+                f"Hunt-Crossley normal force, regularised Coulomb friction) or pinned (bilateral no-slip toes, "
+                f"an idealisation: the paper's rigid model); under compliant and coulomb the controller's stance "
+                f"is sensed from leg compression",
                 DEFAULT_CONTACT, choices=CONTACT_MODELS),
 )
 

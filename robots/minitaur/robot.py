@@ -63,6 +63,13 @@ from stability.system import FastFunction
 DEFAULT_GAIT = "tripedal-vertical"
 TIP_OVER_LIMIT = math.radians(60.0)
 CONTACT_MODELS = ("pinned", "compliant", "coulomb")
+#: The ground of an unspecified build: rigid one-sided toes with Coulomb friction (issue 11). On it
+#: the vertical gait falls from its start pose (README, "The ground"), so its fixed-point search
+#: exits 3 with that reason; ``pinned`` is the idealisation the paper's model and every stored
+#: study of the pinned era stand on, and is asked for by name.
+DEFAULT_CONTACT = "coulomb"
+#: The bilateral no-slip idealisation, named where a study reproduces the paper's rigid model.
+IDEALISED_CONTACT = "pinned"
 #: mu: the low end of the 0.8-1.5 range the Minitaur sim-to-real work randomises foot friction over
 #: (Tan et al., RSS 2018; FROST's Minitaur example uses 0.6), see MINITAUR_FACTS.md
 DEFAULT_FRICTION = 0.8
@@ -90,7 +97,7 @@ def _gait(gait, missing_leg):
     return load_gait(gait, missing_leg)
 
 
-def parameter_table(gait, legs: Sequence[str], contact: str = "pinned") -> tuple[Parameter, ...]:
+def parameter_table(gait, legs: Sequence[str], contact: str = DEFAULT_CONTACT) -> tuple[Parameter, ...]:
     """The model's parameters, defaults from the gait (units of the gait file), then the
     ground's (``friction`` always; the compliant ground's law and the controller's stance
     threshold under ``contact="compliant"``)."""
@@ -177,7 +184,7 @@ class MinitaurRobot:
     phase: str
     legs: tuple[str, ...]
     parameters: tuple[Parameter, ...]
-    contact: str = "pinned"
+    contact: str = DEFAULT_CONTACT
     _numeric: dict = field(default_factory=dict, init=False, repr=False, compare=False)
 
     # -- symbolic pieces ------------------------------------------------------------------------
@@ -360,7 +367,7 @@ class MinitaurRobot:
 
 def build_robot(gait=DEFAULT_GAIT, calibration: str = "voltage", missing_leg=DEFAULT, *,
                 params: MinitaurParameters | None = None, phase: str = "deflection",
-                contact: str = "pinned") -> MinitaurRobot:
+                contact: str = DEFAULT_CONTACT) -> MinitaurRobot:
     """The :class:`MinitaurRobot` for one gait (a shipped gait name, a gait file or a :class:`Gait`)."""
     if calibration not in CALIBRATIONS:
         raise MinitaurHybridError(f"calibration = {calibration!r}; expected one of {CALIBRATIONS}")

@@ -43,7 +43,8 @@ def run(hops: int = 5, repeat: int = 5, gait: str = "tripedal-vertical", calibra
     from stability import simulate
     from stability.system import numeric
 
-    model = get_model("minitaur", gait=gait, calibration=calibration)
+    # the pinned ground: the one the SciPy + Pinocchio baseline implements (its contact model)
+    model = get_model("minitaur", gait=gait, calibration=calibration, contact="pinned")
     t_model = time.perf_counter() - t0
     params = model.resolve({})
     p = model.vector(params)

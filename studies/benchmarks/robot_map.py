@@ -104,7 +104,8 @@ def run(kst: float = 6.5, gait: str = "tripedal-vertical", calibration: str = "v
 
     out: dict = {"kst": kst, "gait": gait, "calibration": calibration, "fd_step": step}
     t0 = time.perf_counter()
-    model = get_model("minitaur", gait=gait, calibration=calibration)
+    # the pinned ground: the one the SciPy + Pinocchio baseline implements (its contact model)
+    model = get_model("minitaur", gait=gait, calibration=calibration, contact="pinned")
     params = model.resolve({"kst": kst})
     p = model.vector(params)
     sec, sys_ = model.section, model.system

@@ -246,21 +246,28 @@ def _slopes(robot_rows, template_rows, factor) -> dict:
 
 def anchor_study(gait: str, kst_values: Sequence[float] = DEFAULT_KST, out_dir="anchor",
                  calibrations: Sequence[str] = ("voltage", "template"), *, workers: int = 1,
-                 progress: bool = False, check: bool = True) -> dict:
+                 progress: bool = False, check: bool = True, contact: str | None = None,
+                 fixed: Mapping[str, float] | None = None) -> dict:
     """The anchoring test of ``gait`` at every k_st and calibration; a JSON-safe dict.
 
     Robot orbits are computed (or resumed) by :func:`studies.analysis.robot_branch.robot_branch` into
-    ``out_dir/robot-<calibration>``; the template's are cheap and recomputed.
+    ``out_dir/robot-<calibration>``; the template's are cheap and recomputed. ``contact``: the
+    robot's ground (None: its default); ``fixed``: parameters held at a value (e.g. friction).
     """
 
     out_dir = Path(out_dir)
     kst_values = [float(k) for k in kst_values]
-    result = {"gait": gait, "kst": kst_values, "criteria": CRITERIA, "calibrations": {}, "versions": versions()}
+    fixed = dict(fixed or {})
+    options = {} if contact is None else {"contact": contact}
+    first = get_model("minitaur", gait=gait, calibration=calibrations[0], **options)
+    result = {"gait": gait, "kst": kst_values, "contact": {"model": first.options["contact"],
+                                                          "friction": first.resolve(fixed)["friction"]},
+              "fixed": fixed, "criteria": CRITERIA, "calibrations": {}, "versions": versions()}
     for cal in calibrations:
-        robot = get_model("minitaur", gait=gait, calibration=cal)
-        params = robot.resolve({})
+        robot = get_model("minitaur", gait=gait, calibration=cal, **options)
+        params = robot.resolve(fixed)
         rows = robot_branch(gait, cal, kst_values, out_dir / f"robot-{cal}", workers=workers, progress=progress,
-                            check=check)
+                            check=check, contact=contact, fixed=fixed)
         match = matched_template(hybrid_of(robot), params, cal)
         tmpl = template_branch(match, kst_values)
         entry = {"robot": rows, "template_match": match, "template": tmpl,

@@ -12,8 +12,9 @@ a gait has no orbit is recorded with the reason and left out of the ratios, neve
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Sequence
+from typing import Mapping, Sequence
 
+from robots.registry import get_model
 from studies.jobs.robot_branch import robot_branch
 from studies.store import json_safe, versions
 
@@ -37,13 +38,18 @@ def _ratios(quad: dict, tri: dict) -> dict | None:
 
 
 def cot_study(kst_values: Sequence[float] = DEFAULT_KST, out_dir="cot", calibration: str = "voltage", *,
-              workers: int = 1, progress: bool = False, check: bool = True) -> dict:
-    """Both fore-aft gaits over ``kst_values``: orbits, speeds, specific resistances, ratios."""
+              workers: int = 1, progress: bool = False, check: bool = True, contact: str | None = None,
+              fixed: Mapping[str, float] | None = None) -> dict:
+    """Both fore-aft gaits over ``kst_values``: orbits, speeds, specific resistances, ratios.
+    ``contact``: the robot's ground (None: its default); ``fixed``: parameters held (e.g. friction)."""
 
     out_dir = Path(out_dir)
     kst_values = [float(k) for k in kst_values]
+    fixed = dict(fixed or {})
+    first = get_model("minitaur", gait=GAITS[0], calibration=calibration,
+                      **({} if contact is None else {"contact": contact}))
     branches = {g: robot_branch(g, calibration, kst_values, out_dir / g, workers=workers, progress=progress,
-                                check=check) for g in GAITS}
+                                check=check, contact=contact, fixed=fixed) for g in GAITS}
     rows = []
     for gait, branch in branches.items():
         for r in branch:
@@ -60,7 +66,9 @@ def cot_study(kst_values: Sequence[float] = DEFAULT_KST, out_dir="cot", calibrat
                 row["error"] = r.get("error")
             rows.append(row)
     ratios = [x for x in (_ratios(q, t) for q, t in zip(branches[GAITS[0]], branches[GAITS[1]])) if x]
-    return json_safe({"calibration": calibration, "kst": kst_values, "gaits": list(GAITS), "rows": rows,
+    return json_safe({"calibration": calibration, "kst": kst_values,
+                      "contact": {"model": first.options["contact"], "friction": first.resolve(fixed)["friction"]},
+                      "fixed": fixed, "gaits": list(GAITS), "rows": rows,
                       "branches": branches, "ratios": ratios,
                       "paper_claim": {"cost_ratio": PAPER_COST_RATIO, "speed_ratio": PAPER_SPEED_RATIO},
                       "versions": versions()})

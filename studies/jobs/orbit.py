@@ -55,7 +55,8 @@ def settle(model: Model, params: Mapping[str, float]) -> tuple[np.ndarray, float
                               t_max_per_return=model.max_period, rtol=SETTLE_RTOL,
                               events_per_return=model.solve.max_events_per_return)
     if traj.status != "stopped" or len(zs) < count:
-        raise FailureEvent(f"the settling simulation from the start pose stopped after {len(zs)} of {count} "
+        built = f" ({', '.join(f'{k} = {v}' for k, v in model.options.items())})" if model.options else ""
+        raise FailureEvent(f"the settling simulation from the start pose{built} stopped after {len(zs)} of {count} "
                            f"returns: {traj.reason or traj.status}")
     return zs, time.perf_counter() - t0
 

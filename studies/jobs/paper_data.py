@@ -40,6 +40,10 @@ from studies.store import versions, write_json
 
 PARTS = ("anchor", "cot", "cycles", "map")
 VERTICAL = "tripedal-vertical"
+#: The stored figures reproduce the paper's rigid model: the pinned (bilateral, no-slip) ground,
+#: named, since the robot's default ground is coulomb, on which the vertical gait has no orbit
+#: (README, "The ground"). Redrawing them on a physical ground is the paper-questions issue's.
+CONTACT = "pinned"
 ANCHOR_KST = tuple(float(k) for k in np.linspace(5.5, 7.5, 7))   # the paper's 7 set points
 COT_KST = (5.5, 6.5, 7.5)
 CYCLE_KST = (5.5, 7.5)
@@ -62,7 +66,7 @@ def compute_anchor(out: Path, workers: int, progress: bool) -> Path:
     from studies.jobs.anchor import anchor_study
 
     res = anchor_study(VERTICAL, ANCHOR_KST, out / "studies" / "anchor-vertical", ("voltage", "template"),
-                       workers=workers, progress=progress)
+                       workers=workers, progress=progress, contact=CONTACT)
     return _write(out / "anchor.json", {**res, "provenance": _provenance("anchor")})
 
 
@@ -70,7 +74,8 @@ def compute_cot(out: Path, workers: int, progress: bool) -> Path:
     from studies.jobs.cot import cot_study
 
     # the orbits' cross-checks are carried by the anchor branch; here Newton + exact Jacobian only
-    res = cot_study(COT_KST, out / "studies" / "cot", workers=workers, progress=progress, check=False)
+    res = cot_study(COT_KST, out / "studies" / "cot", workers=workers, progress=progress, check=False,
+                    contact=CONTACT)
     res.pop("branches", None)   # the rows and ratios carry what the figures need
     return _write(out / "cot.json", {**res, "provenance": _provenance("cot")})
 
@@ -101,7 +106,7 @@ def compute_cycles(out: Path, workers: int, progress: bool) -> Path:
     from stability import SimulationError, first_return, simulate
     from studies.jobs.sweep import load_sweep
 
-    model = get_model("minitaur", gait=VERTICAL, calibration="voltage")
+    model = get_model("minitaur", gait=VERTICAL, calibration="voltage", contact=CONTACT)
     h, sec = hybrid_of(model), model.section
     zs, ps = ca.SX.sym("z", sec.nz), ca.SX.sym("p", model.system.np)
     lift = ca.Function("lift", [zs, ps], [sec.lift(zs, ps)])
@@ -154,7 +159,7 @@ def compute_map(out: Path, workers: int, progress: bool) -> Path:
     # Newton with the exact Jacobian at every point, without the per-point cross-checks (finite
     # differences, saltation: 2/3 of a point's cost); the anchor study's branch carries them
     run_sweep("minitaur", [(n, list(v)) for n, v in MAP_AXES], {}, d, workers=workers, progress=progress,
-              model_options={"gait": VERTICAL, "calibration": "voltage"}, check=False)
+              model_options={"gait": VERTICAL, "calibration": "voltage", "contact": CONTACT}, check=False)
     records = [r["spectrum"] or {} for r in load_sweep(d)[1]]
     rows = [{"values": r["values"], "converged": r.get("converged"), "max_abs_multiplier": r.get("max_abs_multiplier"),
              "stable": r.get("stable"), "apex_height": r.get("apex_height"), "error": r.get("error"),
@@ -500,7 +505,7 @@ def animation_frames(inputs: dict, progress: bool = True) -> dict:
     from robots.registry import get_model
 
     a = inputs["samples"]
-    model = get_model("minitaur", gait=VERTICAL, calibration="voltage")
+    model = get_model("minitaur", gait=VERTICAL, calibration="voltage", contact=CONTACT)
     times, qs = np.asarray(a["t"], dtype=float), np.asarray(a["q"], dtype=float)
     fps = inputs["fps"]
     frame_times, frames = frames_of(times, qs, model.skeleton, fps)

@@ -25,11 +25,14 @@ from studies.jobs.sweep import load_sweep, run_sweep
 
 def robot_branch(gait: str, calibration: str, kst_values: Sequence[float], out_dir, *,
                  fixed: Mapping[str, float] | None = None, workers: int = 1, progress: bool = False,
-                 check: bool = True) -> list[dict]:
-    """One dict per k_st: the orbit (or the reason there is none) and its sampled-period facts."""
+                 check: bool = True, contact: str | None = None) -> list[dict]:
+    """One dict per k_st: the orbit (or the reason there is none) and its sampled-period facts.
+    ``contact``: the ground (None: the robot's default); ``fixed``: parameters held (e.g. friction)."""
     out_dir = Path(out_dir)
     kst_values = [float(k) for k in kst_values]
     options = {"gait": gait, "calibration": calibration}
+    if contact is not None:
+        options["contact"] = contact
     run_sweep("minitaur", [("kst", kst_values)], dict(fixed or {}), out_dir, workers=workers, progress=progress,
               model_options=options, check=check)
     _, records = load_sweep(out_dir)

@@ -379,7 +379,8 @@ def run_sweep(model_name: str, varies: Sequence[tuple[str, Sequence[float]]], fi
     meta = {
         "format": FORMAT,
         "model": model.name,
-        "model_options": {k: (None if v is None else str(v)) for k, v in model_options.items()},
+        # the model's effective options (the defaults included: which ground the study stands on)
+        "model_options": {k: (None if v is None else str(v)) for k, v in {**model.options, **model_options}.items()},
         "parameters": fixed_params,
         "varied": [{"name": n, "start": float(v[0]), "stop": float(v[-1]), "count": int(v.size),
                     "values": [float(x) for x in v]} for n, v in varies],

@@ -37,7 +37,7 @@ APEX_HEIGHT_TOL = 1e-10  # m, whole-robot CoM
 def tripedal_model():
     from robots.registry import get_model
 
-    return get_model("minitaur", gait=GAIT, calibration=CALIBRATION)
+    return get_model("minitaur", gait=GAIT, calibration=CALIBRATION, contact="pinned")
 
 
 @pytest.fixture(scope="module")

@@ -138,7 +138,7 @@ def test_one_hop_is_admissible_and_reports_the_contact(h):
 
 def test_pinned_reports_what_it_would_need(capsys):
     from studies.jobs.simulate import run_simulation
-    model = get_model("minitaur")
+    model = get_model("minitaur", contact="pinned")
     assert model.options["contact"] == "pinned"
     c = run_simulation(model, model.resolve({}), hops=1, animation=False)["physics"]["contact"]
     # the bilateral no-slip toes: the ground pulls after touchdown and at the impacts, and the

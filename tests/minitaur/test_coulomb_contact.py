@@ -165,6 +165,25 @@ def test_report_states_the_contact_admissibility(hop):
     assert contact["admissible"]
 
 
+def test_the_robots_default_ground_is_coulomb():
+    model = get_model("minitaur")
+    assert model.options["contact"] == "coulomb" and model is get_model("minitaur", contact="coulomb")
+    assert {"friction", "stance_compression"} <= set(model.parameter_names)
+    assert model.resolve({})["friction"] == 0.8
+
+
+def test_fixed_point_at_the_defaults_exits_3_naming_the_fall(capsys):
+    """On the default ground the vertical gait falls in its first landing from the start pose
+    (README, "The ground"): no orbit, exit 3, the reason and the ground named on one line."""
+    from studies.cli import main
+    assert main(["fixed-point", "minitaur"]) == 3
+    out, err = capsys.readouterr()
+    assert out == ""
+    line = err.strip().splitlines()[-1]
+    assert "stopped after 0 of 20 returns" in line and "trunk touched the ground" in line
+    assert "contact = coulomb" in line and "Traceback" not in err
+
+
 @pytest.mark.slow
 def test_coulomb_map_jacobian_matches_finite_differences_and_saltation():
     """One hop of the rigid Coulomb robot from a tilted start (no simultaneous touchdown): 25

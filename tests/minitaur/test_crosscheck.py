@@ -19,7 +19,7 @@ from studies.store import json_text  # noqa: E402
 
 @pytest.fixture(scope="module")
 def robot():
-    model = get_model("minitaur", gait="tripedal-vertical")
+    model = get_model("minitaur", gait="tripedal-vertical", contact="pinned")
     h = hybrid_of(model)
     mj = ms.load_model(h)
     return model, h, mj, ms.StateMap(h.pin_model, mj)
@@ -128,7 +128,7 @@ def test_settings_are_checked_and_named():
         ms.MujocoSettings(solref=(0.001,))
     with pytest.raises(ms.MujocoSimError, match="damping ratio"):
         ms.MujocoSettings(solref=(0.001, -1.0))
-    model = get_model("minitaur", gait="tripedal-vertical")
+    model = get_model("minitaur", gait="tripedal-vertical", contact="pinned")
     with pytest.raises(CrosscheckError, match="engine"):
         run_crosscheck(model, model.resolve({}), 2, engine="bullet")
     with pytest.raises(CrosscheckError, match="stiffness"):
@@ -139,7 +139,7 @@ def test_a_short_run_hops_like_tripedal():
     """Three hops from the same start: no fall on either side, the first (simultaneous)
     touchdown agrees, apex heights within 1 cm (measured: <= 5.6 mm; the contact models differ,
     see the crosscheck job) and periods within 25 % (measured: <= 19 %)."""
-    model = get_model("minitaur", gait="tripedal-vertical")
+    model = get_model("minitaur", gait="tripedal-vertical", contact="pinned")
     result = run_crosscheck(model, model.resolve({}), 3)
     assert result["hops_compared"] == 3 and result["falls"] == {"tripedal": None, "mujoco": None}
     assert result["start_state_max_abs_diff"] == 0.0
@@ -158,7 +158,7 @@ def test_a_short_run_hops_like_tripedal():
 
 
 def test_stance_rule_follows_the_model():
-    pinned = get_model("minitaur", gait="tripedal-vertical")
+    pinned = get_model("minitaur", gait="tripedal-vertical", contact="pinned")
     compliant = get_model("minitaur", gait="tripedal-vertical", contact="compliant")
     rule = ms.controller_stance_rule(hybrid_of(pinned), pinned.resolve({}))
     assert rule["rule"] == "contact" and rule["stance_compression_m"] is None

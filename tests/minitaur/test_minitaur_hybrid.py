@@ -24,12 +24,12 @@ TOE_DRIFT_TOLERANCE = 1e-8  # m, over a stance phase
 
 @pytest.fixture(scope="module")
 def template():
-    return hybrid.build_hybrid("tripedal-vertical", "template")
+    return hybrid.build_hybrid("tripedal-vertical", "template", contact="pinned")
 
 
 @pytest.fixture(scope="module")
 def voltage():
-    return hybrid.build_hybrid("tripedal-vertical", "voltage")
+    return hybrid.build_hybrid("tripedal-vertical", "voltage", contact="pinned")
 
 
 def defaults(h):
@@ -198,7 +198,7 @@ def test_toe_drift_in_stance(voltage, voltage_hops):
 
 @pytest.mark.slow
 def test_symmetric_drop_of_the_quadruped_reports_simultaneous_touchdowns():
-    h = hybrid.build_hybrid("quadrupedal-fore-aft", "voltage", None)
+    h = hybrid.build_hybrid("quadrupedal-fore-aft", "voltage", None, contact="pinned")
     params, p = defaults(h)
     x0 = hybrid.pose_state(h, params, 0.02)
     traj = simulate(h.system, x0, p, "flight", t_max=0.2, start_guard="apex", max_events=50)

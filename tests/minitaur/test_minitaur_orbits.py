@@ -14,7 +14,7 @@ from robots.registry import get_model
 
 @pytest.fixture(scope="module")
 def voltage():
-    return get_model("minitaur", gait="tripedal-vertical", calibration="voltage")
+    return get_model("minitaur", gait="tripedal-vertical", calibration="voltage", contact="pinned")
 
 
 def _functions(model):

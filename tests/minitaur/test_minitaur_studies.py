@@ -16,7 +16,7 @@ pytestmark = pytest.mark.slow
 def test_anchor_study_at_one_gain(tmp_path):
     from studies.jobs.anchor import anchor_study, format_anchor
 
-    res = anchor_study("tripedal-vertical", [6.5], tmp_path, ("voltage",), check=False)
+    res = anchor_study("tripedal-vertical", [6.5], tmp_path, ("voltage",), check=False, contact="pinned")
     e = res["calibrations"]["voltage"]
     robot = e["robot"][0]
     assert robot["converged"] and robot["stable"]
@@ -33,7 +33,7 @@ def test_anchor_study_at_one_gain(tmp_path):
 def test_quadrupedal_fore_aft_cost_of_transport(tmp_path):
     from studies.jobs.robot_branch import robot_branch
 
-    rows = robot_branch("quadrupedal-fore-aft", "voltage", [6.5], tmp_path, check=False)
+    rows = robot_branch("quadrupedal-fore-aft", "voltage", [6.5], tmp_path, check=False, contact="pinned")
     r = rows[0]
     assert r["converged"], r.get("error")
     en = r["energetics"]
