@@ -90,7 +90,7 @@ class ScipyRobot:
 
     def __init__(self, gait: str = DEFAULT_GAIT, calibration: str = "voltage"):
         t0 = time.perf_counter()
-        self.hybrid = h = build_hybrid(gait, calibration)
+        self.hybrid = h = build_hybrid(gait, calibration, contact="pinned")
         self.model = h.pin_model
         self.params = h.params
         self.legs = h.legs
@@ -380,7 +380,7 @@ def start_state(gait: str = DEFAULT_GAIT, calibration: str = "voltage", params=N
     """The robot's start state as tripedal's simulate job makes it (model.start_point -> section lift)."""
     from robots.registry import get_model
 
-    model = get_model("minitaur", gait=gait, calibration=calibration)
+    model = get_model("minitaur", gait=gait, calibration=calibration, contact="pinned")
     resolved = model.resolve(params or {})
     sec, system = model.section, model.system
     zs, ps = ca.SX.sym("z", sec.nz), ca.SX.sym("p", system.np)
