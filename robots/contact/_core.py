@@ -258,3 +258,26 @@ def direction_array(k: int, directions) -> np.ndarray:
         if d is not None:
             out[i] = d
     return out
+
+
+def stick_preferred(solutions) -> int | None:
+    """The index of the solution the *stick preference* picks among several distinct consistent
+    ones (impact or force level), or None when it picks none.
+
+    It picks a solution only if every solution keeps the same toes in contact, none is a
+    continuum, and its sticking toes include every other solution's: the solutions differ only
+    in whether toes at rest stay at rest, and this one keeps at rest every toe that Coulomb's
+    law lets stay. At an impact that is the stated law itself (a toe sticks if its sticking
+    impulse is in the cone, slides otherwise); at the force level it is the limit of a stiff
+    tangential compliance (a toe at rest loads its tangential spring and slides only once that
+    force reaches the cone, so a consistent stick persists). Solutions that differ in which toes
+    leave, or whose sticking sets are not nested, stay undecided.
+    """
+    if len(solutions) < 2 or any(getattr(s, "continuum", False) for s in solutions):
+        return None
+    contact = {frozenset(i for i, lab in enumerate(s.labels) if lab != LEAVE) for s in solutions}
+    if len(contact) != 1:
+        return None
+    sticks = [frozenset(i for i, lab in enumerate(s.labels) if lab == STICK) for s in solutions]
+    best = [j for j, st in enumerate(sticks) if all(st >= other for other in sticks)]
+    return best[0] if len(best) == 1 else None

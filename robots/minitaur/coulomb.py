@@ -21,8 +21,8 @@ Rigid point toes on a flat ground, one-sided, with Coulomb friction mu (paramete
   function of the state);
 * after every event the force level picks the consistent contact set, 0 <= lambda_n _|_ a_n >= 0
   with Coulomb's law, by :func:`robots.contact.force.contact_forces` (all labellings enumerated;
-  no solution (Painleve) or several distinct accelerations: the event's outcome is undefined and
-  the simulation stops with that failure, never a silent pick);
+  no solution (Painleve) or several distinct accelerations that the stick preference below does
+  not decide: the event's outcome is undefined and the simulation stops with that failure);
 * *liftoff* only when a normal force reaches zero; *stick -> slip* when the sticking force
   reaches the cone, mu^2 lambda_n^2 - |lambda_t|^2 = 0; *slip -> stick* by the rule below.
 
@@ -53,9 +53,11 @@ Rules where rigid Coulomb friction is silent (stated, since the law is not uniqu
   velocity, ONSET_SPEED s (2 mm/s, above the capture speed so that a toe which then slows down
   is captured, never passes through zero speed), by the smallest impulse that keeps every other
   contact toe's constraint (energy change ~ 1/2 m_eff ONSET_SPEED^2 ~ 1e-7 J). From there the friction
-  is mu lambda_n against the actual slip velocity. The force level is solved at the kicked
-  state: it must find the toe sliding consistently (the onset is admissible only if the toe
-  then accelerates along s, as force.py checks).
+  is mu lambda_n against the actual slip velocity. The onset is admissible only if the toe
+  then accelerates along s (force.py checks it before the kick), and the kicked state is
+  checked again: the kick's velocity moves the controller's torques through its damping terms
+  (0.8 N m for a 2 mm/s kick, measured), so if a contact toe is then pulled or a sticking one
+  is outside its cone, the outcome is undefined and the run stops naming it.
 * **Return to stick (slip -> stick).** The slip speed reaching zero is two conditions in 3-D
   and the direction is undefined there. The rule: the toe is captured when its slip speed falls
   to STICK_SPEED (1 mm/s), by a plastic tangential impulse that stops it while every other toe
@@ -67,13 +69,25 @@ Rules where rigid Coulomb friction is silent (stated, since the law is not uniqu
   The same threshold holds after every event: a contact toe slower than STICK_SPEED is at rest
   for the force level, and the outcome's reset stops it exactly if it sticks (a plastic
   impulse over the outcome's labelling: zero for toes already at rest) or kicks it if it slides.
+* **Several consistent outcomes: the stick preference** (:func:`robots.contact._core.stick_preferred`).
+  Rigid Coulomb friction with several toes is not always unique (Painleve): after an event
+  both "LB sticks" and "LB slides" can satisfy every condition, each with its own acceleration
+  (or post-impact velocity). When the outcomes keep the same toes in contact and one keeps at
+  rest every toe that any other keeps at rest, that one is taken: at an impact this is the
+  stated law (stick if the sticking impulse is in the cone); at the force level it is the limit
+  of a stiff tangential compliance (a resting toe loads its tangential spring and slides only
+  once that force reaches the cone, so a consistent stick persists; the compliant ground and
+  MuJoCo's soft friction both behave so). The branch name ends in ``stick-preferred``, and
+  the reports count such events (``contact.stick_preferred_events``). Outcomes that differ in
+  which toes leave, or whose sticking sets are not nested, remain undefined.
 * **Slip direction while sliding**: s = u_t / sqrt(|u_t|^2 + SLIP_REGULARISATION^2), exact
   Coulomb to (1e-7 / 1e-4)^2 = 1e-6 relative above the onset speed; the regularisation only
   keeps the vector field finite should a slip speed pass through zero.
 
 What is not covered: simultaneous slip onsets of two toes after one event (their sticking forces
-are coupled), and impacts or force levels with no or several consistent outcomes; they stop the
-simulation with a named failure (OutcomeUndefined) rather than guess.
+are coupled), and impacts or force levels with no consistent outcome or several that the stick
+preference does not decide; they stop the simulation with a named failure (OutcomeUndefined)
+rather than guess.
 
 Mode names: ``"<contact toes>/<stance legs>"``, a contact toe written ``LEG:stick`` or
 ``LEG:slip`` (``"LF:stick+RB:slip/LF+RB"``), ``air`` / ``swing`` for empty sets and ``flight``
@@ -88,6 +102,7 @@ from typing import Mapping, Sequence
 import casadi as ca
 import numpy as np
 
+from robots.contact._core import stick_preferred
 from robots.contact.force import contact_forces
 from robots.contact.impact import touchdown_impact
 from robots.minitaur import casadi_dynamics as cd
@@ -102,6 +117,8 @@ IMPACT_REST_SPEED = 1.0e-5    #: m/s, a toe sliding into an impact slower than t
 GRAZING_SPEED = 1e-8          #: m/s, a toe at the ground leaving slower than this is a force-level candidate
 TOGETHER_GAP = 1e-9           #: m, an air toe this close to the ground lands with the one that touches down
 SOLVE_TOL = 1e-9              #: relative tolerance of the impact and force-level consistency checks
+#: Marks a branch whose outcome the stick preference chose among several consistent ones.
+PREFERRED = "stick-preferred"
 
 
 # ----------------------------------------------------------------------------------------------
@@ -326,12 +343,14 @@ def _tangential(J, legs_all, legs):
     return np.vstack([J[3 * legs_all.index(l) + k] for l in legs for k in (0, 1)]) if legs else np.zeros((0, J.shape[1]))
 
 
-def force_level(h, x, p, candidates, stance, where: str) -> dict[str, str]:
-    """The consistent contact set at state x among the toes ``candidates`` (on the ground with
-    zero normal speed): leg -> stick/slip for the toes that stay (the others leave). Raises
-    OutcomeUndefined (Painleve: none, or several distinct accelerations)."""
+def force_level(h, x, p, candidates, stance, where: str) -> tuple[dict[str, str], bool]:
+    """(labels, preferred): the consistent contact set at state x among the toes ``candidates``
+    (on the ground with zero normal speed), leg -> stick/slip for the toes that stay (the others
+    leave); ``preferred`` when several distinct accelerations were consistent and the stick
+    preference (:func:`robots.contact._core.stick_preferred`) picked one. Raises
+    OutcomeUndefined (Painleve: none, or several that the preference does not decide)."""
     if not candidates:
-        return {}
+        return {}, False
     M, b, tau, J, drift, _, vel = _terms(h, stance)(x, p)
     legs = list(h.legs)
     cand = [l for l in legs if l in candidates]
@@ -341,12 +360,15 @@ def force_level(h, x, p, candidates, stance, where: str) -> dict[str, str]:
                          np.array([d[3 * legs.index(l) + 2] for l in cand]),
                          np.array([d[3 * legs.index(l) + k] for l in cand for k in (0, 1)]),
                          v, float(h.parameter(p, "friction")), slip_speed_tol=STICK_SPEED, tol=SOLVE_TOL)
-    if res.kind != "unique":
+    labels, preferred = res.labels, False
+    if res.kind == "non_unique" and (j := stick_preferred(res.solutions)) is not None:
+        labels, preferred = res.solutions[j].labels, True
+    elif res.kind != "unique":
         detail = ("no labelling is consistent (Painleve inconsistency)" if res.kind == "inconsistent" else
                   f"{len(res.solutions)} distinct consistent accelerations "
-                  f"({[s.labels for s in res.solutions]})")
+                  f"({[s.labels for s in res.solutions]}) that the stick preference does not decide")
         raise OutcomeUndefined(f"force level after {where} over {cand}: {detail}")
-    return {leg: (STICK if lab == "stick" else SLIP) for leg, lab in zip(cand, res.labels) if lab != "leave"}
+    return {leg: (STICK if lab == "stick" else SLIP) for leg, lab in zip(cand, labels) if lab != "leave"}, preferred
 
 
 def _resting_slides(h, x, p, labels, stance):
@@ -365,6 +387,26 @@ def _numeric_reset(h, key, build):
     return lambda x, p: np.asarray(fn(x, p), dtype=float).reshape(-1)
 
 
+def _inconsistency(h, x, p, labels, stance) -> str | None:
+    """None if at state x the forces of the mode (``labels``, ``stance``) satisfy its labels (no
+    contact toe pulled, every sticking toe inside the cone, to SOLVE_TOL of the weight);
+    otherwise what fails."""
+    def make():
+        xs, ps = ca.SX.sym("x", h.nq + h.nv), ca.SX.sym("p", len(h.parameters))
+        return ca.Function("coulomb_forces", [xs, ps], [dynamics(h, xs, ps, labels, stance)[1]])
+    lam = np.asarray(h._cached(("coulomb_forces", mode_name(labels, stance, h.legs)), make)(x, p),
+                     dtype=float).reshape(-1, 3)
+    mu = float(h.parameter(p, "friction"))
+    tol = SOLVE_TOL * h.params.total_mass_kg * h.params.gravity_m_s2
+    for j, leg in enumerate(_contact_legs(h, labels)):
+        if lam[j, 2] < -tol:
+            return f"{leg} would be pulled (normal force {lam[j, 2]:.3g} N)"
+        if labels[leg] == STICK and np.hypot(lam[j, 0], lam[j, 1]) > mu * lam[j, 2] + tol:
+            return (f"{leg} would stick outside the cone (|F_t| / (mu F_n) = "
+                    f"{np.hypot(lam[j, 0], lam[j, 1]) / (mu * lam[j, 2]):.4g})")
+    return None
+
+
 def _impact_code(labels_by_leg):
     return ",".join(f"{leg}={lab}" for leg, lab in labels_by_leg)
 
@@ -372,7 +414,7 @@ def _impact_code(labels_by_leg):
 def _parse_branch(name):
     """(parent, impact labels or None, next mode, onset legs) of a branch name
     ``"<parent> [LF=stick,RB=slide] -> <mode> onset LB+RB"`` (bracket and onset optional)."""
-    m = re.fullmatch(r"(\S+)(?: \[([^\]]*)\])? -> (\S+)(?: onset (\S+))?", name)
+    m = re.fullmatch(r"(\S+)(?: \[([^\]]*)\])? -> (\S+)(?: onset (\S+))?(?: " + PREFERRED + ")?", name)
     if m is None:
         raise KeyError(f"not a coulomb branch name: {name!r}")
     impact = None if m.group(2) is None else [tuple(t.split("=")) for t in m.group(2).split(",") if t]
@@ -427,9 +469,9 @@ class _Event:
 
     def choose(self, x, p) -> str:
         h = self.h
-        impact = None
+        impact, impact_preferred = None, False
         if self.kind == "touchdown":
-            impact = self._solve_impact(x, p)
+            impact, impact_preferred = self._solve_impact(x, p)
         base_key = (self.mode, self.name, None if impact is None else tuple(impact))
         x1 = _numeric_reset(h, ("base",) + base_key, self.base_reset(impact))(x, p)
         candidates = tuple(self.base_labels(impact))
@@ -442,14 +484,26 @@ class _Event:
                                 and abs(vel[3 * h.legs.index(l) + 2]) <= GRAZING_SPEED)
         where = f"{self.mode}.{self.name}"
         stance = self.next_stance()
-        labels = force_level(h, x1, p, candidates, stance, where)
+        labels, preferred = force_level(h, x1, p, candidates, stance, where)
+        preferred = preferred or impact_preferred
         onsets = _resting_slides(h, x1, p, labels, stance)
         if len(onsets) > 1:
             raise OutcomeUndefined(f"{where}: toes {list(onsets)} start to slide from rest together "
                                    f"(coupled slip onsets are not modelled)")
         name = self.name + ("" if impact is None else f" [{_impact_code(impact)}]")
         name += f" -> {mode_name(labels, stance, h.legs)}"
-        return name + (f" onset {'+'.join(onsets)}" if onsets else "")
+        name += f" onset {'+'.join(onsets)}" if onsets else ""
+        name += f" {PREFERRED}" if preferred else ""
+        if onsets:
+            # the kick's velocity changes the controller's torques (its damping terms): the
+            # outcome holds only if the kicked state still satisfies its labels (measured: a
+            # 2 mm/s kick moved the torques by 0.8 N m and put a sticking toe at 1.05 of its cone)
+            kicked = _numeric_reset(h, ("branch", self.mode, name), self.branch(name).reset)(x, p)
+            reason = _inconsistency(h, kicked, p, labels, stance)
+            if reason is not None:
+                raise OutcomeUndefined(f"after the slip-onset kick of {'+'.join(onsets)}, {reason}: "
+                                       f"the onset rule is not consistent here")
+        return name
 
     def _solve_impact(self, x, p):
         h = self.h
@@ -479,28 +533,34 @@ class _Event:
             res = touchdown_impact(M, _rows(J, legs, cand, 2), _tangential(J, legs, cand), v,
                                    float(h.parameter(p, "friction")), slip_speed_tol=IMPACT_REST_SPEED,
                                    tol=SOLVE_TOL, slip_rule="post")
+            if res.kind == "multiple":
+                raise OutcomeUndefined(f"{where}: {len(res.solutions)} distinct post-impact velocities over {cand} "
+                                       f"under the post-impact slip rule ({[s.labels for s in res.solutions]})")
             if res.kind == "unique":
                 dirs = res.solutions[0].slip_directions
                 return [(l, f"post:{float(np.arctan2(dirs[i][1], dirs[i][0])):.17g}" if lab == "slide" else lab)
-                        for i, (l, lab) in enumerate(zip(cand, res.labels))]
+                        for i, (l, lab) in enumerate(zip(cand, res.labels))], False
         if res.kind == "none":
             raise OutcomeUndefined(f"{where}: no impact over {cand} is consistent with the stated law "
                                    f"(sliding along the pre-impact velocity, along the sticking impulse, "
                                    f"or against the post-impact slip)")
-        if res.kind != "unique":
+        chosen, preferred = (res.solutions[0] if res.kind == "unique" else None), False
+        if res.kind != "unique" and (j := stick_preferred(res.solutions)) is not None:
+            chosen, preferred = res.solutions[j], True
+        if chosen is None:
             raise OutcomeUndefined(f"{where}: {len(res.solutions)} distinct post-impact velocities over {cand} "
-                                   f"({[s.labels for s in res.solutions]})")
+                                   f"({[s.labels for s in res.solutions]}) that the stick preference does not decide")
         u = vel.reshape(-1)
         out = []
-        for i, (l, lab) in enumerate(zip(cand, res.labels)):
+        for i, (l, lab) in enumerate(zip(cand, chosen.labels)):
             j = legs.index(l)
             ut = u[3 * j:3 * j + 2]
             speed = float(np.hypot(*ut))
             if lab == "slide" and (speed <= IMPACT_REST_SPEED or (
-                    along_stick and float(res.solutions[0].slip_directions[i] @ ut) < (1 - 1e-9) * speed)):
+                    along_stick and float(chosen.slip_directions[i] @ ut) < (1 - 1e-9) * speed)):
                 lab = "slide0"   # slides along its sticking impulse (at rest before, or the fallback)
             out.append((l, lab))
-        return out
+        return out, preferred
 
     def branch(self, name) -> Guard:
         parent, impact, next_mode, onsets = _parse_branch(name)

@@ -46,7 +46,9 @@ def diagnostics(h: MinitaurRobot, trajectory, params: Mapping[str, float]) -> di
     compliant law keeps it < 1), ``sliding`` (per toe and interval, compliant only: where
     |u_t| > ground.SLIDING_RATIO v_s, friction within 1 % of the cone; coulomb: where the mode
     labels the toe ``slip``; the pinned toes cannot slide), ``max_creep_speed_m_s`` (compliant:
-    the largest tangential toe speed while not sliding; coulomb: of a sticking toe, ~0), ``events_per_hop`` (events / apexes) and ``max_events_per_hop``, ``admissible``
+    the largest tangential toe speed while not sliding; coulomb: of a sticking toe, ~0), ``events_per_hop`` (events / apexes) and ``max_events_per_hop``,
+    ``stick_preferred_events`` (coulomb: events whose outcome the stick preference of
+    :func:`robots.contact._core.stick_preferred` chose among several consistent ones), ``admissible``
     (no pull beyond -1e-9 N and utilisation <= 1). These replace the former top-level
     ``min_normal_force`` and ``min_normal_force_at``.
 
@@ -83,25 +85,15 @@ def diagnostics(h: MinitaurRobot, trajectory, params: Mapping[str, float]) -> di
                     mu_all = max(mu_all, ratio)
                 if f[2] >= floor:
                     mu_needed = max(mu_needed, ratio)
-            if coulomb:
+            if compliant or coulomb:
+                # a toe slides where the mode labels it so (coulomb) or where its tangential speed
+                # passes SLIDING_RATIO v_s (compliant); elsewhere its speed is creep
                 _, vel = h.toe_state(*h.split(x), list(stance))
                 vel = np.asarray(vel)
                 for j, leg in enumerate(stance):
                     speed = float(np.hypot(vel[0, j], vel[1, j]))
-                    if labels[leg] == "slip":
-                        span = open_slides.setdefault(leg, {"leg": leg, "start": float(t), "max_speed_m_s": 0.0})
-                        span["end"] = float(t)
-                        span["max_speed_m_s"] = max(span["max_speed_m_s"], speed)
-                    else:
-                        creep = max(creep, speed)
-                        if leg in open_slides:
-                            sliding.append(open_slides.pop(leg))
-            if compliant:
-                _, vel = h.toe_state(*h.split(x), list(stance))
-                vel = np.asarray(vel)
-                for j, leg in enumerate(stance):
-                    speed = float(np.hypot(vel[0, j], vel[1, j]))
-                    if speed > SLIDING_RATIO * slip_speed:
+                    slides = (labels[leg] == "slip") if coulomb else (speed > SLIDING_RATIO * slip_speed)
+                    if slides:
                         span = open_slides.setdefault(leg, {"leg": leg, "start": float(t), "max_speed_m_s": 0.0})
                         span["end"] = float(t)
                         span["max_speed_m_s"] = max(span["max_speed_m_s"], speed)
@@ -113,9 +105,10 @@ def diagnostics(h: MinitaurRobot, trajectory, params: Mapping[str, float]) -> di
             if leg not in stance:
                 sliding.append(open_slides.pop(leg))
     sliding += list(open_slides.values())
-    impulses = []
+    impulses, preferred = [], None
     if coulomb:
-        from robots.minitaur.coulomb import event_impulses
+        from robots.minitaur.coulomb import PREFERRED, event_impulses
+        preferred = sum(1 for e in trajectory.events if e.guard.endswith(" " + PREFERRED))
         for e in trajectory.events:
             impulses += [float(imp[2]) for _, imp in event_impulses(h, e, p)]
     elif not compliant:
@@ -146,6 +139,8 @@ def diagnostics(h: MinitaurRobot, trajectory, params: Mapping[str, float]) -> di
         "max_creep_speed_m_s": creep if (compliant or coulomb) else None,
         "events_per_hop": len(trajectory.events) / apex_count if apex_count else float(len(trajectory.events)),
         "max_events_per_hop": max(per_hop) if per_hop else 0,
+        # coulomb: events whose outcome the stick preference chose among several consistent ones
+        "stick_preferred_events": preferred,
     }
     contact["admissible"] = bool((contact["min_normal_force_N"] is None or contact["min_normal_force_N"] >= -1e-9)
                                  and (contact["min_normal_impulse_Ns"] is None or contact["min_normal_impulse_Ns"] >= -1e-9)

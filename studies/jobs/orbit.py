@@ -165,6 +165,8 @@ def format_contact(contact: dict) -> str:
             f"min touchdown impulse {g('min_normal_impulse_Ns')} N s, friction utilisation "
             f"{g('max_friction_utilisation')}, sliding toes {'+'.join(slides) or 'none'}, "
             f"{g('events_per_hop', '.3g')} events/hop"
+            + (f", {contact['stick_preferred_events']} decided by the stick preference"
+               if contact.get("stick_preferred_events") else "")
             + ("" if contact.get("admissible", True) else "  INADMISSIBLE: the ground pulls or friction exceeds mu"))
     return line
 

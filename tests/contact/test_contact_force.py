@@ -53,3 +53,24 @@ def test_sticking_box_guards_and_liftoff():
     lift = np.array([0.0, 0.0, 40.0, 0.0, 0.0, 0.0])
     r = contact_forces(t.M, t.h, lift, t.J_n, t.J_t, t.drift_n, t.drift_t, v, 0.6)
     assert r.labels == (LEAVE,)
+
+
+def test_stick_preference_picks_only_a_dominant_sticking_set():
+    from types import SimpleNamespace as S
+
+    from robots.contact._core import stick_preferred
+
+    def sols(*labellings, continuum=False):
+        return [S(labels=lab, continuum=continuum) for lab in labellings]
+
+    # the robot's case: LB may stick or slide, LF sticks and RB slides in both
+    assert stick_preferred(sols((STICK, SLIDE, SLIDE), (STICK, STICK, SLIDE))) == 1
+    assert stick_preferred(sols((SLIDE, SLIDE), (STICK, SLIDE), (STICK, STICK))) == 2
+    # not nested (one toe or the other sticks): undecided
+    assert stick_preferred(sols((STICK, SLIDE), (SLIDE, STICK))) is None
+    # the solutions differ in which toes stay (Painleve's contact-or-leave): undecided
+    assert stick_preferred(sols((STICK, LEAVE), (STICK, SLIDE))) is None
+    assert stick_preferred(sols((LEAVE,), (STICK,))) is None
+    # a continuum of motions, or a single solution: nothing to pick
+    assert stick_preferred(sols((STICK,), (SLIDE,), continuum=True)) is None
+    assert stick_preferred(sols((STICK,))) is None

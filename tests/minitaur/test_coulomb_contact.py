@@ -184,6 +184,58 @@ def test_fixed_point_at_the_defaults_exits_3_naming_the_fall(capsys):
     assert "contact = coulomb" in line and "Traceback" not in err
 
 
+def test_several_consistent_outcomes_the_stick_preference_and_the_kick_check():
+    """A state met in a run (tests/minitaur/data): a sliding RB toe is captured, and then rigid
+    Coulomb friction has two consistent force levels, LB sticking or LB sliding (RB slides from
+    rest in both). Both are checked against Coulomb's law here, independently of the solver's own
+    checks; the stick preference takes the one with LB sticking. That outcome needs RB's slip
+    onset kick, and at the kicked state LB's sticking force is outside its cone (the kick moves
+    the controller's damping torques), so the event's outcome is undefined: a named stop, where
+    the run went on with LB sticking beyond its cone before the check existed."""
+    import json
+    from pathlib import Path
+
+    from robots.contact._core import stick_preferred
+    from robots.contact.force import contact_forces
+    from stability.system import OutcomeUndefined
+
+    data = json.loads((Path(__file__).parent / "data" / "coulomb_nonunique_capture.json").read_text())
+    model = get_model("minitaur", contact="coulomb")
+    params = model.resolve(data["parameters"])
+    p, x = model.vector(params), np.array(data["x"])
+    h = hybrid_of(model).robot
+    mu = params["friction"]
+    event = next(g for g in model.system.modes[data["mode"]].guards if g.name == data["guard"])
+    impl = event.choose.__self__
+    x1 = coulomb._numeric_reset(h, ("base", impl.mode, impl.name, None), impl.base_reset(None))(x, p)
+    stance = impl.next_stance()
+    M, b, tau, J, drift, _, vel = coulomb._terms(h, stance)(x1, p)
+    legs = list(h.legs)
+    d = np.asarray(drift).reshape(-1)
+    J = np.asarray(J)
+    res = contact_forces(np.asarray(M), np.asarray(b).reshape(-1), np.asarray(tau).reshape(-1),
+                         coulomb._rows(J, legs, legs, 2), coulomb._tangential(J, legs, legs), d[2::3],
+                         np.array([d[3 * i + k] for i in range(len(legs)) for k in (0, 1)]),
+                         x1[h.nq:], mu, slip_speed_tol=coulomb.STICK_SPEED, tol=coulomb.SOLVE_TOL)
+    assert res.kind == "non_unique"
+    assert sorted(s.labels for s in res.solutions) == [("stick", "slide", "slide"), ("stick", "stick", "slide")]
+    u = np.asarray(vel).reshape(-1, 3)
+    for s in res.solutions:
+        a = s.a
+        acc = (J @ a).reshape(-1, 3) + d.reshape(-1, 3)        # the toes' accelerations
+        for i, lab in enumerate(s.labels):
+            assert s.lam_n[i] > 1.0 and abs(acc[i, 2]) < 1e-6       # loaded, and stays on the ground
+            assert np.hypot(*u[i, :2]) < coulomb.STICK_SPEED       # every toe at rest after the capture
+            if lab == "stick":
+                assert np.abs(acc[i, :2]).max() < 1e-6 and np.hypot(*s.lam_t[i]) <= mu * s.lam_n[i]
+            else:                                                   # full friction, opposing the slip that starts
+                assert np.hypot(*s.lam_t[i]) == pytest.approx(mu * s.lam_n[i], rel=1e-9)
+                assert float(s.lam_t[i] @ acc[i, :2]) <= 1e-9
+    assert res.solutions[stick_preferred(res.solutions)].labels == ("stick", "stick", "slide")
+    with pytest.raises(OutcomeUndefined, match=r"slip-onset kick of RB, LB would stick outside the cone"):
+        event.choose(x, p)
+
+
 @pytest.mark.slow
 def test_coulomb_map_jacobian_matches_finite_differences_and_saltation():
     """One hop of the rigid Coulomb robot from a tilted start (no simultaneous touchdown): 25
