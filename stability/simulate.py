@@ -49,6 +49,12 @@ SUBSAMPLES = 4            #: guard samples per solver step (catches a zero cross
 DEFAULT_MAX_STEP = 0.05   #: s, integrated modes; with SUBSAMPLES, guards sampled at least every 12.5 ms
 CLOSED_FORM_STEP = 0.01   #: s, closed-form modes (steps cost no integration): guards every 2.5 ms
 EPS_TIME = 1e-15          #: s, the event time resolution asked of Brent's method
+#: Solver steps one mode may take before the run stops as stalled. Measured (Dec 2026, DOP853):
+#: the robot's longest mode took 1944 steps on the stiff compliant ground, 116 pinned, 386 on
+#: the rigid Coulomb ground's first hop; a rigid
+#: Coulomb robot run sat for 10 minutes in one slip mode without advancing (its dynamics near
+#: singular), which this turns into a named failure instead of a hang.
+MAX_STEPS_PER_MODE = 200_000
 
 
 @dataclass
@@ -273,10 +279,17 @@ def _integrate_mode(num, mode_name, mode, x, p, t, t_max, disarmed, rate_of,
     ts, xs = [np.array([t])], [x[None, :].copy()]
     dense_t, dense_x = [], []
     values = all_guards(x, p) - offsets()
+    steps, t_entry = 0, t
     while True:
         message = solver.step()
         if solver.status == "failed":
             raise SimulationError(f"integration failed in mode {mode_name!r} at t = {solver.t:.6g} s: {message}")
+        steps += 1
+        if steps > MAX_STEPS_PER_MODE:
+            raise SimulationError(f"integration stalled in mode {mode_name!r}: {steps - 1} solver steps from "
+                                  f"t = {t_entry:.6g} s reached only t = {solver.t:.6g} s (mean step "
+                                  f"{(solver.t - t_entry) / (steps - 1):.3g} s): the dynamics are stiff or "
+                                  f"singular there")
         t0, t1 = solver.t_old, solver.t
         sol = solver.dense_output()
         grid = np.linspace(t0, t1, SUBSAMPLES + 1)

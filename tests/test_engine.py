@@ -167,3 +167,20 @@ def test_sequence_change_during_newton_is_reported_and_followed():
     assert fp.z[0] == pytest.approx(h_star, rel=1e-11)
     s = math.sqrt(2 * g * h_star)
     assert fp.multipliers[0].value.real == pytest.approx(kappa**2 * e * (e * s + b) / s, rel=1e-10)
+
+
+def test_a_mode_that_stops_advancing_is_a_named_failure(monkeypatch):
+    """x' = -1e9 (x - 1): explicit steps of ~1e-9 s, so 1 s of it never ends in practice; past
+    MAX_STEPS_PER_MODE solver steps the run stops with a failure naming the mode and the stall."""
+    import importlib
+
+    from stability import SimulationError, simulate
+
+    monkeypatch.setattr(importlib.import_module("stability.simulate"), "MAX_STEPS_PER_MODE", 2000)
+    stiff = HybridSystem("stiff", (Variable("x"),), (Variable("k"),),
+                         {"relax": Mode("relax", lambda x, p: ca.vertcat(-p[0] * (x[0] - 1.0)), ())})
+    with pytest.raises(SimulationError, match=r"stalled in mode 'relax': 2000 solver steps from t = 0 s"):
+        simulate(stiff, np.array([0.0]), np.array([1e9]), "relax", t_max=1.0)
+    # the same system, not stiff, integrates to the end well within the cap
+    traj = simulate(stiff, np.array([0.0]), np.array([1.0]), "relax", t_max=1.0)
+    assert traj.segments[-1].t[-1] == pytest.approx(1.0) and abs(traj.final_state[0] - (1 - math.exp(-1))) < 1e-8
