@@ -64,8 +64,9 @@ def _study_ground(args, gait, calibration) -> tuple[str | None, dict]:
     fixed = parse_sets(args.set)
     if "kst" in fixed:
         raise UsageError(f"--set kst={fixed['kst']}: this study varies kst (--vary kst=START:STOP:COUNT)")
-    options = {} if args.contact is None else {"contact": args.contact}
-    get_model("minitaur", gait=gait, calibration=calibration, **options).resolve(fixed)
+    from studies.jobs.robot_branch import branch_model
+
+    branch_model(gait, calibration, args.contact).resolve(fixed)
     return args.contact, fixed
 
 
@@ -255,10 +256,8 @@ def cmd_continuation(args) -> int:
 
 
 def cmd_cot(args) -> int:
-    from studies.jobs.cot import cot_study, format_cot
+    from studies.jobs.cot import GAITS, cot_study, format_cot
     from studies.store import write_json
-
-    from studies.jobs.cot import GAITS
 
     kst = _gains(args)
     contact, fixed = _study_ground(args, GAITS[0], args.calibration)

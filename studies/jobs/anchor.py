@@ -54,7 +54,7 @@ from stability import first_return
 from studies.analysis.fits import affine_fit
 from studies.analysis.robot_cycle import resample_arc
 from studies.jobs.orbit import find_orbit
-from studies.jobs.robot_branch import robot_branch
+from studies.jobs.robot_branch import branch_model, ground_record, robot_branch
 from studies.store import json_safe, versions
 
 #: The thresholds of a verdict (documented choices, the same for every gait and calibration).
@@ -258,13 +258,10 @@ def anchor_study(gait: str, kst_values: Sequence[float] = DEFAULT_KST, out_dir="
     out_dir = Path(out_dir)
     kst_values = [float(k) for k in kst_values]
     fixed = dict(fixed or {})
-    options = {} if contact is None else {"contact": contact}
-    first = get_model("minitaur", gait=gait, calibration=calibrations[0], **options)
-    result = {"gait": gait, "kst": kst_values, "contact": {"model": first.options["contact"],
-                                                          "friction": first.resolve(fixed)["friction"]},
+    result = {"gait": gait, "kst": kst_values, "contact": ground_record(gait, calibrations[0], contact, fixed),
               "fixed": fixed, "criteria": CRITERIA, "calibrations": {}, "versions": versions()}
     for cal in calibrations:
-        robot = get_model("minitaur", gait=gait, calibration=cal, **options)
+        robot = branch_model(gait, cal, contact)
         params = robot.resolve(fixed)
         rows = robot_branch(gait, cal, kst_values, out_dir / f"robot-{cal}", workers=workers, progress=progress,
                             check=check, contact=contact, fixed=fixed)

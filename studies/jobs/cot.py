@@ -14,8 +14,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Mapping, Sequence
 
-from robots.registry import get_model
-from studies.jobs.robot_branch import robot_branch
+from studies.jobs.robot_branch import ground_record, robot_branch
 from studies.store import json_safe, versions
 
 GAITS = ("quadrupedal-fore-aft", "tripedal-fore-aft")
@@ -46,8 +45,6 @@ def cot_study(kst_values: Sequence[float] = DEFAULT_KST, out_dir="cot", calibrat
     out_dir = Path(out_dir)
     kst_values = [float(k) for k in kst_values]
     fixed = dict(fixed or {})
-    first = get_model("minitaur", gait=GAITS[0], calibration=calibration,
-                      **({} if contact is None else {"contact": contact}))
     branches = {g: robot_branch(g, calibration, kst_values, out_dir / g, workers=workers, progress=progress,
                                 check=check, contact=contact, fixed=fixed) for g in GAITS}
     rows = []
@@ -67,7 +64,7 @@ def cot_study(kst_values: Sequence[float] = DEFAULT_KST, out_dir="cot", calibrat
             rows.append(row)
     ratios = [x for x in (_ratios(q, t) for q, t in zip(branches[GAITS[0]], branches[GAITS[1]])) if x]
     return json_safe({"calibration": calibration, "kst": kst_values,
-                      "contact": {"model": first.options["contact"], "friction": first.resolve(fixed)["friction"]},
+                      "contact": ground_record(GAITS[0], calibration, contact, fixed),
                       "fixed": fixed, "gaits": list(GAITS), "rows": rows,
                       "branches": branches, "ratios": ratios,
                       "paper_claim": {"cost_ratio": PAPER_COST_RATIO, "speed_ratio": PAPER_SPEED_RATIO},

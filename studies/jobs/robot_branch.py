@@ -23,6 +23,17 @@ from studies.analysis.robot_cycle import robot_arc, sample_orbit
 from studies.jobs.sweep import load_sweep, run_sweep
 
 
+def branch_model(gait: str, calibration: str, contact: str | None = None):
+    """The robot model a branch is computed on (``contact`` None: the robot's default ground)."""
+    return get_model("minitaur", gait=gait, calibration=calibration, **({} if contact is None else {"contact": contact}))
+
+
+def ground_record(gait: str, calibration: str, contact: str | None, fixed: Mapping[str, float]) -> dict:
+    """What a study reports of its ground: ``{"model": contact model, "friction": mu}``."""
+    model = branch_model(gait, calibration, contact)
+    return {"model": model.options["contact"], "friction": model.resolve(fixed)["friction"]}
+
+
 def robot_branch(gait: str, calibration: str, kst_values: Sequence[float], out_dir, *,
                  fixed: Mapping[str, float] | None = None, workers: int = 1, progress: bool = False,
                  check: bool = True, contact: str | None = None) -> list[dict]:
@@ -36,7 +47,7 @@ def robot_branch(gait: str, calibration: str, kst_values: Sequence[float], out_d
     run_sweep("minitaur", [("kst", kst_values)], dict(fixed or {}), out_dir, workers=workers, progress=progress,
               model_options=options, check=check)
     _, records = load_sweep(out_dir)
-    model = get_model("minitaur", **options)
+    model = branch_model(gait, calibration, contact)
     rows = []
     for rec in (r["spectrum"] or {} for r in sorted(records, key=lambda r: r["point"])):
         kst = float(rec["values"]["kst"])
