@@ -75,13 +75,17 @@ class SolvePolicy:
     simulated from the model's start (the way a robot is started), and a simulation that
     fails on the way is the answer (no orbit from the start); 0: Newton starts from the model's
     initial guess and, if that fails and ``scan_fallback`` holds, the model's search range is
-    scanned. ``integrator_options`` are CVODES options for the map (None: the engine's);
+    scanned. ``integrator`` is the map's route (``stability.poincare.poincare_map``: "cvodes",
+    CasADi's CVODES with its sensitivities, or "variational", the engine's own Runge-Kutta
+    integration of the variational equations); ``integrator_options`` are its options (CVODES
+    options; "variational" reads their ``reltol`` / ``abstol``; None: the engine's);
     ``decay_hops`` > 0 adds the decay check of the slowest multiplier. Continuation defaults:
     ``continuation_method``, ``continuation_step`` (None: a tenth of the range).
     """
 
     settle_returns: int = 0
     scan_fallback: bool = True
+    integrator: str = "cvodes"
     integrator_options: Mapping[str, object] | None = None
     newton_tol: float = 1e-11
     fd_step: float = 1e-5

@@ -6,7 +6,11 @@
 * :func:`finite_difference_jacobian` - central differences of the map;
 * :func:`saltation_jacobian` - the classical product of flow Jacobians and
   saltation matrices S = DR + (f+ - DR f-) dg / (dg . f-), projected onto
-  the section along the flow;
+  the section along the flow. The flow Jacobians come from CVODES' forward
+  sensitivities for a CVODES map, and from SciPy's DOP853 on the variational
+  equation dPhi/dt = (df/dx) Phi (error-controlled on Phi too) for a map of
+  the ``variational`` route, so that neither check reuses the integration
+  it checks;
 * :func:`liouville_multiplier` - for a planar flow with a one-dimensional
   section: lambda = exp(sum of integral of div f dt) * prod det S
   (Liouville's formula), with the divergence integrated by quadrature
@@ -87,6 +91,32 @@ def _state_transition(pmap: PoincareMap, mode: str):
     return ca.Function("dPhi", [x, p, T], [ca.jacobian(phi(x, p, T), x)])
 
 
+#: Tolerances of the SciPy integration of the variational equation (state and Phi together).
+SALTATION_RTOL = 1e-12
+SALTATION_ATOL = 1e-12
+
+
+def _scipy_state_transition(pmap, mode: str, x, p, T: float) -> np.ndarray:
+    """dPhi/dx0 over ``T`` s by SciPy's DOP853 on (x, Phi), Phi' = A(x) Phi, or from the mode's
+    closed-form flow. The compiled f and df/dx are the variational route's (CasADi's AD of the
+    vector field; the finite-difference check covers them)."""
+    from .variational import _mode_functions
+    mf = _mode_functions(pmap.system, mode, pmap.compile)
+    nx = pmap.system.nx
+    if mf.closed_form:
+        return np.array(mf.derivatives(x, T, p)[1])
+
+    def rhs(_t, y):
+        f, fx, _ = mf.derivatives(y[:nx], p)
+        return np.concatenate([f, (fx @ y[nx:].reshape(nx, nx)).reshape(-1)])
+
+    y0 = np.concatenate([np.asarray(x, dtype=float), np.eye(nx).reshape(-1)])
+    sol = solve_ivp(rhs, (0.0, float(T)), y0, method="DOP853", rtol=SALTATION_RTOL, atol=SALTATION_ATOL)
+    if sol.status != 0:
+        raise RuntimeError(f"variational equation in mode {mode!r}: {sol.message}")
+    return sol.y[nx:, -1].reshape(nx, nx)
+
+
 def saltation_jacobian(pmap: PoincareMap, z, p, durations) -> np.ndarray:
     """Map Jacobian from flow Jacobians and saltation matrices (fixed nominal durations)."""
     num = numeric(pmap.system)
@@ -97,7 +127,10 @@ def saltation_jacobian(pmap: PoincareMap, z, p, durations) -> np.ndarray:
     M = sec.lift_jacobian(z, p)
     n = len(pmap.sequence)
     for i, tr in enumerate(pmap.sequence):
-        Phi = np.asarray(_state_transition(pmap, tr.mode)(x, p, value.durations[i]))
+        if hasattr(pmap, "_flow"):      # a CVODES map: CVODES' sensitivities
+            Phi = np.asarray(_state_transition(pmap, tr.mode)(x, p, value.durations[i]))
+        else:                           # the variational route: SciPy on the variational equation
+            Phi = _scipy_state_transition(pmap, tr.mode, x, p, value.durations[i])
         M = Phi @ M
         x_minus = x_events[:, i]
         key = (tr.mode, tr.guard)

@@ -14,34 +14,21 @@ import ctypes
 import os
 import sys
 from contextlib import contextmanager
-from dataclasses import dataclass
 
 import casadi as ca
 import numpy as np
 
 from .compiled import compile_functions, is_compiled, resolve_policy
+from .map_value import EVENT_TIME_STEP, MapError, MapValue
+from .variational import VariationalMap
 from .system import (HybridSystem, ModeSequence, Section, _identifier, as_vector, identity_reset,
                      numeric_section)
 
 
-class MapError(RuntimeError):
-    """The map could not be evaluated along its mode sequence."""
-
-
-#: s; the event rootfinders stop once Newton's step in the event time is below this.
-EVENT_TIME_STEP = 1e-12
 
 #: CVODES settings: Adams (non-stiff) was ~4x faster than BDF on the templates at equal accuracy.
 DEFAULT_INTEGRATOR = {"abstol": 1e-12, "reltol": 1e-12, "max_num_steps": 20000,
                       "linear_multistep_method": "adams"}
-
-
-@dataclass
-class MapValue:
-    z_next: np.ndarray
-    durations: np.ndarray            # s, one per segment
-    jacobian: np.ndarray | None = None             # dz_next/dz
-    parameter_jacobian: np.ndarray | None = None   # dz_next/dp
 
 
 class PoincareMap:
@@ -241,13 +228,24 @@ def quiet_casadi():
         os.close(devnull)
 
 
+#: The map's integration routes: CasADi integrators with CasADi's sensitivities (the plugin name,
+#: e.g. "cvodes"), or "variational" (stability.variational: an explicit Runge-Kutta method with
+#: the variational equations and implicit event derivatives, integrated outside CasADi).
+VARIATIONAL = "variational"
+
+
 def poincare_map(system: HybridSystem, section: Section, sequence: ModeSequence,
                  integrator: str = "cvodes", integrator_options: dict | None = None,
                  compile: str | None = None) -> PoincareMap:
-    """The :class:`PoincareMap` along ``sequence``, built once per system, section, sequence and
-    options (kept in ``system.derived``); building one costs more than evaluating it."""
+    """The map along ``sequence`` (a :class:`PoincareMap`, or for ``integrator="variational"`` a
+    :class:`stability.variational.VariationalMap` with the same interface), built once per system,
+    section, sequence and options (kept in ``system.derived``); building one costs more than
+    evaluating it."""
     policy = resolve_policy(compile)
     key = ("map", section, sequence, integrator, repr(sorted((integrator_options or {}).items())), policy)
     if key not in system.derived:
-        system.derived[key] = PoincareMap(system, section, sequence, integrator, integrator_options, policy)
+        if integrator == VARIATIONAL:
+            system.derived[key] = VariationalMap(system, section, sequence, integrator_options, policy)
+        else:
+            system.derived[key] = PoincareMap(system, section, sequence, integrator, integrator_options, policy)
     return system.derived[key]

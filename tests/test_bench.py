@@ -82,3 +82,24 @@ def test_hopper_compiled_vs_vm_benchmark(tmp_path, monkeypatch):
     assert abs(cc["multiplier"] - 0.79025736) < 1e-8 and cc["multiplier_abs_diff_vs_baseline"] < 1e-6
     assert all(v > 0 for v in r["compiled_over_vm"].values())
     assert "| VM |" in benchmark_compiled.format_table(r) and "| compiled |" in benchmark_compiled.format_table(r)
+
+
+def test_the_robot_headline_keys(fake_sections, monkeypatch):
+    # --quick: the robot sections are skipped and their headline numbers are None, not made up
+    from studies.benchmarks import robot_fixed_point as benchmark_robot_fixed_point, robot_map as benchmark_robot_map
+    from studies.benchmarks import scaling as benchmark_scaling
+    monkeypatch.setattr(benchmark_scaling, "measure", lambda quick: {**SCALING, "quick": quick})
+    quick = bench.run(quick=True)
+    assert quick["robot_map"] == {"ratio_vs_scipy_fd": None, "jacobian_cost_map_evaluations": None}
+    assert quick["robot_fixed_point"]["seconds_warm"] is None and "skipped" in quick["sections"]["robot_fixed_point"]
+    # full: the keys repeat what the sections measured
+    monkeypatch.setattr(benchmark_robot_map, "run", lambda **kw: {"ratio_vs_scipy_fd": 21.5,
+                                                                  "jacobian_cost_map_evaluations": 4.8})
+    monkeypatch.setattr(benchmark_robot_fixed_point.subprocess, "run", lambda *a, **k: type(
+        "P", (), {"returncode": 0, "stdout": json.dumps({"timings_s": {"newton": 2.0}, "checks": {}}), "stderr": ""})())
+    full = bench.run(quick=False)
+    assert full["robot_map"] == {"ratio_vs_scipy_fd": 21.5, "jacobian_cost_map_evaluations": 4.8}
+    rf = full["robot_fixed_point"]
+    assert rf["seconds_warm"] == full["sections"]["robot_fixed_point"]["runs"][-1]["seconds"]
+    assert rf["speedup_vs_reference"] == pytest.approx(benchmark_robot_fixed_point.REFERENCE_SECONDS / rf["seconds_warm"])
+    assert rf["reference"]["commit"] == "a2529f4"

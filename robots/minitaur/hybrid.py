@@ -72,7 +72,10 @@ ROBOT_INTEGRATOR = {**DEFAULT_INTEGRATOR, "abstol": 1e-12, "reltol": 1e-12, "max
 
 #: How the robot's orbits are found and checked (the jobs read this; see robots.model.SolvePolicy).
 SOLVE_POLICY = SolvePolicy(
-    settle_returns=SETTLING_HOPS, scan_fallback=False, integrator_options=ROBOT_INTEGRATOR, newton_tol=1e-11,
+    settle_returns=SETTLING_HOPS, scan_fallback=False, newton_tol=1e-11,
+    # the map by the variational equations (stability.variational): an exact Jacobian for ~5 map
+    # values instead of ~33-54 with CVODES' sensitivities (BENCHMARKS.md), at the same tolerances
+    integrator="variational", integrator_options=ROBOT_INTEGRATOR,
     fd_step=1e-5, decay_hops=25, decay_perturbation=1e-3, diagnostic_points=400,
     # pinned: 7-9 events a hop; compliant: ~12-15 (touchdown, sensed stance switch, swing switch and
     # liftoff per leg, apex); more than 40 in one hop is chatter (a Zeno execution), a failure
@@ -88,7 +91,9 @@ SOLVE_POLICY = SolvePolicy(
 #: sensitivities) fails on some stance segments (CV_CONV_FAILURE / CV_TOO_MUCH_WORK), an open item.
 COMPLIANT_INTEGRATOR = {**ROBOT_INTEGRATOR, "max_num_steps": 200000, "linear_multistep_method": "bdf",
                         "nonlinear_solver_iteration": "newton"}
-COMPLIANT_SOLVE_POLICY = replace(SOLVE_POLICY, integrator_options=COMPLIANT_INTEGRATOR)
+#: Its maps stay on CVODES: an explicit Runge-Kutta method would take steps of the contact's time
+#: constants.
+COMPLIANT_SOLVE_POLICY = replace(SOLVE_POLICY, integrator="cvodes", integrator_options=COMPLIANT_INTEGRATOR)
 
 
 def _missing_leg(text: str):

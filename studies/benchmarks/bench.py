@@ -10,7 +10,14 @@ Each section is its benchmark module's own measurement (see BENCHMARKS.md for wh
 4. the robot's map + exact Jacobian vs SciPy + Pinocchio + FD, with the map also built in the VM and
    compiled (``studies.benchmarks.robot_map``, policies never and always): several minutes
    (the orbit is found first), so ``--quick`` skips it.
-5. sweep scaling over executors (``studies.benchmarks.scaling``, its quick grid under ``--quick``).
+5. ``tripedal fixed-point minitaur`` (pinned, every check) twice as separate processes, the second
+   warm, against the stored reference time (``studies.benchmarks.robot_fixed_point``): a few
+   minutes, skipped under ``--quick``.
+6. sweep scaling over executors (``studies.benchmarks.scaling``, its quick grid under ``--quick``).
+
+The robot's headline numbers are repeated at the top level under ``robot_map``
+(``ratio_vs_scipy_fd``, ``jacobian_cost_map_evaluations``) and ``robot_fixed_point``
+(``seconds_warm``, ``speedup_vs_reference``), None where their section was skipped.
 
 The machine's load average is recorded before and after: the numbers are wall times, and other
 work on the machine inflates them (the ratios of one section come from the same run).
@@ -61,7 +68,20 @@ def run(quick: bool = False, log=None) -> dict:
 
         section("robot_map", lambda: benchmark_robot_map.run(repeat=3, tripedal_fd=False, policies=("never", "always"),
                                                              log=lambda *a: say("robot map: " + " ".join(map(str, a)))))
+    if quick:
+        out["sections"]["robot_fixed_point"] = {"skipped": "--quick: two robot fixed-point runs take minutes"}
+    else:
+        from studies.benchmarks import robot_fixed_point as benchmark_robot_fixed_point
+
+        section("robot_fixed_point", lambda: benchmark_robot_fixed_point.run(
+            log=lambda *a: say("robot fixed point: " + " ".join(map(str, a)))))
     section("scaling", lambda: _scaling(quick))
+    rm, rf = out["sections"]["robot_map"], out["sections"]["robot_fixed_point"]
+    out["robot_map"] = {"ratio_vs_scipy_fd": rm.get("ratio_vs_scipy_fd"),
+                        "jacobian_cost_map_evaluations": rm.get("jacobian_cost_map_evaluations")}
+    out["robot_fixed_point"] = {"seconds_warm": rf.get("seconds_warm"),
+                                "speedup_vs_reference": rf.get("speedup_vs_reference"),
+                                "reference": rf.get("reference")}
     out["load_after"] = list(os.getloadavg())
     return json_safe(out)
 
@@ -86,6 +106,13 @@ def format_report(r: dict) -> str:
         from studies.benchmarks import robot_map as benchmark_robot_map
 
         parts.append(benchmark_robot_map.format_table(s["robot_map"]))
+    parts += ["", "## Robot fixed point, warm, vs the stored reference"]
+    if "skipped" in s["robot_fixed_point"]:
+        parts.append(f"skipped: {s['robot_fixed_point']['skipped']}")
+    else:
+        from studies.benchmarks import robot_fixed_point as benchmark_robot_fixed_point
+
+        parts.append(benchmark_robot_fixed_point.format_table(s["robot_fixed_point"]))
     parts += ["", "## Sweep scaling"]
     if "skipped" in s["scaling"]:
         parts.append(f"skipped: {s['scaling']['skipped']}")

@@ -6,12 +6,15 @@
 At the pronking fixed point z* of the apex return map (found as ``tripedal fixed-point`` finds it:
 ``studies.jobs.orbit.find_orbit``, here without its cross-checks and report):
 
-(a) tripedal: ``PoincareMap.with_jacobian`` along the orbit's mode sequence with the robot's CVODES
-    options (``robots.minitaur.hybrid.ROBOT_INTEGRATOR``: Adams, abstol = reltol = 1e-12): the map's
-    value and its exact Jacobian (forward sensitivities through the integrators, implicit function
-    theorem through the event rootfinders). Timed warm (median of ``--repeat`` calls, after the
-    Newton solve already built CasADi's derivative integrators); the first, cold call of Newton and
-    the map's build time are reported separately.
+(a) tripedal: ``with_jacobian`` of the map the robot's orbits use (its solve policy's route,
+    ``variational``: DOP853 with the variational equations and implicit event derivatives,
+    ``stability.variational``; abstol = reltol = 1e-12) along the orbit's mode sequence. Timed warm
+    (median of ``--repeat`` calls); the first, cold call of Newton and the map's build time are
+    reported separately. ``jacobian_cost_map_evaluations`` = map + Jacobian time / map value time.
+(a0) the CVODES route side by side (the route of every earlier commit, unchanged:
+    ``PoincareMap``, CVODES Adams with CasADi's forward sensitivities through the integrators and
+    the implicit function theorem through the event rootfinders, ``ROBOT_INTEGRATOR``), timed the
+    same way at the same point, and its Jacobian compared with (a)'s (``--no-cvodes`` skips it).
 (b) baseline: the return map evaluated with ``studies.benchmarks.baselines.scipy_robot`` (solve_ivp DOP853 over
     Pinocchio calls, one hop from the lifted section point to the next apex, then the section's
     projection; lift / project are the section's CasADi expressions as Functions, as
@@ -94,7 +97,7 @@ def _time_map_under(policy: str, system, section, fp, p, repeat: int, J_referenc
 
 def run(kst: float = 6.5, gait: str = "tripedal-vertical", calibration: str = "voltage", repeat: int = 3,
         step: float = 1e-5, rtol: float = 1e-12, atol: float = 1e-12, tripedal_fd: bool = True,
-        log=lambda *a: None, policies: tuple[str, ...] = ()) -> dict:
+        log=lambda *a: None, policies: tuple[str, ...] = (), cvodes: bool = True) -> dict:
     from robots.registry import get_model
     from stability.poincare import poincare_map
     from studies.benchmarks.baselines import scipy_robot as sr
@@ -124,9 +127,10 @@ def run(kst: float = 6.5, gait: str = "tripedal-vertical", calibration: str = "v
     out["tripedal_search_timings_s"] = rep["timings_s"]
     out["newton_map_jacobian_evaluations_s"] = rep["map_jacobian_evaluations_s"]
 
-    # (a) tripedal: map + exact Jacobian, warm
-    pmap = poincare_map(sys_, sec, fp.sequence, "cvodes", dict(ROBOT_INTEGRATOR))
-    log(f"(a) tripedal map + exact Jacobian x {repeat} ...")
+    # (a) tripedal: map + exact Jacobian, warm, by the route the robot's orbits use
+    route = model.solve.integrator
+    pmap = poincare_map(sys_, sec, fp.sequence, route, dict(ROBOT_INTEGRATOR))
+    log(f"(a) tripedal map ({route}) + exact Jacobian x {repeat} ...")
     times = []
     for _ in range(repeat):
         t0 = time.perf_counter()
@@ -139,13 +143,40 @@ def run(kst: float = 6.5, gait: str = "tripedal-vertical", calibration: str = "v
         pmap(fp.z, p, fp.durations)
         t_value.append(time.perf_counter() - t0)
     out["tripedal"] = {
-        "integrator_options": dict(ROBOT_INTEGRATOR),
+        "integrator": route, "integrator_options": dict(ROBOT_INTEGRATOR),
         "map_jacobian_s_median": statistics.median(times), "map_jacobian_s_all": times,
         "map_jacobian_first_cold_s": rep["map_jacobian_evaluations_s"][0] if rep["map_jacobian_evaluations_s"] else None,
         "map_value_s_median": statistics.median(t_value),
         "map_build_s": rep["timings_s"].get("map_build"),
         "residual_at_z": float(np.abs(mv.z_next - fp.z).max()),
     }
+    out["tripedal"]["jacobian_cost_map_evaluations"] = (out["tripedal"]["map_jacobian_s_median"]
+                                                        / out["tripedal"]["map_value_s_median"])
+    if cvodes and route != "cvodes":
+        log(f"(a0) the CVODES route x {repeat} ...")
+        t0 = time.perf_counter()
+        cmap = poincare_map(sys_, sec, fp.sequence, "cvodes", dict(ROBOT_INTEGRATOR))
+        build = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        cmap.with_jacobian(fp.z, p, fp.durations)
+        first = time.perf_counter() - t0
+        cj, cv = [], []
+        for _ in range(repeat):
+            t0 = time.perf_counter()
+            cmv = cmap.with_jacobian(fp.z, p, fp.durations)
+            cj.append(time.perf_counter() - t0)
+            t0 = time.perf_counter()
+            cmap(fp.z, p, fp.durations)
+            cv.append(time.perf_counter() - t0)
+        out["cvodes_route"] = {
+            "map_build_s": build, "map_jacobian_first_s": first,
+            "map_jacobian_s_median": statistics.median(cj), "map_value_s_median": statistics.median(cv),
+            "jacobian_cost_map_evaluations": statistics.median(cj) / statistics.median(cv),
+            "value_max_abs_diff_vs_tripedal": float(np.abs(cmv.z_next - mv.z_next).max()),
+            **_compare(mv.jacobian, cmv.jacobian),
+        }
+        out["cvodes_route"]["speedup_of_tripedal"] = (out["cvodes_route"]["map_jacobian_s_median"]
+                                                       / out["tripedal"]["map_jacobian_s_median"])
     exact_nonzero = _eigs_not_near_zero(J_exact)
     out["multipliers_not_near_zero_exact"] = exact_nonzero
     if policies:
@@ -200,6 +231,11 @@ def run(kst: float = 6.5, gait: str = "tripedal-vertical", calibration: str = "v
     }
     out["baseline_vs_exact"] = _compare(J_exact, J_fd)
     out["ratio_baseline_over_tripedal"] = out["baseline"]["map_jacobian_s"] / out["tripedal"]["map_jacobian_s_median"]
+    # the keys `tripedal bench --json` reports (issue 12)
+    out["ratio_vs_scipy_fd"] = out["ratio_baseline_over_tripedal"]
+    out["jacobian_cost_map_evaluations"] = out["tripedal"]["jacobian_cost_map_evaluations"]
+    if "cvodes_route" in out:
+        out["cvodes_route"]["ratio_vs_scipy_fd"] = out["baseline"]["map_jacobian_s"] / out["cvodes_route"]["map_jacobian_s_median"]
     for timing in out.get("policies", {}).values():
         timing["ratio_baseline_over_this"] = out["baseline"]["map_jacobian_s"] / timing["map_jacobian_s_median"]
 
@@ -233,10 +269,18 @@ def format_table(r: dict) -> str:
              f"period {fpd['period_s']:.6f} s, nz = {fpd['nz']}, Newton residual {fpd['residual']:.2e}",
              "",
              f"{'method':58s} {'time [s]':>10s}",
-             f"{'(a) tripedal map + exact Jacobian (CVODES Adams 1e-12), warm':58s} {t['map_jacobian_s_median']:10.3f}",
+             f"{'(a) tripedal map + exact Jacobian (%s, 1e-12), warm' % t.get('integrator', 'cvodes'):58s} {t['map_jacobian_s_median']:10.3f}",
+             f"{'    its cost in map values':58s} {t.get('jacobian_cost_map_evaluations', float('nan')):10.1f}",
              f"{'    first (cold) call in Newton':58s} {t['map_jacobian_first_cold_s'] or float('nan'):10.3f}",
              f"{'    map value only':58s} {t['map_value_s_median']:10.3f}",
              f"{'    map build (one-off)':58s} {t['map_build_s'] or float('nan'):10.3f}",
+             *([f"{'(a0) CVODES route (the earlier commits), map + Jacobian':58s} {r['cvodes_route']['map_jacobian_s_median']:10.3f}",
+                f"{'    its cost in map values':58s} {r['cvodes_route']['jacobian_cost_map_evaluations']:10.1f}",
+                f"{'    map value only':58s} {r['cvodes_route']['map_value_s_median']:10.3f}",
+                f"{'    (a) faster by':58s} {r['cvodes_route']['speedup_of_tripedal']:9.1f}x",
+                f"{'    Jacobian vs (a): max rel err':58s} {r['cvodes_route']['jacobian_max_rel_err']:10.2e}",
+                f"{'    multipliers vs (a): max |diff|':58s} {r['cvodes_route']['multipliers_max_abs_diff']:10.2e}"]
+               if "cvodes_route" in r else []),
              f"{'(b) SciPy DOP853 + Pinocchio, value + %d-hop central FD' % (b['hops'] - 1):58s} {b['map_jacobian_s']:10.3f}",
              f"{'    per hop (rtol %g, atol %g)' % (b['rtol'], b['atol']):58s} {b['mean_s_per_hop']:10.3f}"]
     if "tripedal_fd" in r:
@@ -295,11 +339,12 @@ def main(argv=None) -> int:
     ap.add_argument("--no-tripedal-fd", action="store_true", help="skip the reference FD of tripedal's map")
     ap.add_argument("--compare-compiled", action="store_true",
                     help="also time the map with its vector fields in the VM and compiled (a')")
+    ap.add_argument("--no-cvodes", action="store_true", help="skip (a0), the CVODES route side by side")
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args(argv)
     r = run(args.kst, args.gait, args.calibration, args.repeat, args.step, args.rtol, args.atol,
             tripedal_fd=not args.no_tripedal_fd, log=lambda *a: print("benchmark_robot_map:", *a, file=sys.stderr, flush=True),
-            policies=("never", "always") if args.compare_compiled else ())
+            policies=("never", "always") if args.compare_compiled else (), cvodes=not args.no_cvodes)
     if args.json:
         print(json.dumps(r, indent=2, default=_json_default))
     else:

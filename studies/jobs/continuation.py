@@ -33,7 +33,7 @@ def run_continuation(model_name: str, parameter: str, to: float, fixed: Mapping[
     if to == start_value:
         raise ValueError(f"--to {to!r} equals the start value of {parameter} ({start_value!r})")
     policy = model.solve
-    options: dict = {}
+    options: dict = {"integrator": policy.integrator}
     if policy.integrator_options is not None:
         options["integrator_options"] = dict(policy.integrator_options)
     method = method or policy.continuation_method

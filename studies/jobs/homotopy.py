@@ -35,7 +35,7 @@ def _print_step(step) -> None:
 
 
 def _path_options(model: Model) -> dict:
-    opts = {"tol": model.solve.newton_tol, "t_max": model.max_period, "integrator": "cvodes"}
+    opts = {"tol": model.solve.newton_tol, "t_max": model.max_period, "integrator": model.solve.integrator}
     if model.solve.integrator_options is not None:
         opts["integrator_options"] = dict(model.solve.integrator_options)
     return opts

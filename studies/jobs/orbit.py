@@ -37,7 +37,8 @@ SETTLE_RTOL = 1e-8
 
 def _options(model: Model, check: bool) -> dict:
     policy = model.solve
-    opts = {"t_max": model.max_period, "tol": policy.newton_tol, "check": check, "fd_step": policy.fd_step}
+    opts = {"t_max": model.max_period, "tol": policy.newton_tol, "check": check, "fd_step": policy.fd_step,
+            "integrator": policy.integrator}
     if policy.integrator_options is not None:
         opts["integrator_options"] = dict(policy.integrator_options)
     if check and policy.decay_hops > 0:

@@ -384,7 +384,7 @@ def run_sweep(model_name: str, varies: Sequence[tuple[str, Sequence[float]]], fi
         "parameters": fixed_params,
         "varied": [{"name": n, "start": float(v[0]), "stop": float(v[-1]), "count": int(v.size),
                     "values": [float(x) for x in v]} for n, v in varies],
-        "tolerances": {"newton_tol": model.solve.newton_tol, "fd_step": model.solve.fd_step, "integrator": "cvodes",
+        "tolerances": {"newton_tol": model.solve.newton_tol, "fd_step": model.solve.fd_step, "integrator": model.solve.integrator,
                        "integrator_options": dict(model.solve.integrator_options or DEFAULT_INTEGRATOR), "simulation": dict(SIM_TOLERANCES),
                        "zero_band": ZERO_BAND, "t_max_s": model.max_period},
         "line_length": lines_len,

@@ -110,8 +110,14 @@ def test_tripedal_vertical_pronking_orbit_and_its_checks(voltage):
     ch = rep["checks"]
     assert not ch["piecewise_smooth"] and ch["simulation_mode_sequence_matches"]
     assert ch["map_vs_simulation_max_abs_err"] < 1e-7
-    assert ch["jacobian_fd_max_rel_err"] < 1e-5
-    assert ch["multipliers_fd_max_abs_diff"] < 1e-5
+    # the map is the variational route (stability.variational); its checks are central differences
+    # of that map and the saltation product over SciPy's integration of the variational equation
+    # (measured Dec 2026: 6e-8, multipliers 6e-9; saltation 7e-9, multipliers 1e-10)
+    assert voltage.solve.integrator == "variational"
+    assert ch["jacobian_fd_max_rel_err"] < 1e-6
+    assert ch["multipliers_fd_max_abs_diff"] < 1e-6
+    assert ch["jacobian_saltation_max_rel_err"] < 1e-7
+    assert ch["multipliers_saltation_max_abs_diff"] < 1e-8
     # the plastic impacts collapse 12 of the 20 directions (three toes pinned)
     assert rep["impact_zeros"] == 12 and rep["jacobian_rank"] == 8
     assert len([m for m in rep["multipliers"] if not m.get("impact_zero")]) == 8
@@ -120,3 +126,28 @@ def test_tripedal_vertical_pronking_orbit_and_its_checks(voltage):
     decay = ch["decay"]
     assert decay["slowest_component_ratio_median_hops_1_15"]["re"] == pytest.approx(lam1.real, abs=1e-3)
     assert decay["fitted_rate_per_hop"] == pytest.approx(abs(lam1), abs=0.02)
+
+
+@pytest.mark.slow
+def test_variational_map_agrees_with_the_cvodes_route_at_the_orbit(voltage):
+    """~2 min (longer with a cold compile cache): the robot's map and Jacobians by the two routes,
+    CVODES Adams with CasADi's forward sensitivities and rootfinders, and the variational
+    equations with implicit event derivatives (measured Dec 2026: values 1.7e-11, Jacobian 1.2e-9
+    relative, parameter Jacobian 5e-10)."""
+    from robots.minitaur.hybrid import ROBOT_INTEGRATOR
+    from stability import poincare_map
+    from studies.jobs.orbit import find_orbit
+
+    params = voltage.resolve({})
+    p = voltage.vector(params)
+    fp = find_orbit(voltage, params, check=False)
+    args = (voltage.system, voltage.section, fp.sequence)
+    va = poincare_map(*args, "variational", ROBOT_INTEGRATOR).with_parameter_jacobian(fp.z, p, fp.durations)
+    cv = poincare_map(*args, "cvodes", ROBOT_INTEGRATOR).with_parameter_jacobian(fp.z, p, fp.durations)
+    assert np.abs(va.z_next - cv.z_next).max() < 1e-9
+    assert np.abs(va.durations - cv.durations).max() < 1e-10
+    for a, b in ((va.jacobian, cv.jacobian), (va.parameter_jacobian, cv.parameter_jacobian)):
+        assert np.abs(a - b).max() / max(1.0, np.abs(b).max()) < 1e-8
+    ea, eb = np.linalg.eigvals(va.jacobian), np.linalg.eigvals(cv.jacobian)
+    for lam in ea[np.abs(ea) > 1e-3]:
+        assert np.abs(eb - lam).min() < 1e-8

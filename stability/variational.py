@@ -1,0 +1,367 @@
+"""The Poincaré map and its exact Jacobians by the variational equations (``integrator="variational"``).
+
+The same map as :class:`stability.poincare.PoincareMap` (same mode sequence, section, event
+times found by Newton on each guard, resets, projection), integrated by a different route:
+
+* each segment is integrated by an explicit Dormand-Prince 8(5,3) Runge-Kutta method (the
+  coefficients of SciPy's DOP853) with adaptive steps, error-controlled on the state only;
+* the Jacobian is the derivative of that discrete map (internal differentiation): every stage
+  carries the matrix of state derivatives, dK_s = A(y_s) (Theta + h sum_j a_sj dK_j) + B(y_s),
+  with A = df/dx and B = df/dp evaluated once per stage by one compiled function. One Jacobian
+  of the vector field costs about 12 vector-field evaluations (robot, compiled), against one
+  directional derivative per column in CVODES' forward sensitivities;
+* an event time T solves g(Phi(x_g, T - T_g)) = 0 by Newton from the guessed duration T_g
+  (integrating the short correction only), and its derivative is the implicit-function one,
+  dT = -(g_x dx + g_p dp) / (g_x f); the state at the event then moves by f dT (the saltation
+  terms), and the reset's Jacobian carries the derivatives into the next segment.
+
+Nothing here is CasADi's integrator, so the default map (CVODES + CasADi's sensitivities, the
+``cvodes`` route) stays an independent second route to the same Jacobian; the cross-checks of
+every fixed point (central differences, the saltation product over CVODES flow Jacobians, an
+event-driven simulation) do not use this module. Closed-form flows (``Mode.flow``) are evaluated
+with their symbolic derivatives.
+
+Tolerances: ``rtol`` and ``atol`` of the step-size control (default 1e-12, the robot's CVODES
+values); the error norm is Hairer's DOP853 one.
+"""
+from __future__ import annotations
+
+import math
+
+import casadi as ca
+import numpy as np
+from scipy.integrate._ivp import dop853_coefficients as _dop
+
+from .compiled import compile_functions
+from .map_value import EVENT_TIME_STEP, MapError, MapValue
+from .system import (HybridSystem, ModeSequence, Section, _identifier, as_vector, identity_reset,
+                     numeric_section)
+
+#: DOP853's tableau: 12 stages, then the FSAL stage f(y_new) for the error estimate.
+_NS = _dop.N_STAGES
+_A = _dop.A[:_NS, :_NS]
+_B = _dop.B
+_C = _dop.C[:_NS]
+_E3 = _dop.E3
+_E5 = _dop.E5
+_ORDER_EXPONENT = -1.0 / 8.0      # error estimator of order 7
+_SAFETY, _MIN_FACTOR, _MAX_FACTOR = 0.9, 0.2, 10.0
+
+#: steps one segment (or one event correction) may take before the map gives up
+MAX_STEPS = 100_000
+#: Newton iterations for one event time
+MAX_EVENT_ITERATIONS = 30
+#: |g| below this (in the guard's units) ends the event Newton iteration, like the CVODES route
+EVENT_GUARD_TOL = 1e-13
+
+DEFAULTS = {"rtol": 1e-12, "atol": 1e-12}
+
+
+class _Buffered:
+    """A numeric CasADi Function evaluated through preallocated buffers, outputs as arrays
+    (views into the buffers: copy what must survive the next call). The first output is a
+    vector (1-D), the others matrices (2-D, even with one column)."""
+
+    def __init__(self, fn: ca.Function):
+        self.fn = fn
+        self._buffer, self._eval = fn.buffer()
+        self.args = [np.zeros(fn.nnz_in(i)) for i in range(fn.n_in())]
+        self._flat = [np.zeros(fn.nnz_out(i)) for i in range(fn.n_out())]
+        for i, a in enumerate(self.args):
+            self._buffer.set_arg(i, memoryview(a))
+        for i, r in enumerate(self._flat):
+            self._buffer.set_res(i, memoryview(r))
+        self.out = []
+        for i, r in enumerate(self._flat):
+            rows, cols = fn.size_out(i)
+            self.out.append(r if i == 0 else r.reshape((cols, rows)).T)   # CasADi is column-major
+
+    def __call__(self, *inputs):
+        for buf, value in zip(self.args, inputs):
+            buf[:] = value
+        self._eval()
+        return self.out
+
+
+def _dense(name, inputs, outputs):
+    return ca.Function(_identifier(name), inputs, [ca.densify(o) for o in outputs])
+
+
+class _ModeFunctions:
+    """One mode's vector field f, and f with its Jacobians [f, df/dx, df/dp], compiled together
+    (or its closed-form flow with [phi, dphi/dx, dphi/dt, dphi/dp])."""
+
+    def __init__(self, system: HybridSystem, name: str, compile: str | None):
+        x, p = system.symbols()
+        mode = system.modes[name]
+        self.closed_form = mode.flow is not None
+        if self.closed_form:
+            t = ca.SX.sym("t")
+            phi = mode.flow(x, t, p)
+            fns = [_dense(f"vphi_{name}", [x, t, p], [phi]),
+                   _dense(f"vdphi_{name}", [x, t, p], [phi, ca.jacobian(phi, x), ca.jacobian(phi, t),
+                                                       ca.jacobian(phi, p)])]
+        else:
+            f = mode.vector_field(x, p)
+            fns = [_dense(f"vf_{name}", [x, p], [f]),
+                   _dense(f"vdf_{name}", [x, p], [f, ca.jacobian(f, x), ca.jacobian(f, p)])]
+        fns = compile_functions(fns, label=f"{system.name}-{name}-variational", policy=compile)
+        self.value, self.derivatives = _Buffered(fns[0]), _Buffered(fns[1])
+
+
+class _TransitionFunctions:
+    """A guard's value and gradient, its reset and the reset's Jacobians (CasADi's VM: called
+    once per event)."""
+
+    def __init__(self, system: HybridSystem, mode: str, guard: str):
+        x, p = system.symbols()
+        g = system.modes[mode].guard(guard)
+        gx = g.function(x, p)
+        r = (g.reset or identity_reset)(x, p)
+        tag = f"{mode}_{guard}"
+        self.guard = _Buffered(_dense(f"vg_{tag}", [x, p], [gx, ca.jacobian(gx, x), ca.jacobian(gx, p)]))
+        self.reset = _Buffered(_dense(f"vr_{tag}", [x, p], [r, ca.jacobian(r, x), ca.jacobian(r, p)]))
+
+
+def _mode_functions(system: HybridSystem, name: str, compile: str | None) -> _ModeFunctions:
+    key = ("variational-mode", name, compile)
+    if key not in system.derived:
+        system.derived[key] = _ModeFunctions(system, name, compile)
+    return system.derived[key]
+
+
+class VariationalMap:
+    """P(z, p) for one system, section and mode sequence; the interface of
+    :class:`stability.poincare.PoincareMap` (``durations`` are the guesses of the segment
+    durations, in s)."""
+
+    def __init__(self, system: HybridSystem, section: Section, sequence: ModeSequence,
+                 integrator_options: dict | None = None, compile: str | None = None):
+        if not len(sequence):
+            raise ValueError("a Poincaré map needs a non-empty mode sequence")
+        last = sequence.transitions[-1]
+        if (last.mode, last.guard) != (section.mode, section.guard):
+            raise ValueError(f"mode sequence {sequence} does not end on the section "
+                             f"{section.mode}[{section.guard}]")
+        opts = {**DEFAULTS, **{k: v for k, v in (integrator_options or {}).items() if k in ("rtol", "atol")}}
+        if "reltol" in (integrator_options or {}):
+            opts["rtol"] = float(integrator_options["reltol"])
+        if "abstol" in (integrator_options or {}):
+            opts["atol"] = float(integrator_options["abstol"])
+        for name in ("rtol", "atol"):
+            if not (opts[name] > 0 and math.isfinite(opts[name])):
+                raise ValueError(f"integrator option {name} = {opts[name]!r}: expected a positive number")
+        self.rtol, self.atol = float(opts["rtol"]), float(opts["atol"])
+        self.system, self.section, self.sequence = system, section, sequence
+        self.integrator = "variational"
+        self.integrator_options = opts
+        self.compile = compile
+        self._modes = {tr.mode: _mode_functions(system, tr.mode, compile) for tr in sequence}
+        self._transitions = [_TransitionFunctions(system, tr.mode, tr.guard) for tr in sequence]
+        num = numeric_section(system, section)
+        z, p = ca.SX.sym("z", section.nz), ca.SX.sym("p", system.np)
+        x = ca.SX.sym("x", system.nx)
+        lifted, projected = section.lift(z, p), section.project(x, p)
+        self._lift = _Buffered(_dense("vlift", [z, p], [lifted, ca.jacobian(lifted, z), ca.jacobian(lifted, p)]))
+        self._project = _Buffered(_dense("vproject", [x, p], [projected, ca.jacobian(projected, x),
+                                                                ca.jacobian(projected, p)]))
+        self._numeric_section = num
+        self.steps = 0            # integration steps of the last call (all segments)
+
+    # -- one explicit Runge-Kutta integration --------------------------------------------------
+    def _integrate(self, mf: _ModeFunctions, y, theta, p, duration: float, n_par: int):
+        """y(duration) from y (and its derivative matrix from ``theta`` if given: nx x m, whose
+        last ``n_par`` columns are derivatives with respect to p). Steps end exactly at
+        ``duration`` (which may be negative)."""
+        if duration == 0.0:
+            return y.copy(), None if theta is None else theta.copy()
+        nx = y.size
+        direction = 1.0 if duration > 0 else -1.0
+        t, t_end = 0.0, abs(duration)
+        y = y.copy()
+        K = np.empty((_NS + 1, nx))
+        dK = None if theta is None else np.empty((_NS + 1,) + theta.shape)
+        if theta is not None:
+            theta = theta.copy()
+        value, deriv = mf.value, mf.derivatives
+
+        def stage(ys, thetas, s):
+            if thetas is None:
+                K[s] = value(ys, p)[0]
+            else:
+                f, fx, fp = deriv(ys, p)
+                K[s] = f
+                dK[s] = fx @ thetas
+                if n_par:
+                    dK[s][:, -n_par:] += fp
+        stage(y, theta, 0)
+        h = self._initial_step(y, K[0], t_end)
+        steps = 0
+        while t < t_end:
+            if steps >= MAX_STEPS:
+                raise MapError(f"integration stalled: {MAX_STEPS} steps without reaching t = {duration:.6g} s")
+            last = t + h >= t_end * (1 - 1e-15)
+            if last:
+                h = t_end - t
+            hs = direction * h
+            for s in range(1, _NS):
+                a = _A[s, :s]
+                stage(y + hs * (a @ K[:s]), None if theta is None else theta + hs * np.tensordot(a, dK[:s], 1), s)
+            y_new = y + hs * (_B @ K[:_NS])
+            # error estimate on the state only, with f(y_new) as the 13th stage (FSAL)
+            K[_NS] = value(y_new, p)[0]
+            scale = self.atol + np.maximum(np.abs(y), np.abs(y_new)) * self.rtol
+            err5 = (K.T @ _E5) / scale
+            err3 = (K.T @ _E3) / scale
+            e5, e3 = float(err5 @ err5), float(err3 @ err3)
+            denom = e5 + 0.01 * e3
+            err = 0.0 if e5 == 0.0 else h * e5 / math.sqrt(denom * nx)
+            steps += 1
+            if err <= 1.0:
+                if theta is not None:
+                    theta = theta + hs * np.tensordot(_B, dK[:_NS], 1)
+                t = t_end if last else t + h
+                y = y_new
+                factor = _MAX_FACTOR if err == 0.0 else min(_MAX_FACTOR, _SAFETY * err ** _ORDER_EXPONENT)
+                h *= factor
+                if t < t_end:
+                    stage(y, theta, 0) if theta is not None else K.__setitem__(0, K[_NS])
+            else:
+                h *= max(_MIN_FACTOR, _SAFETY * err ** _ORDER_EXPONENT)
+                if h < 1e-14 * max(1.0, t_end):
+                    raise MapError(f"step size underflow at t = {t:.6g} s of {duration:.6g} s")
+        self.steps += steps
+        return y, theta
+
+    def _initial_step(self, y, f0, t_end):
+        scale = self.atol + np.abs(y) * self.rtol
+        d0 = float(np.sqrt(np.mean((y / scale) ** 2)))
+        d1 = float(np.sqrt(np.mean((f0 / scale) ** 2)))
+        h = 1e-6 if d0 < 1e-5 or d1 < 1e-5 else 0.01 * d0 / d1
+        return min(h, t_end)
+
+    # -- the map ---------------------------------------------------------------------------------
+    def _run(self, z, p, durations, derivatives: str):
+        """derivatives: "none", "state" (d/dz) or "all" (d/dz and d/dp)."""
+        z = as_vector(z, self.section.nz, "section coordinates")
+        p = as_vector(p, self.system.np, "parameters")
+        Tg = as_vector(durations, len(self.sequence), "duration guesses")
+        nz, npar = self.section.nz, self.system.np
+        n_par = npar if derivatives == "all" else 0
+        x, Lz, Lp = (np.array(a) for a in self._lift(z, p))
+        theta = None
+        if derivatives != "none":
+            theta = np.hstack([Lz, Lp]) if n_par else Lz.copy()
+        self.steps = 0
+        times, pre_event = [], []
+        for i, tr in enumerate(self.sequence):
+            mf, tf = self._modes[tr.mode], self._transitions[i]
+            if mf.closed_form:
+                T, x_e, dx_e, f_e = self._closed_form_segment(mf, tf, x, theta, p, Tg[i], n_par, tr)
+            else:
+                T, x_e, dx_e, f_e = self._integrated_segment(mf, tf, x, theta, p, Tg[i], n_par, tr)
+            times.append(T)
+            pre_event.append(x_e)
+            r, rx, rp = tf.reset(x_e, p)
+            x = np.array(r)
+            if theta is not None:
+                theta = rx @ dx_e
+                if n_par:
+                    theta[:, -n_par:] += rp
+        zn, px, pp = self._project(x, p)
+        z_next = np.array(zn)
+        J = Jp = None
+        if theta is not None:
+            D = px @ theta
+            if n_par:
+                D[:, -n_par:] += pp
+            J = D[:, :nz].copy()
+            Jp = D[:, nz:].copy() if n_par else None
+        T = np.array(times)
+        if np.any(~np.isfinite(T)) or np.any(T < -1e-12):
+            raise MapError(f"segment durations {T.tolist()} s along {self.sequence}: a negative or "
+                           f"non-finite event time, so this sequence is not what the flow does here")
+        return z_next, T, np.array(pre_event).T, J, Jp
+
+    def _event_derivatives(self, tf, x_e, theta_e, f_e, p, n_par):
+        """(dT, dx_e): the event time's and the event state's derivatives (implicit function)."""
+        _, gx, gp = tf.guard(x_e, p)
+        gx = np.array(gx).reshape(-1)
+        rate = float(gx @ f_e)
+        dg = gx @ theta_e
+        if n_par:
+            dg[-n_par:] += np.array(gp).reshape(-1)
+        dT = -dg / rate
+        return dT, theta_e + np.outer(f_e, dT)
+
+    def _integrated_segment(self, mf, tf, x, theta, p, Tg, n_par, tr):
+        x_g, theta_g = self._integrate(mf, x, theta, p, float(Tg), n_par)
+        delta, x_e = 0.0, x_g
+        for _ in range(MAX_EVENT_ITERATIONS + 1):
+            g, gx, _ = tf.guard(x_e, p)
+            g = float(g[0])
+            f_e = np.array(mf.value(x_e, p)[0])
+            rate = float(np.array(gx).reshape(-1) @ f_e)
+            if not math.isfinite(g) or rate == 0.0 or not math.isfinite(rate):
+                raise MapError(f"event {tr.mode}[{tr.guard}]: guard {g!r} with rate {rate!r} along the "
+                               f"flow at t = {Tg + delta:.6g} s")
+            step = -g / rate
+            if abs(g) <= EVENT_GUARD_TOL or abs(step) <= EVENT_TIME_STEP:
+                break
+            delta += step
+            if not math.isfinite(delta) or abs(delta) > 10.0 * max(1.0, Tg):
+                raise MapError(f"event {tr.mode}[{tr.guard}]: Newton left the segment (correction "
+                               f"{delta:.3g} s to the guessed {Tg:.6g} s)")
+            x_e, _ = self._integrate(mf, x_g, None, p, delta, 0)
+        else:
+            raise MapError(f"event {tr.mode}[{tr.guard}]: Newton did not converge in "
+                           f"{MAX_EVENT_ITERATIONS} iterations (|g| = {abs(g):.3g})")
+        if theta is None:
+            return Tg + delta, x_e, None, f_e
+        x_e, theta_e = self._integrate(mf, x_g, theta_g, p, delta, n_par)
+        f_e = np.array(mf.value(x_e, p)[0])
+        _, dx_e = self._event_derivatives(tf, x_e, theta_e, f_e, p, n_par)
+        return Tg + delta, x_e, dx_e, f_e
+
+    def _closed_form_segment(self, mf, tf, x, theta, p, Tg, n_par, tr):
+        T = float(Tg)
+        for _ in range(MAX_EVENT_ITERATIONS + 1):
+            phi, _, phit, _ = mf.derivatives(x, T, p)
+            g, gx, _ = tf.guard(phi, p)
+            g = float(g[0])
+            rate = float(np.array(gx).reshape(-1) @ np.array(phit).reshape(-1))
+            if not math.isfinite(g) or rate == 0.0 or not math.isfinite(rate):
+                raise MapError(f"event {tr.mode}[{tr.guard}]: guard {g!r} with rate {rate!r} at t = {T:.6g} s")
+            step = -g / rate
+            if abs(g) <= EVENT_GUARD_TOL or abs(step) <= EVENT_TIME_STEP:
+                break
+            T += step
+        else:
+            raise MapError(f"event {tr.mode}[{tr.guard}]: Newton did not converge in "
+                           f"{MAX_EVENT_ITERATIONS} iterations (|g| = {abs(g):.3g})")
+        phi, phix, phit, phip = (np.array(a) for a in mf.derivatives(x, T, p))
+        x_e, f_e = phi.reshape(-1), phit.reshape(-1)
+        if theta is None:
+            return T, x_e, None, f_e
+        theta_e = phix @ theta
+        if n_par:
+            theta_e[:, -n_par:] += phip
+        _, dx_e = self._event_derivatives(tf, x_e, theta_e, f_e, p, n_par)
+        return T, x_e, dx_e, f_e
+
+    # -- the interface of PoincareMap -----------------------------------------------------------
+    def __call__(self, z, p, durations) -> MapValue:
+        z_next, T, _, _, _ = self._run(z, p, durations, "none")
+        return MapValue(z_next, T)
+
+    def events(self, z, p, durations) -> np.ndarray:
+        """States just before each event (nx, nseg)."""
+        return self._run(z, p, durations, "none")[2]
+
+    def with_jacobian(self, z, p, durations) -> MapValue:
+        z_next, T, _, J, _ = self._run(z, p, durations, "state")
+        return MapValue(z_next, T, J)
+
+    def with_parameter_jacobian(self, z, p, durations) -> MapValue:
+        z_next, T, _, J, Jp = self._run(z, p, durations, "all")
+        return MapValue(z_next, T, J, Jp)

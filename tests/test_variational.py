@@ -1,0 +1,157 @@
+"""The ``variational`` map route (stability.variational) against closed forms, the CVODES route
+(CasADi's integrators and sensitivities: another integrator, another differentiation), central
+differences and Liouville's formula.
+
+Which bugs these catch: a wrong Runge-Kutta tableau or step control (closed-form values), a
+missing saltation term or a wrong sign in the implicit event derivative (the event times of the
+nonlinear templates depend on the state, so the Jacobians would differ from CVODES'), a dropped
+parameter column (df/dp, dg/dp, dR/dp: the parameter Jacobians), a reset Jacobian applied on the
+wrong side (the kicked ball's multiplier is its restitution).
+"""
+import math
+
+import casadi as ca
+import numpy as np
+import pytest
+
+from robots.registry import get_model
+from robots.templates import slip
+from stability import (FALLING, Guard, HybridSystem, Mode, Section, Variable, first_return, fixed_point,
+                       liouville_multiplier, poincare_map)
+from stability.floquet import finite_difference_jacobian, saltation_jacobian
+from stability.poincare import MapError
+from stability.variational import VariationalMap
+from toy_systems import kicked_ball
+
+
+def damped_oscillator() -> tuple[HybridSystem, Section]:
+    """x'' + 2 zeta w x' + w^2 x = 0, integrated (no closed-form flow given to the engine); each
+    downward pass through x = 0 multiplies the speed by k. Apex map h -> lambda h, in closed form."""
+    def field(x, p):
+        w, zeta = p[0], p[1]
+        return ca.vertcat(x[1], -w ** 2 * x[0] - 2 * zeta * w * x[1])
+
+    run = Mode("run", field, (
+        Guard("pass", lambda x, p: x[0], FALLING, next_mode="run", reset=lambda x, p: ca.vertcat(x[0], p[2] * x[1])),
+        Guard("apex", lambda x, p: x[1], FALLING, next_mode="run"),
+    ))
+    system = HybridSystem("oscillator", (Variable("x", "m"), Variable("v", "m/s")),
+                          (Variable("w", "rad/s"), Variable("zeta"), Variable("k")), {"run": run})
+    section = Section("run", "apex", (Variable("h", "m"),), lambda z, p: ca.vertcat(z[0], 0.0),
+                      lambda x, p: x[0], removed=("flow direction (apex)",))
+    return system, section
+
+
+def oscillator_closed_form(h, w, zeta, k):
+    """(h', t_pass, t_apex): the apex after one pass, from the solution of the damped oscillator."""
+    s, wd = zeta * w, w * math.sqrt(1 - zeta ** 2)
+    # from (h, 0): x = h e^{-st}(cos wd t + s/wd sin wd t) = 0 -> tan(wd t) = -wd/s, t in (pi/2, pi)/wd
+    t1 = (math.pi - math.atan(wd / s)) / wd
+    v1 = -h * math.exp(-s * t1) * (w ** 2 / wd) * math.sin(wd * t1)
+    # from (0, k v1): v = k v1 e^{-st}(cos wd t - s/wd sin wd t) = 0 -> tan(wd t) = wd/s; the first
+    # zero is the bottom (v rising through 0), the apex is the second, half a period later
+    t2 = (math.atan(wd / s) + math.pi) / wd
+    h_next = k * v1 * math.exp(-s * t2) * math.sin(wd * t2) / wd
+    return h_next, t1, t2
+
+
+def test_integrated_segments_match_the_closed_form():
+    system, section = damped_oscillator()
+    w, zeta, k, h = 7.0, 0.05, 1.3, 0.2
+    p = [w, zeta, k]
+    traj = first_return(system, section, [h], p)
+    vm = poincare_map(system, section, traj.sequence(), "variational")
+    assert isinstance(vm, VariationalMap)
+    mv = vm.with_parameter_jacobian([h], p, traj.durations())
+    h_next, t1, t2 = oscillator_closed_form(h, w, zeta, k)
+    assert mv.z_next[0] == pytest.approx(h_next, rel=1e-11)
+    assert mv.durations == pytest.approx([t1, t2], rel=1e-12)
+    # the map is linear in h and in k: dh'/dh = h'/h, dh'/dk = h'/k; d/dw and d/dzeta by
+    # central differences of the closed form
+    assert mv.jacobian[0, 0] == pytest.approx(h_next / h, rel=1e-10)
+    assert mv.parameter_jacobian[0, 2] == pytest.approx(h_next / k, rel=1e-10)
+    for j, (name, step) in enumerate((("w", 1e-5), ("zeta", 1e-6))):
+        up, down = list(p), list(p)
+        up[j] += step
+        down[j] -= step
+        fd = (oscillator_closed_form(h, *up)[0] - oscillator_closed_form(h, *down)[0]) / (2 * step)
+        assert mv.parameter_jacobian[0, j] == pytest.approx(fd, rel=1e-7), name
+
+
+def test_closed_form_flows_and_resets_kicked_ball():
+    # multiplier = restitution e exactly; parameter derivatives from h* = b^2 / (2 g (1 - e)^2)
+    system, section = kicked_ball()
+    g, e, b = 9.81, 0.6, 2.0
+    fp = fixed_point(system, section, [g, e, b], [0.3], integrator="variational", check=False)
+    h_star = b ** 2 / (2 * g * (1 - e) ** 2)
+    assert fp.z[0] == pytest.approx(h_star, rel=1e-12)
+    vm = poincare_map(system, section, fp.sequence, "variational")
+    mv = vm.with_parameter_jacobian(fp.z, [g, e, b], fp.durations)
+    assert mv.jacobian[0, 0] == pytest.approx(e, rel=1e-12)
+    # h' = (e sqrt(2 g h) + b)^2 / (2 g): dh'/db = 2 (e sqrt(2 g h) + b) / (2 g) at h*
+    v_up = e * math.sqrt(2 * g * h_star) + b
+    assert mv.parameter_jacobian[0, 2] == pytest.approx(v_up / g, rel=1e-12)
+    assert mv.parameter_jacobian[0, 1] == pytest.approx(v_up * math.sqrt(2 * g * h_star) / g, rel=1e-12)
+
+
+HOPPER = get_model("hopper")
+
+
+@pytest.mark.parametrize("kt, c", [(2.0, 11.9), (5.5, 11.9), (3.0, 3.2)])
+def test_hopper_agrees_with_the_cvodes_route_and_liouville(kt, c):
+    prm = HOPPER.resolve({"kt": kt, "c": c})
+    p = HOPPER.vector(prm)
+    fp = fixed_point(HOPPER.system, HOPPER.section, p, HOPPER.initial_guess(prm), integrator="variational")
+    cv = poincare_map(HOPPER.system, HOPPER.section, fp.sequence).with_parameter_jacobian(fp.z, p, fp.durations)
+    vm = poincare_map(HOPPER.system, HOPPER.section, fp.sequence, "variational")
+    va = vm.with_parameter_jacobian(fp.z, p, fp.durations)
+    assert np.abs(va.z_next - cv.z_next).max() < 1e-10
+    assert np.abs(va.durations - cv.durations).max() < 1e-10   # CVODES: ~1e-10 over a stance
+    assert np.abs(va.jacobian - cv.jacobian).max() < 1e-8
+    assert np.abs(va.parameter_jacobian - cv.parameter_jacobian).max() < 1e-8 * max(1, np.abs(cv.parameter_jacobian).max())
+    assert liouville_multiplier(vm, fp.z, p, fp.durations) == pytest.approx(fp.multipliers[0].value.real, rel=1e-8)
+    # the checks of a variational fixed point: central differences and the saltation product
+    # (SciPy on the variational equation)
+    assert fp.checks["jacobian_fd_max_rel_err"] < 1e-6
+    assert fp.checks["jacobian_saltation_max_rel_err"] < 1e-9
+    assert fp.checks["map_vs_simulation_max_abs_err"] < 1e-8
+
+
+def test_slip_agrees_with_the_cvodes_route():
+    # two state-dependent events with closed-form flight and an integrated stance (4 states)
+    model = slip.model()
+    prm = model.resolve({"touchdown_angle": 68.0})
+    p = model.vector(prm)
+    fp = fixed_point(model.system, model.section, p, [0.95], integrator="variational", check=False)
+    assert fp.z[0] == pytest.approx(0.9402671444, abs=1e-8)   # the SciPy baseline (tests/test_slip.py)
+    cv = poincare_map(model.system, model.section, fp.sequence).with_parameter_jacobian(fp.z, p, fp.durations)
+    va = poincare_map(model.system, model.section, fp.sequence, "variational").with_parameter_jacobian(
+        fp.z, p, fp.durations)
+    assert np.abs(va.z_next - cv.z_next).max() < 1e-10
+    assert np.abs(va.jacobian - cv.jacobian).max() < 1e-8
+    scale = max(1.0, np.abs(cv.parameter_jacobian).max())
+    assert np.abs(va.parameter_jacobian - cv.parameter_jacobian).max() < 1e-8 * scale
+
+
+def test_jacobian_matches_central_differences_off_the_orbit():
+    # away from a fixed point (state-dependent event times, a non-trivial Jacobian)
+    prm = HOPPER.resolve({"kt": 4.0, "c": 11.9})
+    p = HOPPER.vector(prm)
+    z = [0.12]
+    traj = first_return(HOPPER.system, HOPPER.section, z, p)
+    vm = poincare_map(HOPPER.system, HOPPER.section, traj.sequence(), "variational")
+    J = vm.with_jacobian(z, p, traj.durations()).jacobian
+    fd = finite_difference_jacobian(vm, z, p, traj.durations(), step=1e-5)
+    assert np.abs(J - fd).max() < 1e-7 * max(1.0, np.abs(J).max())
+    assert np.abs(J - saltation_jacobian(vm, z, p, traj.durations())).max() < 1e-9
+
+
+def test_bad_options_and_unreachable_events_are_named():
+    system, section = damped_oscillator()
+    traj = first_return(system, section, [0.2], [7.0, 0.05, 1.3])
+    with pytest.raises(ValueError, match="rtol"):
+        VariationalMap(system, section, traj.sequence(), {"rtol": -1.0})
+    vm = VariationalMap(system, section, traj.sequence())
+    # an undamped, unkicked oscillator started at rest at x = 0 never passes through x = 0 downwards
+    with pytest.raises(MapError, match="pass"):
+        vm([0.0], [7.0, 0.0, 1.0], traj.durations())
