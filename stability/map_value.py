@@ -15,6 +15,18 @@ class MapError(RuntimeError):
 EVENT_TIME_STEP = 1e-12
 
 
+def check_sequence(sequence, section) -> None:
+    """A map's mode sequence must be non-empty, start in the section's mode and end on its guard."""
+    if not len(sequence):
+        raise ValueError("a Poincaré map needs a non-empty mode sequence")
+    last = sequence.transitions[-1]
+    if (last.mode, last.guard) != (section.mode, section.guard):
+        raise ValueError(f"mode sequence {sequence} does not end on the section "
+                         f"{section.mode}[{section.guard}]")
+    if sequence.transitions[0].mode != section.mode:
+        raise ValueError(f"mode sequence {sequence} does not start in the section's mode {section.mode!r}")
+
+
 @dataclass
 class MapValue:
     z_next: np.ndarray

@@ -19,7 +19,7 @@ import casadi as ca
 import numpy as np
 
 from .compiled import compile_functions, is_compiled, resolve_policy
-from .map_value import EVENT_TIME_STEP, MapError, MapValue
+from .map_value import EVENT_TIME_STEP, MapError, MapValue, check_sequence
 from .variational import VariationalMap
 from .system import (HybridSystem, ModeSequence, Section, _identifier, as_vector, identity_reset,
                      numeric_section)
@@ -44,14 +44,7 @@ class PoincareMap:
     def __init__(self, system: HybridSystem, section: Section, sequence: ModeSequence,
                  integrator: str = "cvodes", integrator_options: dict | None = None,
                  compile: str | None = None):
-        if not len(sequence):
-            raise ValueError("a Poincaré map needs a non-empty mode sequence")
-        last = sequence.transitions[-1]
-        if (last.mode, last.guard) != (section.mode, section.guard):
-            raise ValueError(f"mode sequence {sequence} does not end on the section "
-                             f"{section.mode}[{section.guard}]")
-        if sequence.transitions[0].mode != section.mode:
-            raise ValueError(f"mode sequence {sequence} does not start in the section's mode {section.mode!r}")
+        check_sequence(sequence, section)
         self.system, self.section, self.sequence = system, section, sequence
         self.integrator = integrator
         self.compile = resolve_policy(compile)

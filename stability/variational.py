@@ -33,9 +33,8 @@ import numpy as np
 from scipy.integrate._ivp import dop853_coefficients as _dop
 
 from .compiled import compile_functions
-from .map_value import EVENT_TIME_STEP, MapError, MapValue
-from .system import (HybridSystem, ModeSequence, Section, _identifier, as_vector, identity_reset,
-                     numeric_section)
+from .map_value import EVENT_TIME_STEP, MapError, MapValue, check_sequence
+from .system import HybridSystem, ModeSequence, Section, _identifier, as_vector, identity_reset
 
 #: DOP853's tableau: 12 stages, then the FSAL stage f(y_new) for the error estimate.
 _NS = _dop.N_STAGES
@@ -137,12 +136,7 @@ class VariationalMap:
 
     def __init__(self, system: HybridSystem, section: Section, sequence: ModeSequence,
                  integrator_options: dict | None = None, compile: str | None = None):
-        if not len(sequence):
-            raise ValueError("a Poincaré map needs a non-empty mode sequence")
-        last = sequence.transitions[-1]
-        if (last.mode, last.guard) != (section.mode, section.guard):
-            raise ValueError(f"mode sequence {sequence} does not end on the section "
-                             f"{section.mode}[{section.guard}]")
+        check_sequence(sequence, section)
         opts = {**DEFAULTS, **{k: v for k, v in (integrator_options or {}).items() if k in ("rtol", "atol")}}
         if "reltol" in (integrator_options or {}):
             opts["rtol"] = float(integrator_options["reltol"])
@@ -158,14 +152,12 @@ class VariationalMap:
         self.compile = compile
         self._modes = {tr.mode: _mode_functions(system, tr.mode, compile) for tr in sequence}
         self._transitions = [_TransitionFunctions(system, tr.mode, tr.guard) for tr in sequence]
-        num = numeric_section(system, section)
         z, p = ca.SX.sym("z", section.nz), ca.SX.sym("p", system.np)
         x = ca.SX.sym("x", system.nx)
         lifted, projected = section.lift(z, p), section.project(x, p)
         self._lift = _Buffered(_dense("vlift", [z, p], [lifted, ca.jacobian(lifted, z), ca.jacobian(lifted, p)]))
         self._project = _Buffered(_dense("vproject", [x, p], [projected, ca.jacobian(projected, x),
                                                                 ca.jacobian(projected, p)]))
-        self._numeric_section = num
         self.steps = 0            # integration steps of the last call (all segments)
 
     # -- one explicit Runge-Kutta integration --------------------------------------------------
