@@ -1,9 +1,10 @@
 """Event-driven simulation of a hybrid system: discovers the mode sequence.
 
-Each mode is integrated by stepping one of SciPy's solvers (DOP853 by
-default) on the system's numeric CasADi functions; every guard is sampled
-on each step's dense output and located by Brent's method, and of several
-crossings in one step the earliest fires, so simultaneous and nearly
+Each mode is integrated by the Dormand-Prince 8(5,3) method (``method="DOP853"``, the
+default: :mod:`stability.dop853`, SciPy's DOP853 with each step one CasADi call; or one of
+SciPy's own solvers, ``"scipy-DOP853"``, ``"RK45"``, ...) on the system's numeric CasADi
+functions; every guard is sampled on each step's dense output and located by Brent's method,
+and of several crossings in one step the earliest fires, so simultaneous and nearly
 simultaneous crossings are ordered by time.  At the very start of a mode:
 
 * the guard that just fired (a self-loop such as the apex) and the guard a
@@ -21,9 +22,14 @@ import numpy as np
 from scipy.integrate import DOP853, LSODA, RK45, BDF, Radau
 from scipy.optimize import brentq
 
+from .dop853 import DOP853Functions, DOP853Solver
 from .system import FALLING, RISING, HybridSystem, ModeSequence, OutcomeUndefined, Transition, as_vector, numeric
 
-METHODS = {"DOP853": DOP853, "RK45": RK45, "LSODA": LSODA, "BDF": BDF, "Radau": Radau}
+#: The integrators of the simulation. "DOP853" (default) takes SciPy's DOP853 steps (its tableau,
+#: error norm, step-size control and dense output), each step and its guard samples one CasADi
+#: call (stability.dop853; about 3x faster on the robot); the others are SciPy's own solvers.
+METHODS = {"DOP853": DOP853Solver, "scipy-DOP853": DOP853, "RK45": RK45, "LSODA": LSODA, "BDF": BDF,
+           "Radau": Radau}
 
 
 class SimulationError(RuntimeError):
@@ -147,9 +153,9 @@ def simulate(system: HybridSystem, x0, parameters, mode: str, *, t_max: float,
         f = num.vector_fields[mode]
         rate_of = {}
         immediate = None
-        for g in m.guards:
+        start_values = num.mode_guards[mode](x, p)   # every guard of the mode, in its order
+        for g, value in zip(m.guards, start_values):
             key = (mode, g.name)
-            value = float(num.guards[key](x, p))
             if abs(value) <= ZERO_BAND:
                 rate = float(num.guard_gradients[key](x, p) @ f(x, p))
                 rate_of[g.name] = rate
@@ -255,22 +261,28 @@ def _integrate_mode(num, mode_name, mode, x, p, t, t_max, disarmed, rate_of,
     def rhs(_t, y):
         return f(y, p)
 
+    all_guards = num.mode_guards[mode_name]   # every guard of the mode in one call
+
+    def guard_value(k):   # guard k alone, for Brent's method (one call of all guards: compiled, shared terms)
+        return lambda y, p: float(all_guards(y, p)[k])
+
     watched = []   # (guard, function, direction, offset): fires when function - offset crosses 0
-    for g in mode.guards:
-        gf = num.guards[(mode_name, g.name)]
+    for k, g in enumerate(mode.guards):
+        gf = guard_value(k)
         if g.name in disarmed:
             sign = np.sign(rate_of.get(g.name, 1.0) or 1.0)
             watched.append((g, gf, 0, ARMING_BAND * sign, "arm"))
         else:
             watched.append((g, gf, g.direction, 0.0, "fire"))
     flow = num.flows.get(mode_name)
+    stepper = _dop853_functions(num, mode_name, f, all_guards) if solver_cls is DOP853Solver and flow is None else None
 
     def new_solver(t0, y0):
         if flow is not None:   # closed-form flow (e.g. ballistic flight): sample it, no integration
             return _ClosedFormSolver(flow, p, t0, y0, t_max, min(max_step, CLOSED_FORM_STEP))
+        if stepper is not None:
+            return DOP853Solver(stepper, f, p, t0, y0, t_max, rtol=rtol, atol=atol, max_step=max_step)
         return solver_cls(rhs, t0, y0, t_max, rtol=rtol, atol=atol, max_step=max_step)
-
-    all_guards = num.mode_guards[mode_name]   # every guard of the mode in one call
 
     def offsets():
         return np.array([off for (_, _, _, off, _) in watched])
@@ -293,9 +305,12 @@ def _integrate_mode(num, mode_name, mode, x, p, t, t_max, disarmed, rate_of,
         t0, t1 = solver.t_old, solver.t
         sol = solver.dense_output()
         grid = np.linspace(t0, t1, SUBSAMPLES + 1)
-        states = sol(grid).T
         shift = offsets()
-        table = np.vstack([values] + [all_guards(y, p) - shift for y in states[1:]])   # (SUBSAMPLES+1, n)
+        if stepper is not None:   # the guards on the sub-grid came with the step's dense output
+            table = np.vstack([values, solver.guard_samples() - shift])
+        else:
+            states = sol(grid).T
+            table = np.vstack([values] + [all_guards(y, p) - shift for y in states[1:]])   # (SUBSAMPLES+1, n)
         hit = None   # (time, index)
         new_values = table[-1]
         for k, (g, gf, direction, off_k, kind) in enumerate(watched):
@@ -323,6 +338,15 @@ def _integrate_mode(num, mode_name, mode, x, p, t, t_max, disarmed, rate_of,
         watched[k] = (g, watched[k][1], g.direction, 0.0, "fire")
         solver = new_solver(t_ev, x_ev)
         values = all_guards(x_ev, p) - offsets()
+
+
+def _dop853_functions(num, mode_name: str, f, all_guards) -> DOP853Functions:
+    """A mode's DOP853 step functions around its numeric vector field and guards (built once)."""
+    key = ("dop853", mode_name, num.compile)
+    cache = num.system.derived
+    if key not in cache:
+        cache[key] = DOP853Functions(f.fn, all_guards.fn, SUBSAMPLES)
+    return cache[key]
 
 
 def _record(ts, xs, dense_t, dense_x, sol, t0, t1, y1, dense_points):

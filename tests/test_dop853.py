@@ -1,0 +1,125 @@
+"""stability.dop853: SciPy's DOP853 steps as CasADi calls, checked against SciPy's own solver,
+against finite differences of the step, and inside the event-driven simulation."""
+import casadi as ca
+import numpy as np
+import pytest
+from scipy.integrate import DOP853
+
+from stability import FALLING, Guard, HybridSystem, Mode, Variable, simulate
+from stability.dop853 import DOP853Functions, DOP853Solver, SensitivityStep
+from stability.system import FastFunction
+
+x = ca.SX.sym("x", 3)
+p = ca.SX.sym("p", 2)
+#: a damped, forced, nonlinear oscillator with a third state (no closed form; steps of all sizes)
+F_EXPR = ca.vertcat(x[1], -p[0] * ca.sin(x[0]) - p[1] * x[1] + 0.3 * ca.cos(x[2]), 1.0 + 0.5 * x[1] ** 2)
+F = ca.Function("f", [x, p], [F_EXPR])
+G = ca.Function("g", [x, p], [ca.vertcat(x[0] - 0.2, x[1] * x[0], x[2] - 3.0)])
+P = np.array([9.0, 0.4])
+Y0 = np.array([1.2, -0.3, 0.0])
+
+
+@pytest.mark.parametrize("rtol, max_step, agree", [(1e-10, 0.05, 1e-12), (1e-6, np.inf, 1e-8)])
+def test_the_steps_are_scipys_dop853_steps(rtol, max_step, agree):
+    """Same tableau, error norm, step-size control (rejections included) and dense output: the two
+    solvers take the same steps, so times and states agree along the whole run. (The error
+    estimate is a sum that cancels to ~1e-10 of its terms, so its rounding, which differs with the
+    order of summation, moves the step sizes by ~1e-10 relative: at a loose tolerance the states
+    then differ by about the local error, ``agree``.)"""
+    fast = FastFunction(F)
+    ours = DOP853Solver(DOP853Functions(F, G, 4), fast, P, 0.0, Y0, 6.0, rtol=rtol, atol=1e-12, max_step=max_step)
+    ref = DOP853(lambda t, y: fast(y, P), 0.0, Y0, 6.0, rtol=rtol, atol=1e-12, max_step=max_step)
+    steps = 0
+    while ref.status == "running":
+        assert ref.step() is None and ours.step() is None
+        steps += 1
+        assert ours.t == pytest.approx(ref.t, rel=1e-9, abs=1e-13)
+        np.testing.assert_allclose(ours.y, ref.y, rtol=0, atol=agree)
+        grid = np.linspace(ours.t_old, ours.t, 7)
+        np.testing.assert_allclose(ours.dense_output()(grid), ref.dense_output()(grid), rtol=0, atol=agree)
+        # the dense output ends on the step's states, and the guard samples are the guards at it
+        # on the step's quarter points
+        dense = ours.dense_output()
+        np.testing.assert_allclose(dense(ours.t), ours.y, rtol=0, atol=1e-14)
+        states = dense(np.linspace(ours.t_old, ours.t, 5)[1:]).T
+        expected = np.array([np.asarray(G(s, P)).reshape(-1) for s in states])
+        np.testing.assert_allclose(ours.guard_samples(), expected, rtol=0, atol=1e-13)
+    assert ours.status == "finished" and ours.t == 6.0
+    assert steps > 20
+
+
+def test_a_step_that_is_too_small_fails_like_scipy():
+    """y' = y^2 from y = 1 blows up at t = 1: the step size shrinks to the spacing of floats."""
+    y = ca.SX.sym("y")
+    blow = ca.Function("blow", [y, ca.SX.sym("p")], [y ** 2])
+    solver = DOP853Solver(DOP853Functions(blow), FastFunction(blow), [0.0], 0.0, [1.0], 2.0, rtol=1e-8,
+                          atol=1e-10, max_step=np.inf)
+    message = None
+    while solver.status == "running":
+        message = solver.step()
+    assert solver.status == "failed" and "step size" in message and 0.99 < solver.t < 1.001
+    with pytest.raises(RuntimeError, match="status is 'failed'"):
+        solver.step()
+
+
+@pytest.mark.parametrize("n_par", [0, 2])
+def test_the_sensitivity_step_is_the_derivative_of_the_discrete_step(n_par):
+    """Internal differentiation: Theta carried through one step equals central differences of
+    the step map (y, p) -> y_new at the same step size (states and, with n_par, parameters)."""
+    fns = DOP853Functions(F, dense=False)
+    derivatives = ca.Function("df", [x, p], [F_EXPR, ca.jacobian(F_EXPR, x), ca.jacobian(F_EXPR, p)])
+    h = 0.07
+
+    def step(y, pv):
+        f0 = np.asarray(F(y, pv)).reshape(-1)
+        return fns.step(y, f0, h, pv, 1e-10, 1e-12)[0].copy()
+
+    _, _, K = fns.step(Y0, np.asarray(F(Y0, P)).reshape(-1), h, P, 1e-10, 1e-12)
+    columns = 3 + n_par
+    theta0 = np.zeros((3, columns))
+    theta0[:, :3] = np.eye(3)
+    theta, err = SensitivityStep(derivatives, columns, n_par)(Y0, K.copy(), theta0, h, P, 1e-10, 1e-12)
+    assert 0 < err < 1e3
+    eps = 1e-6
+    fd = np.zeros((3, columns))
+    for j in range(3):
+        e = np.zeros(3)
+        e[j] = eps
+        fd[:, j] = (step(Y0 + e, P) - step(Y0 - e, P)) / (2 * eps)
+    for j in range(n_par):
+        e = np.zeros(2)
+        e[j] = eps
+        fd[:, 3 + j] = (step(Y0, P + e) - step(Y0, P - e)) / (2 * eps)
+    np.testing.assert_allclose(theta, fd, rtol=1e-7, atol=1e-9)
+
+
+def _drag_ball():
+    """A kicked ball with quadratic air drag (no closed form: its flight is integrated)."""
+    def field(x, p):
+        return ca.vertcat(x[1], -p[0] - p[3] * x[1] * ca.fabs(x[1]))
+
+    air = Mode("air", field, (
+        Guard("impact", lambda x, p: x[0], FALLING, next_mode="air",
+              reset=lambda x, p: ca.vertcat(x[0], -p[1] * x[1] + p[2])),
+        Guard("apex", lambda x, p: x[1], FALLING, next_mode="air"),
+    ))
+    return HybridSystem("drag_ball", (Variable("h", "m"), Variable("v", "m/s")),
+                        (Variable("g"), Variable("e"), Variable("b"), Variable("c")), {"air": air})
+
+
+def test_the_simulation_finds_the_same_events_with_either_stepper():
+    """The event-driven simulation on the compiled-step DOP853 (default) and on SciPy's DOP853:
+    the same mode sequence, event times and states."""
+    system = _drag_ball()
+    pv = [9.81, 0.8, 1.5, 0.05]
+    a, b = (simulate(system, [1.0, 0.0], pv, "air", t_max=4.0, start_guard="apex", method=m)
+            for m in ("DOP853", "scipy-DOP853"))
+    assert a.sequence() == b.sequence() and len(a.events) >= 6
+    np.testing.assert_allclose([e.time for e in a.events], [e.time for e in b.events], rtol=0, atol=1e-12)
+    np.testing.assert_allclose(np.array([e.state_after for e in a.events]),
+                               np.array([e.state_after for e in b.events]), rtol=0, atol=1e-10)
+
+
+def test_an_unknown_method_is_named():
+    with pytest.raises(ValueError, match="method must be one of"):
+        simulate(_drag_ball(), [1.0, 0.0], [9.81, 0.8, 1.5, 0.05], "air", t_max=1.0, method="euler")
