@@ -26,6 +26,7 @@ import hashlib
 import os
 import shutil
 import subprocess
+import sys
 import tempfile
 import time
 import warnings
@@ -33,7 +34,7 @@ from concurrent.futures import ThreadPoolExecutor
 from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Sequence
+from typing import Callable, Sequence
 
 import casadi as ca
 
@@ -44,6 +45,7 @@ except ImportError:   # not POSIX: concurrent processes may compile the same ent
 
 COMPILE_ENV = "TRIPEDAL_COMPILE"
 CACHE_ENV = "TRIPEDAL_CACHE_DIR"
+QUIET_ENV = "TRIPEDAL_COMPILE_QUIET"
 POLICIES = ("never", "auto", "always")
 _POLICY_WORDS = {"0": "never", "off": "never", "false": "never", "no": "never", "never": "never",
                  "1": "always", "on": "always", "true": "always", "yes": "always", "always": "always",
@@ -116,6 +118,13 @@ def cache_dir() -> Path:
     xdg = os.environ.get("XDG_CACHE_HOME")
     base = Path(xdg).expanduser() if xdg else Path.home() / ".cache"
     return base / "tripedal"
+
+
+def _progress(message: str) -> None:
+    """A line on stderr while a library compiles (seconds to minutes on a cold cache);
+    ``$TRIPEDAL_COMPILE_QUIET=1`` silences it."""
+    if os.environ.get(QUIET_ENV, "").strip() not in ("1", "true", "yes"):
+        print(f"tripedal: {message}", file=sys.stderr, flush=True)
 
 
 def find_compiler() -> str | None:
@@ -240,17 +249,42 @@ def _build_library(compiler: str, units: list[_Unit], target: Path) -> None:
         shutil.rmtree(work, ignore_errors=True)
 
 
-def _key(compiler: str, functions: Sequence[ca.Function], derivatives: bool) -> str:
-    """The cache key: serialized functions, derivative set, flags, compiler and CasADi version."""
+def _key(compiler: str, functions: Sequence[ca.Function] | None, derivatives: bool,
+         identity: str | None = None, names: Sequence[str] = ()) -> str:
+    """The cache key: the serialized functions (or their ``identity`` and ``names``), derivative
+    set, flags, compiler and CasADi version."""
     h = hashlib.sha256()
     for part in (FORMAT, ca.__version__, _compiler_id(compiler), repr(HOT_FLAGS),
                  repr(COLD_FLAGS if derivatives else ()), f"derivatives={derivatives}"):
         h.update(part.encode())
         h.update(b"\0")
+    if identity is not None:
+        h.update(f"identity={identity}; names={list(names)}".encode())
+        return h.hexdigest()
     for fn in functions:
         h.update(fn.serialize().encode())
         h.update(b"\0")
     return h.hexdigest()
+
+
+def _loaded_by_identity(label: str, identity: str, names: Sequence[str], derivatives: bool) -> list[ca.Function] | None:
+    """The library of ``identity`` if this process loaded it or it is on disk, else None."""
+    compiler = find_compiler()
+    if compiler is None:
+        return None
+    target = cache_dir() / f"{_label(label)}-{_key(compiler, None, derivatives, identity, names)[:32]}{SUFFIX}"
+    if str(target) in _LOADED:
+        STATS.memory_hits += 1
+        return list(_LOADED[str(target)])
+    if not target.exists():
+        return None
+    try:
+        loaded = [ca.external(name, str(target)) for name in names]
+    except RuntimeError:   # a foreign or damaged file: build the functions and go the long way
+        return None
+    STATS.disk_hits += 1
+    _LOADED[str(target)] = loaded
+    return list(loaded)
 
 
 def _label(text: str) -> str:
@@ -264,17 +298,30 @@ def _instructions(fn: ca.Function) -> int:
         return -1
 
 
-def compile_functions(functions: Sequence[ca.Function], *, label: str, derivatives: bool = False,
-                      policy: str | None = None) -> list[ca.Function]:
+def compile_functions(functions: Sequence[ca.Function] | Callable[[], Sequence[ca.Function]], *, label: str,
+                      derivatives: bool = False, policy: str | None = None, identity: str | None = None,
+                      names: Sequence[str] | None = None) -> list[ca.Function]:
     """``functions`` compiled into one shared library (cached), or unchanged.
 
     With ``derivatives`` each function's library also holds the derivatives CasADi needs to put
     it in a sensitivity integrator (see :func:`_units`), so that ``casadi.external`` loads them.
     Returns the functions unchanged under policy "never", under "auto" when they are small, when
     no compiler is found, or (with a warning) when compiling or loading fails.
+
+    ``identity`` (a string that determines the functions, e.g. a function-cache key, see
+    :func:`stability.function_cache.identity`) replaces their serialized form in the cache key;
+    with it ``functions`` may be a callable that builds them and ``names`` their names: a
+    library already on disk is then loaded without building (or loading) the functions at all.
     """
-    functions = list(functions)
     mode = resolve_policy(policy)
+    if callable(functions):
+        if identity is None or names is None:
+            raise ValueError(f"compile_functions({label!r}): a callable needs identity and names")
+        hit = None if mode == "never" else _loaded_by_identity(label, identity, names, derivatives)
+        if hit is not None:
+            return hit
+        functions = functions()
+    functions = list(functions)
     if mode == "never" or not functions:
         return functions
     sizes = [_instructions(fn) for fn in functions]
@@ -290,7 +337,7 @@ def compile_functions(functions: Sequence[ca.Function], *, label: str, derivativ
         return functions
     try:
         root = cache_dir()
-        target = root / f"{_label(label)}-{_key(compiler, functions, derivatives)[:32]}{SUFFIX}"
+        target = root / f"{_label(label)}-{_key(compiler, functions, derivatives, identity, names)[:32]}{SUFFIX}"
         if str(target) in _LOADED:
             STATS.memory_hits += 1
             return list(_LOADED[str(target)])
@@ -300,9 +347,13 @@ def compile_functions(functions: Sequence[ca.Function], *, label: str, derivativ
                 STATS.disk_hits += 1
             else:
                 t0 = time.perf_counter()
-                _build_library(compiler, [u for fn in functions for u in _units(fn, derivatives)], target)
+                units = [u for fn in functions for u in _units(fn, derivatives)]
+                _progress(f"compiling {label} ({len(units)} C functions, {sum(sizes)} CasADi instructions; "
+                          f"once per machine, kept in {root})")
+                _build_library(compiler, units, target)
                 STATS.compiled += 1
                 STATS.compile_seconds += time.perf_counter() - t0
+                _progress(f"compiled {label} in {time.perf_counter() - t0:.1f} s")
         loaded = [ca.external(name, str(target)) for name in names]
     except (OSError, RuntimeError, subprocess.SubprocessError) as exc:
         STATS.fallbacks += 1

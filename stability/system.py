@@ -16,6 +16,7 @@ import casadi as ca
 import numpy as np
 
 from .compiled import compile_functions, resolve_policy
+from .function_cache import system_function, system_identity
 
 SymbolicFn = Callable[[ca.SX, ca.SX], ca.SX]
 
@@ -125,6 +126,10 @@ class HybridSystem:
     states: tuple[Variable, ...]
     parameters: tuple[Variable, ...]
     modes: Mapping[str, Mode]
+    #: Identifies everything the modes' expressions are built from (a model's construction values
+    #: and the source of the code that writes them): with one, the functions built from them are
+    #: kept on disk across processes (:mod:`stability.function_cache`); None builds them every time.
+    fingerprint: str | None = field(default=None, compare=False, repr=False)
     #: Numeric functions derived from the symbolic ones (:func:`numeric`, :func:`numeric_section`,
     #: ``stability.poincare.poincare_map``): pure functions of this value, built on first use and
     #: kept with it (never pickled: a worker process builds its own).
@@ -239,6 +244,33 @@ def identity_reset(x: ca.SX, p: ca.SX) -> ca.SX:
     return x
 
 
+class Buffered:
+    """A numeric CasADi Function evaluated through preallocated buffers, its outputs as arrays
+    that are *views* into the buffers (copy what must survive the next call). The outputs whose
+    indices are in ``vectors`` come back 1-D, the others 2-D (even with one column). Not
+    re-entrant: one buffer per function and process."""
+
+    def __init__(self, fn: ca.Function, vectors: Sequence[int] = (0,)):
+        self.fn = fn
+        self._buffer, self._eval = fn.buffer()
+        self.args = [np.zeros(fn.nnz_in(i)) for i in range(fn.n_in())]
+        flat = [np.zeros(fn.nnz_out(i)) for i in range(fn.n_out())]
+        for i, a in enumerate(self.args):
+            self._buffer.set_arg(i, memoryview(a))
+        for i, r in enumerate(flat):
+            self._buffer.set_res(i, memoryview(r))
+        self.out = []
+        for i, r in enumerate(flat):
+            rows, cols = fn.size_out(i)
+            self.out.append(r if i in vectors else r.reshape((cols, rows)).T)   # CasADi is column-major
+
+    def __call__(self, *inputs):
+        for buf, value in zip(self.args, inputs):
+            buf[:] = value if np.ndim(value) < 2 else np.ravel(value, order="F")
+        self._eval()
+        return self.out
+
+
 class FastFunction:
     """A numeric CasADi Function evaluated through a preallocated buffer.
 
@@ -283,10 +315,6 @@ def _identifier(text: str) -> str:
 
 def _dense(name, inputs, output) -> ca.Function:
     return ca.Function(_identifier(name), inputs, [ca.densify(output)])
-
-
-def _dense_function(name, inputs, output, kind="vector") -> FastFunction:
-    return FastFunction(_dense(name, inputs, output), kind)
 
 
 class _OnDemand(dict):
@@ -350,71 +378,100 @@ class NumericSystem:
             raise KeyError(f"unknown mode {name!r}")
         return self.system.modes[name]
 
-    def _build_mode(self, name: str) -> None:
-        """The functions the simulation calls at every step: compiled together per mode."""
-        x, p = self._x, self._p
+    def _cached(self, key: tuple, build: Callable[[], ca.Function]) -> ca.Function:
+        return system_function(self.system, key, build)
+
+    def _function(self, key: tuple, name: str, expression: Callable[[], ca.SX], kind: str = "vector") -> FastFunction:
+        """A numeric function of (x, p), built (common subexpressions merged) or loaded by ``key``."""
+        return FastFunction(self._cached(key, lambda: _dense(name, [self._x, self._p], ca.cse(expression()))), kind)
+
+    def _joint(self, name: str) -> ca.Function:
+        """(x, p) -> [f, every guard, guard 1, ..., guard n] of mode ``name``, common terms merged."""
         mode = self._mode(name)
-        f = mode.vector_field(x, p)
-        guard_values = [g.function(x, p) for g in mode.guards]
-        hot = [_dense(f"f_{mode.name}", [x, p], f),
-               _dense(f"guards_{mode.name}", [x, p], ca.vertcat(*guard_values) if mode.guards
-                      else ca.SX.zeros(0, 1))]
-        hot += [_dense(f"g_{mode.name}_{g.name}", [x, p], gx) for g, gx in zip(mode.guards, guard_values)]
-        hot = compile_functions(hot, label=f"{self.system.name}-{mode.name}-simulation", policy=self.compile)
+
+        def build():
+            x, p = self._x, self._p
+            guard_values = [g.function(x, p) for g in mode.guards]
+            outs = [mode.vector_field(x, p), ca.vertcat(*guard_values) if mode.guards else ca.SX.zeros(0, 1)]
+            return ca.Function(_identifier(f"sim_{mode.name}"), [x, p],
+                               ca.cse([ca.densify(o) for o in outs + guard_values]))
+
+        return self._cached(("simulation", name), build)
+
+    def _build_mode(self, name: str) -> None:
+        """The functions the simulation calls at every step, f and all guards in one, compiled
+        together per mode. (Each guard alone, for a root search, is ``guards[(mode, guard)]``:
+        built on demand, in the VM.)"""
+        mode = self._mode(name)
+        names = [_identifier(f"f_{mode.name}"), _identifier(f"guards_{mode.name}")]
+
+        def functions():
+            joint = self._joint(name)
+            x, p = joint.sx_in()
+            return [ca.Function(n, [x, p], [o]) for n, o in zip(names, joint.call([x, p])[:2])]
+
+        identity = system_identity(self.system, ("simulation", name))
+        hot = compile_functions(functions if identity else functions(), label=f"{self.system.name}-{mode.name}-simulation",
+                                policy=self.compile, identity=identity, names=names)
         self.vector_fields[name] = FastFunction(hot[0])
         self.mode_guards[name] = FastFunction(hot[1])
-        for g, g_fn in zip(mode.guards, hot[2:]):
-            self.guards[(mode.name, g.name)] = FastFunction(g_fn, "scalar")
 
     def _build_jacobian(self, name: str) -> None:
-        x, p = self._x, self._p
-        self.jacobians[name] = _dense_function(f"df_{name}", [x, p], ca.jacobian(self._mode(name).vector_field(x, p), x),
-                                               "matrix")
+        self.jacobians[name] = self._function(("df", name), f"df_{name}", lambda: ca.jacobian(
+            self._mode(name).vector_field(self._x, self._p), self._x), "matrix")
 
     def _build_flow(self, name: str) -> None:
         mode = self._mode(name)
         flow = None
         if mode.flow is not None:
-            t = ca.SX.sym("t")
-            flow = _dense_function(f"phi_{name}", [self._x, t, self._p], mode.flow(self._x, t, self._p))
+            def build():
+                t = ca.SX.sym("t")
+                return _dense(f"phi_{name}", [self._x, t, self._p], mode.flow(self._x, t, self._p))
+            flow = FastFunction(self._cached(("phi", name), build))
         self.flows[name] = flow
 
     def _build_guard(self, key) -> None:
         mode_name, guard_name = key
         mode = self._mode(mode_name)
         g = mode.guard(guard_name)
-        if any(h.name == guard_name for h in mode.guards):   # a guard of the mode: built with the mode
-            self._build_mode(mode_name)
+        index = next((i for i, h in enumerate(mode.guards) if h.name == guard_name), None)
+        if index is not None:                                 # a guard of the mode: from its joint function
+            joint = self._joint(mode_name)
+            x, p = joint.sx_in()
+            self.guards[key] = FastFunction(ca.Function(_identifier(f"g_{mode_name}_{guard_name}"), [x, p],
+                                                        [joint.call([x, p])[2 + index]]), "scalar")
         else:                                                 # a branch: its parent's zero function
-            self.guards[key] = _dense_function(f"g_{mode_name}_{guard_name}", [self._x, self._p],
-                                               g.function(self._x, self._p), "scalar")
+            self.guards[key] = self._function(("g",) + key, f"g_{mode_name}_{guard_name}",
+                                              lambda: g.function(self._x, self._p), "scalar")
 
     def _build_guard_gradient(self, key) -> None:
         mode_name, guard_name = key
         g = self._mode(mode_name).guard(guard_name)
-        x, p = self._x, self._p
-        self.guard_gradients[key] = _dense_function(f"dg_{mode_name}_{guard_name}", [x, p],
-                                                    ca.jacobian(g.function(x, p), x).T)
+        self.guard_gradients[key] = self._function(("dg",) + key, f"dg_{mode_name}_{guard_name}",
+                                                   lambda: ca.jacobian(g.function(self._x, self._p), self._x).T)
 
     def _reset_expression(self, key):
-        """The guard's reset at the symbols, or None for a chosen guard (its branches reset)."""
         g = self._mode(key[0]).guard(key[1])
-        return None if g.chosen else (g.reset or identity_reset)(self._x, self._p)
+        return (g.reset or identity_reset)(self._x, self._p)
+
+    def _chosen(self, key) -> bool:
+        """A chosen guard has no reset of its own (its branches reset)."""
+        return self._mode(key[0]).guard(key[1]).chosen
 
     def _build_reset(self, key) -> None:
-        r = self._reset_expression(key)
-        dict.__setitem__(self.resets, key, None if r is None else
-                         _dense_function(f"r_{key[0]}_{key[1]}", [self._x, self._p], r))
+        dict.__setitem__(self.resets, key, None if self._chosen(key) else self._function(
+            ("r",) + key, f"r_{key[0]}_{key[1]}", lambda: self._reset_expression(key)))
 
     def _build_reset_jacobian(self, key) -> None:
-        r = self._reset_expression(key)
-        dict.__setitem__(self.reset_jacobians, key, None if r is None else
-                         _dense_function(f"dr_{key[0]}_{key[1]}", [self._x, self._p], ca.jacobian(r, self._x), "matrix"))
+        dict.__setitem__(self.reset_jacobians, key, None if self._chosen(key) else self._function(
+            ("dr",) + key, f"dr_{key[0]}_{key[1]}", lambda: ca.jacobian(self._reset_expression(key), self._x),
+            "matrix"))
 
     def _build_conditions(self, key) -> None:
         g = self._mode(key[0]).guard(key[1])
         self.conditions[key] = [
-            (name, _dense_function(f"c_{key[0]}_{key[1]}_{name}", [self._x, self._p], fn(self._x, self._p), "scalar"))
+            (name, self._function(("c",) + key + (name,), f"c_{key[0]}_{key[1]}_{name}",
+                                  (lambda fn: lambda: fn(self._x, self._p))(fn), "scalar"))
             for name, fn in g.conditions
         ]
 

@@ -39,7 +39,7 @@ examples:
   tripedal continuation hopper --set kt=2 --set c=11.9 --parameter kt --to 7.5
   tripedal export minitaur --format mjcf --out out/minitaur.xml
   tripedal crosscheck minitaur --gait tripedal-vertical --engine mujoco --hops 20
-  tripedal cache info               (compiled functions: where, how many, which compiler)
+  tripedal cache info               (compiled and built functions: where, how many, which compiler)
   tripedal bench --quick            (rerun the benchmarks, print the ratios)
 """
 
@@ -378,13 +378,16 @@ def cmd_export(args) -> int:
 
 
 def cmd_cache(args) -> int:
-    from stability import compiled
+    from stability import compiled, function_cache
 
     if args.action == "clear":
         removed = compiled.clear_cache()
-        print(f"tripedal: removed {removed} entries from {compiled.cache_dir()}")
+        functions = function_cache.clear()
+        print(f"tripedal: removed {removed} compiled libraries and {functions} built functions from "
+              f"{compiled.cache_dir()}")
         return 0
     info = compiled.cache_info()
+    info["functions"] = function_cache.info()
     if args.json:
         _print_json(info)
         return 0
@@ -393,6 +396,9 @@ def cmd_cache(args) -> int:
     print(f"directory  : {info['directory']}")
     print(f"entries    : {info['entries']}")
     print(f"size       : {info['bytes'] / 1e6:.2f} MB")
+    fc = info["functions"]
+    print(f"functions  : {fc['entries']} built functions, {fc['bytes'] / 1e6:.2f} MB in {fc['directory']}"
+          + ("" if fc["enabled"] else f" (off: ${function_cache.FUNCTION_CACHE_ENV}=0)"))
     print(f"compiler   : {compiler}")
     print(f"policy     : {info['policy']} (${compiled.COMPILE_ENV}: 0 never, 1 always, auto = functions of at "
           f"least {compiled.AUTO_MIN_INSTRUCTIONS} instructions)")
@@ -553,7 +559,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", required=True, metavar="FILE", help="the file to write (atomically)")
     p.set_defaults(func=cmd_export)
 
-    p = sub.add_parser("cache", help="the cache of compiled CasADi functions: info or clear",
+    p = sub.add_parser("cache", help="the cache of compiled and built CasADi functions: info or clear",
                        description="Compiled functions are cached in $TRIPEDAL_CACHE_DIR (default "
                                    "$XDG_CACHE_HOME/tripedal or ~/.cache/tripedal); $TRIPEDAL_COMPILE=0 turns "
                                    "compiling off.")

@@ -191,7 +191,7 @@ def test_cache_info_and_clear_on_the_command_line(cache, capsys):
     text = capsys.readouterr().out
     assert str(cache) in text and "entries    : 2" in text and "compiler   : " + compiled.find_compiler() in text
     assert main(["cache", "clear"]) == 0
-    assert "removed 2 entries" in capsys.readouterr().out
+    assert "removed 2 compiled libraries and 0 built functions" in capsys.readouterr().out
     assert not list(cache.glob("*.so")) and compiled.cache_info()["entries"] == 0
     before = _snapshot()
     compiled.compile_function(_stance_field("f_one"), policy="always")   # cleared: compiled again

@@ -647,7 +647,8 @@ def coulomb_hybrid_system(h) -> HybridSystem:
             modes[name] = Mode(name, (lambda lb, st: lambda x, p: vector_field(h, x, p, lb, st))(labels, stance),
                                _guards(h, labels, stance))
     return HybridSystem("minitaur", states=state_variables(h),
-                        parameters=tuple(Variable(p.name, p.unit, p.description) for p in h.parameters), modes=modes)
+                        parameters=tuple(Variable(p.name, p.unit, p.description) for p in h.parameters), modes=modes,
+                        fingerprint=h.fingerprint())
 
 
 def event_impulses(h, event, p) -> list[tuple[str, np.ndarray]]:

@@ -219,7 +219,8 @@ def hybrid_system(h) -> HybridSystem:
             modes[name] = Mode(name, (lambda s: lambda x, p: h.vector_field(x, p, s))(stance), _guards(h, stance))
     return HybridSystem(
         "minitaur", states=state_variables(h),
-        parameters=tuple(Variable(p.name, p.unit, p.description) for p in h.parameters), modes=modes)
+        parameters=tuple(Variable(p.name, p.unit, p.description) for p in h.parameters), modes=modes,
+        fingerprint=h.fingerprint())
 
 
 def _compliant_guards(h, contact: tuple[str, ...], stance: tuple[str, ...]) -> tuple[Guard, ...]:
@@ -274,4 +275,5 @@ def compliant_hybrid_system(h) -> HybridSystem:
                                _compliant_guards(h, contact, stance))
     return HybridSystem(
         "minitaur", states=state_variables(h),
-        parameters=tuple(Variable(p.name, p.unit, p.description) for p in h.parameters), modes=modes)
+        parameters=tuple(Variable(p.name, p.unit, p.description) for p in h.parameters), modes=modes,
+        fingerprint=h.fingerprint())

@@ -43,6 +43,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Sequence
 
 import casadi as ca
@@ -58,7 +59,9 @@ from robots.minitaur.modes import mode_sets
 from robots.minitaur.parameters import MinitaurParameters, load_parameters
 from robots.minitaur.pinocchio_model import active_legs, build_model, leg_indices
 from robots.model import Parameter
-from stability.system import FastFunction
+import stability
+from stability import function_cache
+from stability.system import FastFunction, _identifier
 
 DEFAULT_GAIT = "tripedal-vertical"
 TIP_OVER_LIMIT = math.radians(60.0)
@@ -223,6 +226,13 @@ class MinitaurRobot:
         return self._cached(("impulse", tuple(stance)), lambda: cd.impulse_dynamics_function(
             self.pin_model, stance, solver=contact_solver_for(stance, self.gait)))
 
+    def fingerprint(self) -> str:
+        """Everything the robot's expressions are built from: its fields, the CasADi and Pinocchio
+        versions and the source of ``robots`` and ``stability`` (``stability.function_cache``)."""
+        return self._cached("fingerprint", lambda: function_cache.fingerprint([
+            self.params, self.gait, self.calibration, self.phase, self.legs, self.parameters, self.contact,
+            ca.__version__, pin.__version__, _source_fingerprint()]))
+
     def _cached(self, key, build):
         if key not in self._numeric:
             self._numeric[key] = build()
@@ -347,10 +357,10 @@ class MinitaurRobot:
             parts = [lam, ctrl.tau, *[ctrl.leg_force[l] for l in self.legs],
                      *[ctrl.motor_currents[l] for l in self.legs],
                      ctrl.electrical_power, ctrl.joule_heat, ctrl.mechanical_power]
-            from stability.system import _identifier
             tag = mode.replace('+', '_').replace('/', '_c_')
-            return FastFunction(ca.Function(_identifier(f"out_{tag}"), [x, p], [ca.densify(ca.vertcat(*parts))]))
-        return self._cached(("outputs", mode), build)
+            return ca.Function(_identifier(f"out_{tag}"), [x, p], [ca.cse(ca.densify(ca.vertcat(*parts)))])
+        return self._cached(("outputs", mode), lambda: FastFunction(function_cache.cached_function(
+            ("outputs", mode), build, fingerprint=self.fingerprint(), memo={})))
 
     def unpack_outputs(self, mode: str, values: np.ndarray) -> dict:
         contact = mode_sets(mode)[0]
@@ -363,6 +373,17 @@ class MinitaurRobot:
         return {"lambda": dict(zip(contact, lam)), "tau": tau, "leg_force": forces,
                 "currents": currents, "electrical_power": values[i], "joule_heat": values[i + 1],
                 "mechanical_power": values[i + 2]}
+
+
+_SOURCES: list[str] = []
+
+
+def _source_fingerprint() -> str:
+    """The source fingerprint of the code that writes the robot's expressions (once per process)."""
+    if not _SOURCES:
+        _SOURCES.append(function_cache.source_fingerprint(Path(__file__).resolve().parents[1],
+                                                          Path(stability.__file__).resolve().parent))
+    return _SOURCES[0]
 
 
 def build_robot(gait=DEFAULT_GAIT, calibration: str = "voltage", missing_leg=DEFAULT, *,
