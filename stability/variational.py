@@ -3,8 +3,11 @@
 The same map as :class:`stability.poincare.PoincareMap` (same mode sequence, section, event
 times found by Newton on each guard, resets, projection), integrated by a different route:
 
-* each segment is integrated by an explicit Dormand-Prince 8(5,3) Runge-Kutta method (the
-  coefficients of SciPy's DOP853) with adaptive steps, error-controlled on the state only;
+* each segment is integrated by an explicit Dormand-Prince 8(5,3) Runge-Kutta method (SciPy's
+  DOP853 tableau and error norm, :mod:`stability.dop853`: a trial step is one CasADi call) with
+  adaptive steps, error-controlled on the state and, where derivatives are carried, on them too
+  (as CVODES' ``errconS``: explicit steps outside the stability region of a stiff mode amplify
+  the derivatives long before the state, which lies on the mode's slow manifold, shows it);
 * the Jacobian is the derivative of that discrete map (internal differentiation): every stage
   carries the matrix of state derivatives, dK_s = A(y_s) (Theta + h sum_j a_sj dK_j) + B(y_s),
   with A = df/dx and B = df/dp evaluated once per stage by one compiled function. One Jacobian
@@ -16,9 +19,10 @@ times found by Newton on each guard, resets, projection), integrated by a differ
   terms), and the reset's Jacobian carries the derivatives into the next segment.
 
 Nothing here is CasADi's integrator, so the default map (CVODES + CasADi's sensitivities, the
-``cvodes`` route) stays an independent second route to the same Jacobian; the cross-checks of
-every fixed point (central differences, the saltation product over CVODES flow Jacobians, an
-event-driven simulation) do not use this module. Closed-form flows (``Mode.flow``) are evaluated
+``cvodes`` route) stays an independent second route to the same Jacobian. Of the cross-checks
+of every fixed point, the saltation product integrates the variational equation with SciPy, and
+the event-driven simulation takes the same DOP853 steps (:mod:`stability.dop853`) but finds its
+events its own way (guards sampled on each step's dense output, Brent's method). Closed-form flows (``Mode.flow``) are evaluated
 with their symbolic derivatives.
 
 Tolerances: ``rtol`` and ``atol`` of the step-size control (default 1e-12, the robot's CVODES
@@ -30,21 +34,13 @@ import math
 
 import casadi as ca
 import numpy as np
-from scipy.integrate._ivp import dop853_coefficients as _dop
 
 from .compiled import compile_functions
+from .function_cache import system_function, system_identity
+from .dop853 import (ERROR_EXPONENT as _ORDER_EXPONENT, MAX_FACTOR as _MAX_FACTOR, MIN_FACTOR as _MIN_FACTOR,
+                     N_STAGES, SAFETY as _SAFETY, DOP853Functions, SensitivityStep, error_norm)
 from .map_value import EVENT_TIME_STEP, MapError, MapValue, check_sequence
-from .system import HybridSystem, ModeSequence, Section, _identifier, as_vector, identity_reset
-
-#: DOP853's tableau: 12 stages, then the FSAL stage f(y_new) for the error estimate.
-_NS = _dop.N_STAGES
-_A = _dop.A[:_NS, :_NS]
-_B = _dop.B
-_C = _dop.C[:_NS]
-_E3 = _dop.E3
-_E5 = _dop.E5
-_ORDER_EXPONENT = -1.0 / 8.0      # error estimator of order 7
-_SAFETY, _MIN_FACTOR, _MAX_FACTOR = 0.9, 0.2, 10.0
+from .system import Buffered, HybridSystem, ModeSequence, Section, _identifier, as_vector, identity_reset
 
 #: steps one segment (or one event correction) may take before the map gives up
 MAX_STEPS = 100_000
@@ -56,32 +52,6 @@ EVENT_GUARD_TOL = 1e-13
 DEFAULTS = {"rtol": 1e-12, "atol": 1e-12}
 
 
-class _Buffered:
-    """A numeric CasADi Function evaluated through preallocated buffers, outputs as arrays
-    (views into the buffers: copy what must survive the next call). The first output is a
-    vector (1-D), the others matrices (2-D, even with one column)."""
-
-    def __init__(self, fn: ca.Function):
-        self.fn = fn
-        self._buffer, self._eval = fn.buffer()
-        self.args = [np.zeros(fn.nnz_in(i)) for i in range(fn.n_in())]
-        self._flat = [np.zeros(fn.nnz_out(i)) for i in range(fn.n_out())]
-        for i, a in enumerate(self.args):
-            self._buffer.set_arg(i, memoryview(a))
-        for i, r in enumerate(self._flat):
-            self._buffer.set_res(i, memoryview(r))
-        self.out = []
-        for i, r in enumerate(self._flat):
-            rows, cols = fn.size_out(i)
-            self.out.append(r if i == 0 else r.reshape((cols, rows)).T)   # CasADi is column-major
-
-    def __call__(self, *inputs):
-        for buf, value in zip(self.args, inputs):
-            buf[:] = value
-        self._eval()
-        return self.out
-
-
 def _dense(name, inputs, outputs):
     return ca.Function(_identifier(name), inputs, [ca.densify(o) for o in outputs])
 
@@ -91,21 +61,40 @@ class _ModeFunctions:
     (or its closed-form flow with [phi, dphi/dx, dphi/dt, dphi/dp])."""
 
     def __init__(self, system: HybridSystem, name: str, compile: str | None):
-        x, p = system.symbols()
         mode = system.modes[name]
         self.closed_form = mode.flow is not None
-        if self.closed_form:
-            t = ca.SX.sym("t")
-            phi = mode.flow(x, t, p)
-            fns = [_dense(f"vphi_{name}", [x, t, p], [phi]),
-                   _dense(f"vdphi_{name}", [x, t, p], [phi, ca.jacobian(phi, x), ca.jacobian(phi, t),
-                                                       ca.jacobian(phi, p)])]
-        else:
+
+        def build():
+            x, p = system.symbols()
+            if self.closed_form:
+                t = ca.SX.sym("t")
+                phi = mode.flow(x, t, p)
+                return _dense(f"vdphi_{name}", [x, t, p], ca.cse([phi, ca.jacobian(phi, x), ca.jacobian(phi, t),
+                                                                  ca.jacobian(phi, p)]))
             f = mode.vector_field(x, p)
-            fns = [_dense(f"vf_{name}", [x, p], [f]),
-                   _dense(f"vdf_{name}", [x, p], [f, ca.jacobian(f, x), ca.jacobian(f, p)])]
-        fns = compile_functions(fns, label=f"{system.name}-{name}-variational", policy=compile)
-        self.value, self.derivatives = _Buffered(fns[0]), _Buffered(fns[1])
+            return _dense(f"vdf_{name}", [x, p], ca.cse([f, ca.jacobian(f, x), ca.jacobian(f, p)]))
+
+        names = [_identifier(f"vphi_{name}" if self.closed_form else f"vf_{name}"),
+                 _identifier(f"vdphi_{name}" if self.closed_form else f"vdf_{name}")]
+
+        def functions():
+            joint = system_function(system, ("variational", name), build)
+            inputs = joint.sx_in()
+            return [ca.Function(names[0], inputs, [joint.call(inputs)[0]]), joint]
+
+        identity = system_identity(system, ("variational", name))
+        fns = compile_functions(functions if identity else functions(), label=f"{system.name}-{name}-variational",
+                                policy=compile, identity=identity, names=names)
+        self.value, self.derivatives = Buffered(fns[0]), Buffered(fns[1])
+        self.steps = None if self.closed_form else DOP853Functions(fns[0], dense=False)
+        self._sensitivities = {}
+
+    def sensitivity(self, columns: int, n_par: int) -> SensitivityStep:
+        """The step carrying a derivative matrix of ``columns`` columns (the last ``n_par`` by p)."""
+        key = (columns, n_par)
+        if key not in self._sensitivities:
+            self._sensitivities[key] = SensitivityStep(self.derivatives.fn, columns, n_par)
+        return self._sensitivities[key]
 
 
 class _TransitionFunctions:
@@ -113,13 +102,21 @@ class _TransitionFunctions:
     once per event)."""
 
     def __init__(self, system: HybridSystem, mode: str, guard: str):
-        x, p = system.symbols()
         g = system.modes[mode].guard(guard)
-        gx = g.function(x, p)
-        r = (g.reset or identity_reset)(x, p)
         tag = f"{mode}_{guard}"
-        self.guard = _Buffered(_dense(f"vg_{tag}", [x, p], [gx, ca.jacobian(gx, x), ca.jacobian(gx, p)]))
-        self.reset = _Buffered(_dense(f"vr_{tag}", [x, p], [r, ca.jacobian(r, x), ca.jacobian(r, p)]))
+
+        def guard_function():
+            x, p = system.symbols()
+            gx = g.function(x, p)
+            return _dense(f"vg_{tag}", [x, p], ca.cse([gx, ca.jacobian(gx, x), ca.jacobian(gx, p)]))
+
+        def reset_function():
+            x, p = system.symbols()
+            r = (g.reset or identity_reset)(x, p)
+            return _dense(f"vr_{tag}", [x, p], ca.cse([r, ca.jacobian(r, x), ca.jacobian(r, p)]))
+
+        self.guard = Buffered(system_function(system, ("variational-guard", mode, guard), guard_function))
+        self.reset = Buffered(system_function(system, ("variational-reset", mode, guard), reset_function))
 
 
 def _mode_functions(system: HybridSystem, name: str, compile: str | None) -> _ModeFunctions:
@@ -155,8 +152,8 @@ class VariationalMap:
         z, p = ca.SX.sym("z", section.nz), ca.SX.sym("p", system.np)
         x = ca.SX.sym("x", system.nx)
         lifted, projected = section.lift(z, p), section.project(x, p)
-        self._lift = _Buffered(_dense("vlift", [z, p], [lifted, ca.jacobian(lifted, z), ca.jacobian(lifted, p)]))
-        self._project = _Buffered(_dense("vproject", [x, p], [projected, ca.jacobian(projected, x),
+        self._lift = Buffered(_dense("vlift", [z, p], [lifted, ca.jacobian(lifted, z), ca.jacobian(lifted, p)]))
+        self._project = Buffered(_dense("vproject", [x, p], [projected, ca.jacobian(projected, x),
                                                                 ca.jacobian(projected, p)]))
         self.steps = 0            # integration steps of the last call (all segments)
 
@@ -164,30 +161,18 @@ class VariationalMap:
     def _integrate(self, mf: _ModeFunctions, y, theta, p, duration: float, n_par: int):
         """y(duration) from y (and its derivative matrix from ``theta`` if given: nx x m, whose
         last ``n_par`` columns are derivatives with respect to p). Steps end exactly at
-        ``duration`` (which may be negative)."""
+        ``duration`` (which may be negative). A trial step is one call (the state only); one whose
+        state error passes carries ``theta`` by a second call (stage-wise df/dx, df/dp), and is
+        accepted if theta's error passes too."""
         if duration == 0.0:
             return y.copy(), None if theta is None else theta.copy()
         nx = y.size
         direction = 1.0 if duration > 0 else -1.0
         t, t_end = 0.0, abs(duration)
         y = y.copy()
-        K = np.empty((_NS + 1, nx))
-        dK = None if theta is None else np.empty((_NS + 1,) + theta.shape)
-        if theta is not None:
-            theta = theta.copy()
-        value, deriv = mf.value, mf.derivatives
-
-        def stage(ys, thetas, s):
-            if thetas is None:
-                K[s] = value(ys, p)[0]
-            else:
-                f, fx, fp = deriv(ys, p)
-                K[s] = f
-                dK[s] = fx @ thetas
-                if n_par:
-                    dK[s][:, -n_par:] += fp
-        stage(y, theta, 0)
-        h = self._initial_step(y, K[0], t_end)
+        f0 = np.array(mf.value(y, p)[0])
+        sensitivity = None if theta is None else mf.sensitivity(theta.shape[1], n_par)
+        h = self._initial_step(y, f0, t_end)
         steps = 0
         while t < t_end:
             if steps >= MAX_STEPS:
@@ -196,28 +181,21 @@ class VariationalMap:
             if last:
                 h = t_end - t
             hs = direction * h
-            for s in range(1, _NS):
-                a = _A[s, :s]
-                stage(y + hs * (a @ K[:s]), None if theta is None else theta + hs * np.tensordot(a, dK[:s], 1), s)
-            y_new = y + hs * (_B @ K[:_NS])
-            # error estimate on the state only, with f(y_new) as the 13th stage (FSAL)
-            K[_NS] = value(y_new, p)[0]
-            scale = self.atol + np.maximum(np.abs(y), np.abs(y_new)) * self.rtol
-            err5 = (K.T @ _E5) / scale
-            err3 = (K.T @ _E3) / scale
-            e5, e3 = float(err5 @ err5), float(err3 @ err3)
-            denom = e5 + 0.01 * e3
-            err = 0.0 if e5 == 0.0 else h * e5 / math.sqrt(denom * nx)
+            y_new, errs, K = mf.steps.step(y, f0, hs, p, self.rtol, self.atol)
+            err = error_norm(h, float(errs[0]), float(errs[1]), nx)
             steps += 1
+            theta_new = None
+            if err <= 1.0 and theta is not None:   # the derivatives' error counts too (errconS)
+                theta_new, err_theta = sensitivity(y, K, theta, hs, p, self.rtol, self.atol)
+                err = max(err, err_theta)
             if err <= 1.0:
                 if theta is not None:
-                    theta = theta + hs * np.tensordot(_B, dK[:_NS], 1)
+                    theta = theta_new
                 t = t_end if last else t + h
-                y = y_new
+                y = y_new.copy()
+                f0 = K[:, N_STAGES].copy()
                 factor = _MAX_FACTOR if err == 0.0 else min(_MAX_FACTOR, _SAFETY * err ** _ORDER_EXPONENT)
                 h *= factor
-                if t < t_end:
-                    stage(y, theta, 0) if theta is not None else K.__setitem__(0, K[_NS])
             else:
                 h *= max(_MIN_FACTOR, _SAFETY * err ** _ORDER_EXPONENT)
                 if h < 1e-14 * max(1.0, t_end):

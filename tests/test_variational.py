@@ -16,8 +16,9 @@ import pytest
 
 from robots.registry import get_model
 from robots.templates import slip
-from stability import (FALLING, Guard, HybridSystem, Mode, Section, Variable, first_return, fixed_point,
+from stability import (FALLING, RISING, Guard, HybridSystem, Mode, Section, Variable, first_return, fixed_point,
                        liouville_multiplier, poincare_map)
+from stability.system import ModeSequence, Transition
 from stability.floquet import finite_difference_jacobian, saltation_jacobian
 from stability.poincare import MapError
 from stability.variational import VariationalMap
@@ -155,3 +156,34 @@ def test_bad_options_and_unreachable_events_are_named():
     # an undamped, unkicked oscillator started at rest at x = 0 never passes through x = 0 downwards
     with pytest.raises(MapError, match="pass"):
         vm([0.0], [7.0, 0.0, 1.0], traj.durations())
+
+
+def stiff_decay(L: float) -> tuple[HybridSystem, Section]:
+    """z' = -L z beside a clock c' = 1; a lap (c = 1, reset to 0) is the map of z, whose Jacobian
+    is exp(-L) in closed form. At z = 0 the state sits exactly on the slow manifold."""
+    run = Mode("run", lambda x, p: ca.vertcat(1.0 + 0 * x[0], -p[0] * x[1]), (
+        Guard("lap", lambda x, p: x[0] - 1.0, RISING, next_mode="run",
+              reset=lambda x, p: ca.vertcat(x[0] - 1.0, x[1])),))
+    system = HybridSystem("decay", (Variable("c", "s"), Variable("z")), (Variable("L", "1/s"),), {"run": run})
+    section = Section("run", "lap", (Variable("z"),), lambda z, p: ca.vertcat(0.0, z[0]), lambda x, p: x[1])
+    return system, section
+
+
+def test_the_derivatives_of_a_stiff_mode_are_error_controlled():
+    """At z = 0 nothing in the state moves but the clock, so the state's error lets DOP853's steps
+    grow far beyond the stability limit of the fast mode (|h L| > ~6), where every step multiplies
+    a derivative off the slow manifold by a huge factor: dz(1)/dz(0) came out astronomically wrong
+    instead of exp(-L). With the derivatives' error in the step control (CVODES' errconS) it is
+    exp(-L) to the tolerance (the robot's coulomb ground has such stiff, unexcited modes)."""
+    L = 1.0e4
+    system, section = stiff_decay(L)
+    vm = poincare_map(system, section, ModeSequence((Transition("run", "lap"),)), "variational",
+                      {"reltol": 1e-10, "abstol": 1e-12})
+    mv = vm.with_jacobian([0.0], [L], [1.0])
+    assert mv.durations[0] == pytest.approx(1.0, abs=1e-12) and mv.z_next[0] == 0.0
+    assert abs(mv.jacobian[0, 0]) <= 1e-9
+    # where the derivative is not negligible the control costs nothing in accuracy: L = 2
+    system, section = stiff_decay(2.0)
+    vm = poincare_map(system, section, ModeSequence((Transition("run", "lap"),)), "variational",
+                      {"reltol": 1e-10, "abstol": 1e-12})
+    assert vm.with_jacobian([0.0], [2.0], [1.0]).jacobian[0, 0] == pytest.approx(math.exp(-2.0), rel=1e-9)
