@@ -85,7 +85,11 @@ def _plain(value):
 
 
 def _cells(row) -> list:
-    return [c if isinstance(c, str) else f"{float(c):.12g}" for c in row]
+    """The row as text: 12 significant digits, the time (first column) 17, i.e. exactly: contact
+    events can be microseconds apart and are sampled densely, so a rounded time would swamp any
+    derivative taken from the table (the momentum-balance checks take them)."""
+    return [c if isinstance(c, str) else f"{float(c):.17g}" if i == 0 else f"{float(c):.12g}"
+            for i, c in enumerate(row)]
 
 
 def _unit(unit: str) -> str:
