@@ -90,15 +90,19 @@ def test_the_robot_headline_keys(fake_sections, monkeypatch):
     from studies.benchmarks import scaling as benchmark_scaling
     monkeypatch.setattr(benchmark_scaling, "measure", lambda quick: {**SCALING, "quick": quick})
     quick = bench.run(quick=True)
-    assert quick["robot_map"] == {"ratio_vs_scipy_fd": None, "jacobian_cost_map_evaluations": None}
+    assert quick["robot_map"] == {"ratio_vs_scipy_fd": None, "jacobian_cost_map_evaluations": None,
+                                  "jacobian_cost_map_evaluations_coulomb": None}
     assert quick["robot_fixed_point"]["seconds_warm"] is None and "skipped" in quick["sections"]["robot_fixed_point"]
     # full: the keys repeat what the sections measured
     monkeypatch.setattr(benchmark_robot_map, "run", lambda **kw: {"ratio_vs_scipy_fd": 21.5,
                                                                   "jacobian_cost_map_evaluations": 4.8})
+    monkeypatch.setattr(benchmark_robot_map, "coulomb_jacobian_cost", lambda *a, **kw: {
+        "jacobian_cost_map_evaluations": 6.1})
     monkeypatch.setattr(benchmark_robot_fixed_point.subprocess, "run", lambda *a, **k: type(
         "P", (), {"returncode": 0, "stdout": json.dumps({"timings_s": {"newton": 2.0}, "checks": {}}), "stderr": ""})())
     full = bench.run(quick=False)
-    assert full["robot_map"] == {"ratio_vs_scipy_fd": 21.5, "jacobian_cost_map_evaluations": 4.8}
+    assert full["robot_map"] == {"ratio_vs_scipy_fd": 21.5, "jacobian_cost_map_evaluations": 4.8,
+                                 "jacobian_cost_map_evaluations_coulomb": 6.1}
     rf = full["robot_fixed_point"]
     assert rf["seconds_warm"] == full["sections"]["robot_fixed_point"]["runs"][-1]["seconds"]
     assert rf["speedup_vs_reference"] == pytest.approx(benchmark_robot_fixed_point.REFERENCE_SECONDS / rf["seconds_warm"])

@@ -66,8 +66,15 @@ def run(quick: bool = False, log=None) -> dict:
     else:
         from studies.benchmarks import robot_map as benchmark_robot_map
 
-        section("robot_map", lambda: benchmark_robot_map.run(repeat=3, tripedal_fd=False, policies=("never", "always"),
-                                                             log=lambda *a: say("robot map: " + " ".join(map(str, a)))))
+        def robot_map():
+            r = benchmark_robot_map.run(repeat=3, tripedal_fd=False, policies=("never", "always"),
+                                        log=lambda *a: say("robot map: " + " ".join(map(str, a))))
+            r["coulomb"] = benchmark_robot_map.coulomb_jacobian_cost(
+                3, log=lambda *a: say("robot map: " + " ".join(map(str, a))))
+            r["jacobian_cost_map_evaluations_coulomb"] = r["coulomb"]["jacobian_cost_map_evaluations"]
+            return r
+
+        section("robot_map", robot_map)
     if quick:
         out["sections"]["robot_fixed_point"] = {"skipped": "--quick: two robot fixed-point runs take minutes"}
     else:
@@ -78,7 +85,8 @@ def run(quick: bool = False, log=None) -> dict:
     section("scaling", lambda: _scaling(quick))
     rm, rf = out["sections"]["robot_map"], out["sections"]["robot_fixed_point"]
     out["robot_map"] = {"ratio_vs_scipy_fd": rm.get("ratio_vs_scipy_fd"),
-                        "jacobian_cost_map_evaluations": rm.get("jacobian_cost_map_evaluations")}
+                        "jacobian_cost_map_evaluations": rm.get("jacobian_cost_map_evaluations"),
+                        "jacobian_cost_map_evaluations_coulomb": rm.get("jacobian_cost_map_evaluations_coulomb")}
     out["robot_fixed_point"] = {"seconds_warm": rf.get("seconds_warm"),
                                 "speedup_vs_reference": rf.get("speedup_vs_reference"),
                                 "reference": rf.get("reference")}

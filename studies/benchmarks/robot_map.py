@@ -1,7 +1,7 @@
 """Benchmark: the robot's return map + Jacobian, tripedal (exact CasADi) vs SciPy + finite differences.
 
     python -m studies.benchmarks.robot_map [--json] [--kst K] [--gait G] [--calibration C]
-                                          [--repeat R] [--step H] [--rtol R] [--atol A]
+                                          [--repeat R] [--step H] [--rtol R] [--atol A] [--coulomb]
 
 At the pronking fixed point z* of the apex return map (found as ``tripedal fixed-point`` finds it:
 ``studies.jobs.orbit.find_orbit``, here without its cross-checks and report):
@@ -23,6 +23,9 @@ At the pronking fixed point z* of the apex return map (found as ``tripedal fixed
     Tolerances ``--rtol`` / ``--atol`` (default 1e-12 / 1e-12, CVODES's values; DOP853 and CVODES
     Adams measure error differently, so "the same tolerance" is nominal, not equal accuracy).
 (c) for reference: central differences of tripedal's own map value (2 nz map calls).
+(d) with ``--coulomb``: the Jacobian's cost in map values on the coulomb ground, which has no
+    orbit (issue 11): the map along the first hop from the start pose (:func:`coulomb_jacobian_cost`),
+    its Jacobian checked against the saltation product.
 (a') with ``--compare-compiled``: the map of (a) built again with its vector fields in CasADi's virtual
     machine (compile policy "never") and compiled (policy "always", ``stability.compiled``), each
     timed the same way, with the compile (cold cache) or load (warm) time of the libraries.
@@ -257,6 +260,52 @@ def run(kst: float = 6.5, gait: str = "tripedal-vertical", calibration: str = "v
     return out
 
 
+#: The coulomb ground's hop measured: the vertical gait from its start pose at mu = 1.5 (the top
+#: of the sim-to-real range, MINITAUR_FACTS.md). There the first hop reaches its apex with no two
+#: events at once (a smooth map: central differences can check it); the second falls, and at the
+#: default mu = 0.8 the first already does, or lands its toes together: no orbit exists (issue 11).
+COULOMB_SETTINGS = {"friction": 1.5}
+
+
+def coulomb_jacobian_cost(repeat: int = 3, log=lambda *a: None) -> dict:
+    """The exact Jacobian's cost in map values on the ``coulomb`` ground, where no orbit exists:
+    the map along the first hop's mode sequence (start pose -> first apex: 25 segments of
+    touchdowns with their impact outcomes, stick/slip switches, liftoffs) at the start point, by
+    the model's route, with the Jacobian checked against the saltation product (flow Jacobians by
+    SciPy, saltation matrices). Not against central differences: a toe re-lands 0.14 us after
+    another there, so a perturbation of 1e-5 already changes the mode sequence."""
+    from robots.registry import get_model
+    from stability.orbit import first_return
+    from stability.poincare import poincare_map
+    from stability.floquet import relative_error, saltation_jacobian
+
+    model = get_model("minitaur", gait="tripedal-vertical", contact="coulomb")
+    params = model.resolve(COULOMB_SETTINGS)
+    p, sec, sys_ = model.vector(params), model.section, model.system
+    z0 = model.start_point(params)
+    log("coulomb: the first hop from the start pose ...")
+    traj = first_return(sys_, sec, z0, p, t_max=model.max_period, max_events=model.solve.max_events_per_return)
+    sequence, durations = traj.sequence(), traj.durations()
+    pmap = poincare_map(sys_, sec, sequence, model.solve.integrator, dict(model.solve.integrator_options or {}))
+    pmap.with_jacobian(z0, p, durations)                       # first call: builds and loads
+    jac, value = [], []
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        mv = pmap.with_jacobian(z0, p, durations)
+        jac.append(time.perf_counter() - t0)
+        t0 = time.perf_counter()
+        pmap(z0, p, durations)
+        value.append(time.perf_counter() - t0)
+    log("coulomb: the saltation product along the hop ...")
+    J_salt = saltation_jacobian(pmap, z0, p, mv.durations)
+    short = float(np.min(mv.durations))
+    return {"settings": dict(COULOMB_SETTINGS), "integrator": model.solve.integrator,
+            "segments": len(sequence), "sequence": str(sequence), "shortest_segment_s": short,
+            "map_jacobian_s_median": statistics.median(jac), "map_value_s_median": statistics.median(value),
+            "jacobian_cost_map_evaluations": statistics.median(jac) / statistics.median(value),
+            "jacobian_saltation_max_rel_err": float(relative_error(mv.jacobian, J_salt))}
+
+
 def _complex(v) -> complex:
     """A multiplier as stored in memory (complex) or in JSON ({"re", "im"})."""
     return complex(v["re"], v["im"]) if isinstance(v, dict) else complex(v)
@@ -285,6 +334,13 @@ def format_table(r: dict) -> str:
              f"{'    per hop (rtol %g, atol %g)' % (b['rtol'], b['atol']):58s} {b['mean_s_per_hop']:10.3f}"]
     if "tripedal_fd" in r:
         lines.append(f"{'(c) tripedal map value, central FD (reference)':58s} {r['tripedal_fd']['fd_jacobian_s']:10.3f}")
+    if "coulomb" in r:
+        c = r["coulomb"]
+        lines += [f"{'(d) coulomb, first hop (%d segments): map + exact Jacobian' % c['segments']:58s} "
+                  f"{c['map_jacobian_s_median']:10.3f}",
+                  f"{'    map value only':58s} {c['map_value_s_median']:10.3f}",
+                  f"{'    its cost in map values':58s} {c['jacobian_cost_map_evaluations']:10.1f}",
+                  f"{'    Jacobian vs the saltation product: max rel err':58s} {c['jacobian_saltation_max_rel_err']:10.2e}"]
     for policy, q in r.get("policies", {}).items():
         if q["libraries_compiled"]:
             cache = f"{q['libraries_compiled']} libraries compiled in {q['compile_s']:.1f} s"
@@ -340,11 +396,17 @@ def main(argv=None) -> int:
     ap.add_argument("--compare-compiled", action="store_true",
                     help="also time the map with its vector fields in the VM and compiled (a')")
     ap.add_argument("--no-cvodes", action="store_true", help="skip (a0), the CVODES route side by side")
+    ap.add_argument("--coulomb", action="store_true",
+                    help="also (d): the Jacobian's cost on the coulomb ground (its first hop's map)")
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args(argv)
     r = run(args.kst, args.gait, args.calibration, args.repeat, args.step, args.rtol, args.atol,
             tripedal_fd=not args.no_tripedal_fd, log=lambda *a: print("benchmark_robot_map:", *a, file=sys.stderr, flush=True),
             policies=("never", "always") if args.compare_compiled else (), cvodes=not args.no_cvodes)
+    if args.coulomb:
+        r["coulomb"] = coulomb_jacobian_cost(args.repeat, log=lambda *a: print(
+            "benchmark_robot_map:", *a, file=sys.stderr, flush=True))
+        r["jacobian_cost_map_evaluations_coulomb"] = r["coulomb"]["jacobian_cost_map_evaluations"]
     if args.json:
         print(json.dumps(r, indent=2, default=_json_default))
     else:

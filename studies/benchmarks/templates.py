@@ -4,7 +4,8 @@
 
 For each case both codes start from the same guess with the same
 integration tolerances: tripedal (event-driven seed, Newton with the exact
-CasADi Jacobian, multipliers from it) against ``studies.benchmarks.baselines`` (SciPy
+Jacobian by the model's route, ``model.solve.integrator``, multipliers from it; with the
+CVODES route timed beside it when that is not the model's) against ``studies.benchmarks.baselines`` (SciPy
 ``solve_ivp`` DOP853 with events, ``fsolve``, a central finite-difference
 derivative, the same closed-form flight).  Times are medians over
 ``--repeat`` runs after one warm-up (tripedal's one-off cost of building
@@ -48,16 +49,22 @@ def run_case(model_name, overrides, guess, baseline, repeat):
     model = get_model(model_name)
     params = model.resolve(overrides)
     p = model.vector(params)
-    options = {"integrator_options": {"reltol": RTOL, "abstol": ATOL}, "check": False, "t_max": model.max_period}
+    options = {"integrator_options": {"reltol": RTOL, "abstol": ATOL}, "check": False, "t_max": model.max_period,
+               "integrator": model.solve.integrator}
     t0 = time.perf_counter()
     fixed_point(model.system, model.section, p, guess, **options)
     first = time.perf_counter() - t0
     t_ours, fp = timed_median(lambda: fixed_point(model.system, model.section, p, guess, **options), repeat)
+    t_cvodes = None
+    if model.solve.integrator != "cvodes":   # the route of the earlier commits, side by side
+        cv = {**options, "integrator": "cvodes"}
+        fixed_point(model.system, model.section, p, guess, **cv)
+        t_cvodes, fp_cv = timed_median(lambda: fixed_point(model.system, model.section, p, guess, **cv), repeat)
     t_base, ref = timed_median(baseline, repeat)
     ours = fp.multipliers[0].value.real
     return {
-        "model": model_name, "case": overrides, "guess": list(map(float, guess)),
-        "tripedal_s": t_ours, "tripedal_first_call_s": first, "baseline_s": t_base,
+        "model": model_name, "case": overrides, "guess": list(map(float, guess)), "route": model.solve.integrator,
+        "tripedal_s": t_ours, "tripedal_first_call_s": first, "tripedal_cvodes_s": t_cvodes, "baseline_s": t_base,
         "ratio": t_base / t_ours, "fixed_point": float(fp.z[0]), "baseline_fixed_point": ref["z"],
         "multiplier": ours, "baseline_multiplier": ref["multiplier"],
         "multiplier_abs_diff": abs(ours - ref["multiplier"]),
@@ -92,11 +99,13 @@ def run(repeat: int = 5) -> list[dict]:
 
 
 def table(rows) -> str:
-    lines = ["| model | case | tripedal (ms) | first call (ms) | SciPy+FD (ms) | ratio | |Δλ| |",
-             "|---|---|---|---|---|---|---|"]
+    lines = ["| model | case | route | tripedal (ms) | first call (ms) | CVODES route (ms) | SciPy+FD (ms) | ratio | |Δλ| |",
+             "|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
         case = ", ".join(f"{k}={v:g}" for k, v in r["case"].items())
-        lines.append(f"| {r['model']} | {case} | {1e3 * r['tripedal_s']:.1f} | {1e3 * r['tripedal_first_call_s']:.0f} | "
+        cv = r.get("tripedal_cvodes_s")
+        lines.append(f"| {r['model']} | {case} | {r.get('route', 'cvodes')} | {1e3 * r['tripedal_s']:.1f} | "
+                     f"{1e3 * r['tripedal_first_call_s']:.0f} | {'' if cv is None else f'{1e3 * cv:.1f}'} | "
                      f"{1e3 * r['baseline_s']:.1f} ({r['baseline_method']}) | {r['ratio']:.1f}x | "
                      f"{r['multiplier_abs_diff']:.1e} |")
     return "\n".join(lines)
