@@ -170,6 +170,7 @@ def clear_cache() -> int:
         del _LOADED[loaded]
     if not root.is_dir():
         return 0
+    shutil.rmtree(root / "index", ignore_errors=True)
     removed = 0
     for path in root.iterdir():
         if path.suffix == SUFFIX:
@@ -249,30 +250,40 @@ def _build_library(compiler: str, units: list[_Unit], target: Path) -> None:
         shutil.rmtree(work, ignore_errors=True)
 
 
-def _key(compiler: str, functions: Sequence[ca.Function] | None, derivatives: bool,
-         identity: str | None = None, names: Sequence[str] = ()) -> str:
-    """The cache key: the serialized functions (or their ``identity`` and ``names``), derivative
-    set, flags, compiler and CasADi version."""
+def _key(compiler: str, functions: Sequence[ca.Function], derivatives: bool) -> str:
+    """The cache key: serialized functions, derivative set, flags, compiler and CasADi version."""
     h = hashlib.sha256()
     for part in (FORMAT, ca.__version__, _compiler_id(compiler), repr(HOT_FLAGS),
                  repr(COLD_FLAGS if derivatives else ()), f"derivatives={derivatives}"):
         h.update(part.encode())
         h.update(b"\0")
-    if identity is not None:
-        h.update(f"identity={identity}; names={list(names)}".encode())
-        return h.hexdigest()
     for fn in functions:
         h.update(fn.serialize().encode())
         h.update(b"\0")
     return h.hexdigest()
 
 
+def _index_path(compiler: str, label: str, identity: str, names: Sequence[str], derivatives: bool) -> Path:
+    """Where the name of ``identity``'s library is noted (``index/``): a library is keyed by its
+    functions' serialized form, so an identity that changes while its functions do not (a model's
+    source fingerprint after an unrelated edit) finds the library it had and compiles nothing."""
+    h = hashlib.sha256(f"{FORMAT}\0{ca.__version__}\0{_compiler_id(compiler)}\0{identity}\0{list(names)}\0"
+                       f"{derivatives}".encode()).hexdigest()
+    return cache_dir() / "index" / f"{_label(label)}-{h[:32]}.txt"
+
+
 def _loaded_by_identity(label: str, identity: str, names: Sequence[str], derivatives: bool) -> list[ca.Function] | None:
-    """The library of ``identity`` if this process loaded it or it is on disk, else None."""
+    """The library noted for ``identity`` if this process loaded it or it is on disk, else None."""
     compiler = find_compiler()
     if compiler is None:
         return None
-    target = cache_dir() / f"{_label(label)}-{_key(compiler, None, derivatives, identity, names)[:32]}{SUFFIX}"
+    index = _index_path(compiler, label, identity, names, derivatives)
+    try:
+        target = cache_dir() / index.read_text().strip()
+    except OSError:
+        return None
+    if target.parent != cache_dir() or target.suffix != SUFFIX:
+        return None
     if str(target) in _LOADED:
         STATS.memory_hits += 1
         return list(_LOADED[str(target)])
@@ -285,6 +296,18 @@ def _loaded_by_identity(label: str, identity: str, names: Sequence[str], derivat
     STATS.disk_hits += 1
     _LOADED[str(target)] = loaded
     return list(loaded)
+
+
+def _note_identity(compiler: str, label: str, identity: str, names: Sequence[str], derivatives: bool,
+                   target: Path) -> None:
+    index = _index_path(compiler, label, identity, names, derivatives)
+    try:
+        index.parent.mkdir(parents=True, exist_ok=True)
+        tmp = index.with_name(f"{index.name}.{os.getpid()}.tmp")
+        tmp.write_text(target.name)
+        os.replace(tmp, index)
+    except OSError:
+        pass   # only the next run's shortcut is lost
 
 
 def _label(text: str) -> str:
@@ -309,9 +332,10 @@ def compile_functions(functions: Sequence[ca.Function] | Callable[[], Sequence[c
     no compiler is found, or (with a warning) when compiling or loading fails.
 
     ``identity`` (a string that determines the functions, e.g. a function-cache key, see
-    :func:`stability.function_cache.identity`) replaces their serialized form in the cache key;
-    with it ``functions`` may be a callable that builds them and ``names`` their names: a
-    library already on disk is then loaded without building (or loading) the functions at all.
+    :func:`stability.function_cache.identity`) is noted beside the library (which stays keyed by
+    the functions' serialized form); with it ``functions`` may be a callable that builds them and
+    ``names`` their names: the library noted for the identity is then loaded without building (or
+    loading) the functions at all.
     """
     mode = resolve_policy(policy)
     if callable(functions):
@@ -337,9 +361,11 @@ def compile_functions(functions: Sequence[ca.Function] | Callable[[], Sequence[c
         return functions
     try:
         root = cache_dir()
-        target = root / f"{_label(label)}-{_key(compiler, functions, derivatives, identity, names)[:32]}{SUFFIX}"
+        target = root / f"{_label(label)}-{_key(compiler, functions, derivatives)[:32]}{SUFFIX}"
         if str(target) in _LOADED:
             STATS.memory_hits += 1
+            if identity is not None:
+                _note_identity(compiler, label, identity, names, derivatives, target)
             return list(_LOADED[str(target)])
         root.mkdir(parents=True, exist_ok=True)
         with _exclusive(target.with_suffix(".lock")):
@@ -361,6 +387,8 @@ def compile_functions(functions: Sequence[ca.Function] | Callable[[], Sequence[c
                       f"(slower, same results): {exc}", RuntimeWarning, stacklevel=2)
         return functions
     _LOADED[str(target)] = loaded
+    if identity is not None:
+        _note_identity(compiler, label, identity, names, derivatives, target)
     return list(loaded)
 
 

@@ -119,8 +119,11 @@ def test_a_compiled_library_is_found_by_identity_without_building(cache, monkeyp
     second = compiled.compile_functions(build, label="fc-test", policy="always", identity="id-1", names=["poly_fc"])
     assert calls == [1] and compiled.is_compiled(second[0])
     np.testing.assert_allclose(np.asarray(second[0]([1.5, 2.0, -1.0])).reshape(-1), [1.5 ** 2, 2.0 ** 3, 1.0])
+    before = compiled.STATS.compiled
+    compiled._LOADED.clear()
     compiled.compile_functions(build, label="fc-test", policy="always", identity="id-2", names=["poly_fc"])
-    assert calls == [1, 1]                                 # another identity is another library
+    # another identity builds its functions; the same functions find their library: no compile
+    assert calls == [1, 1] and compiled.STATS.compiled == before
     vm = compiled.compile_functions(build, label="fc-test", policy="never", identity="id-1", names=["poly_fc"])
     assert not compiled.is_compiled(vm[0]) and calls == [1, 1, 1]
     with pytest.raises(ValueError, match="needs identity and names"):
