@@ -12,14 +12,19 @@ it is built from (its construction values and the source of the code that writes
 expressions, :func:`source_fingerprint`). A system without one (the templates, which build in
 milliseconds) is built every time. ``TRIPEDAL_FUNCTION_CACHE=0`` switches the disk cache off;
 an entry that cannot be read is rebuilt (with a warning) and rewritten. The directory is
-``stability.compiled.cache_dir() / "functions"``. Within a process every function is built or
+``stability.compiled.cache_dir() / "functions"``, one folder per *generation* (the fingerprint's
+part before its first "-": a model puts its source fingerprint there); a generation not written
+to for a day is removed when another one is written, so edits of the code do not pile up
+entries (the robot's full test run writes ~1 GB). Within a process every function is built or
 loaded once per system (``system.derived``).
 """
 from __future__ import annotations
 
 import hashlib
 import os
+import shutil
 import tempfile
+import time
 import warnings
 from pathlib import Path
 from typing import Callable, Iterable
@@ -70,6 +75,33 @@ def identity(print_: str | None, key: tuple) -> str | None:
     return hashlib.sha256(f"{FORMAT}\0{print_}\0{key!r}\0{ca.__version__}".encode()).hexdigest()
 
 
+def generation(print_: str) -> str:
+    """The folder of a fingerprint's entries: its part before the first "-" (a model puts its
+    source fingerprint there, so that one edit of the code starts one new generation), else "0"."""
+    head = print_.split("-", 1)[0] if "-" in print_ else "0"
+    return "".join(ch for ch in head if ch.isalnum())[:32] or "0"
+
+
+#: s; a generation of entries not written to for this long is removed when another one is written
+#: (each edit of the source starts a generation: the robot's full test run writes ~1 GB of them)
+STALE_AFTER_S = 86400.0
+_PRUNED: set[str] = set()
+
+
+def prune(keep: str, older_than_s: float = STALE_AFTER_S) -> int:
+    """Remove every generation but ``keep`` not written to for ``older_than_s``; returns how many."""
+    removed = 0
+    root = directory()
+    if not root.is_dir():
+        return 0
+    now = time.time()
+    for folder in root.iterdir():
+        if folder.is_dir() and folder.name != keep and now - folder.stat().st_mtime > older_than_s:
+            shutil.rmtree(folder, ignore_errors=True)
+            removed += 1
+    return removed
+
+
 def cached_function(key: tuple, build: Callable[[], ca.Function], *, fingerprint: str | None,
                     memo: dict) -> ca.Function:
     """The function ``build()`` makes for ``key``: from ``memo`` (this process), else from disk
@@ -77,7 +109,7 @@ def cached_function(key: tuple, build: Callable[[], ca.Function], *, fingerprint
     if key in memo:
         return memo[key]
     name = identity(fingerprint, key)
-    path = None if name is None else directory() / name[:2] / f"{name}.casadi"
+    path = None if name is None else directory() / generation(fingerprint) / f"{name}.casadi"
     fn = None
     if path is not None and path.exists():
         try:
@@ -89,6 +121,9 @@ def cached_function(key: tuple, build: Callable[[], ca.Function], *, fingerprint
         fn = build()
         if path is not None:
             _save(fn, path)
+            if path.parent.name not in _PRUNED:   # once per generation and process
+                _PRUNED.add(path.parent.name)
+                prune(path.parent.name)
     memo[key] = fn
     return fn
 
@@ -118,10 +153,8 @@ def clear() -> int:
     """Remove every entry (and leftover temporary file); returns the entries removed."""
     removed = 0
     if directory().is_dir():
-        for path in directory().rglob("*"):
-            if path.is_file() and path.suffix in (".casadi", ".tmp"):
-                removed += path.suffix == ".casadi"
-                path.unlink(missing_ok=True)
+        removed = len(list(directory().rglob("*.casadi")))
+        shutil.rmtree(directory(), ignore_errors=True)
     return removed
 
 

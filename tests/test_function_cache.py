@@ -145,3 +145,17 @@ def test_cache_info_and_clear_count_the_built_functions(cache, capsys):
     builds = []
     _run(_ball("print-1", builds))
     assert builds                                         # cleared: built again
+
+
+def test_stale_generations_are_pruned_when_a_new_one_is_written(cache):
+    import os
+    import time
+    _run(_ball("old-print", []))
+    _run(_ball("recent-print", []))
+    root = cache / "functions"
+    assert {d.name for d in root.iterdir()} == {"old", "recent"}
+    past = time.time() - 2 * function_cache.STALE_AFTER_S
+    os.utime(root / "old", (past, past))
+    function_cache._PRUNED.discard("new")
+    _run(_ball("new-print", []))
+    assert {d.name for d in root.iterdir()} == {"recent", "new"}   # "recent" is younger than a day

@@ -228,8 +228,9 @@ class MinitaurRobot:
 
     def fingerprint(self) -> str:
         """Everything the robot's expressions are built from: its fields, the CasADi and Pinocchio
-        versions and the source of ``robots`` and ``stability`` (``stability.function_cache``)."""
-        return self._cached("fingerprint", lambda: function_cache.fingerprint([
+        versions and the source of ``robots`` and ``stability`` (``stability.function_cache``;
+        the source's fingerprint leads, as the cache's generation)."""
+        return self._cached("fingerprint", lambda: _source_fingerprint()[:16] + "-" + function_cache.fingerprint([
             self.params, self.gait, self.calibration, self.phase, self.legs, self.parameters, self.contact,
             ca.__version__, pin.__version__, _source_fingerprint()]))
 
