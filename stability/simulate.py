@@ -12,7 +12,10 @@ simultaneous crossings are ordered by time.  At the very start of a mode:
   band around zero, so they do not fire again at once;
 * any other guard that is already zero and moving in its firing direction
   fires immediately, as a zero-duration segment, and the event is marked
-  ``simultaneous`` (this is where a Poincaré map is only piecewise smooth).
+  ``simultaneous`` (this is where a Poincaré map is only piecewise smooth);
+* a guard that is already zero but not moving in its firing direction (a toe
+  left on the ground at rest by an impact) fires once it has moved ``DEPARTURE``
+  past zero toward its firing side, whatever the sign of its rounding at the start.
 """
 from __future__ import annotations
 
