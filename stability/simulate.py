@@ -12,10 +12,7 @@ simultaneous crossings are ordered by time.  At the very start of a mode:
   band around zero, so they do not fire again at once;
 * any other guard that is already zero and moving in its firing direction
   fires immediately, as a zero-duration segment, and the event is marked
-  ``simultaneous`` (this is where a Poincaré map is only piecewise smooth);
-* a guard that is already zero but not moving in its firing direction (a toe
-  left on the ground at rest by an impact) fires once it has moved ``DEPARTURE``
-  past zero toward its firing side, whatever the sign of its rounding at the start.
+  ``simultaneous`` (this is where a Poincaré map is only piecewise smooth).
 """
 from __future__ import annotations
 
@@ -58,9 +55,6 @@ SUBSAMPLES = 4            #: guard samples per solver step (catches a zero cross
 DEFAULT_MAX_STEP = 0.05   #: s, integrated modes; with SUBSAMPLES, guards sampled at least every 12.5 ms
 CLOSED_FORM_STEP = 0.01   #: s, closed-form modes (steps cost no integration): guards every 2.5 ms
 EPS_TIME = 1e-15          #: s, the event time resolution asked of Brent's method
-#: A guard that starts on zero and moves to its firing side fires where it has moved this far
-#: past its start value (in its own units: 1 pm for a toe height), not where its rounding says.
-DEPARTURE = 1e-12
 #: Solver steps one mode may take before the run stops as stalled. Measured (Dec 2026, DOP853):
 #: the robot's longest mode took 1944 steps on the stiff compliant ground, 116 pinned, 386 on
 #: the rigid Coulomb ground's first hop; a rigid
@@ -249,29 +243,6 @@ def _crossed(direction: int, a: float, b: float) -> bool:
     return (a < 0.0 <= b) or (a > 0.0 >= b)
 
 
-def _on_zero(watched, values) -> dict[int, float]:
-    """{k: level} for the armed guards that start on zero (|g| <= ZERO_BAND) without firing at
-    once (their rate there is zero or away from their direction): such a guard fires where it
-    has moved DEPARTURE past zero (or past its start, if that is on the firing side) in its
-    firing direction. Without this, whether it fires hangs on the sign of its rounding (a toe
-    left on the ground at rest by an impact and pulled into it: +3e-16 fired microseconds
-    later, -1e-14 never, and the toe went through the ground)."""
-    out = {}
-    for k, (_, _, direction, _, kind) in enumerate(watched):
-        if kind == "fire" and direction != 0 and abs(values[k]) <= ZERO_BAND:
-            start = min(values[k], 0.0) if direction == FALLING else max(values[k], 0.0)
-            out[k] = start + direction * DEPARTURE
-    return out
-
-
-def _root(fn, a: float, b: float) -> float:
-    """The zero of fn in [a, b] by Brent's method (a, should fn not change sign there)."""
-    fa, fb = fn(a), fn(b)
-    if fa == 0.0 or ((fa > 0.0) == (fb > 0.0) and fb != 0.0):
-        return a
-    return brentq(fn, a, b, xtol=4 * EPS_TIME, rtol=4 * np.finfo(float).eps)
-
-
 def _integrate_mode(num, mode_name, mode, x, p, t, t_max, disarmed, rate_of,
                     rtol, atol, method, max_step, dense_points):
     """Integrate one mode until an armed guard fires; re-arm disarmed guards on the way.
@@ -320,7 +291,6 @@ def _integrate_mode(num, mode_name, mode, x, p, t, t_max, disarmed, rate_of,
     ts, xs = [np.array([t])], [x[None, :].copy()]
     dense_t, dense_x = [], []
     values = all_guards(x, p) - offsets()
-    on_zero = _on_zero(watched, values)
     steps, t_entry = 0, t
     while True:
         message = solver.step()
@@ -346,16 +316,12 @@ def _integrate_mode(num, mode_name, mode, x, p, t, t_max, disarmed, rate_of,
         for k, (g, gf, direction, off_k, kind) in enumerate(watched):
             vals = table[:, k]
             for j in range(SUBSAMPLES):
-                crossed = _crossed(direction, vals[j], vals[j + 1])
-                departed = k in on_zero and _crossed(direction, vals[j] - on_zero[k], vals[j + 1] - on_zero[k])
-                if crossed or departed:
-                    level = off_k if crossed else on_zero[k] + off_k
-                    root = _root(lambda tt, gf=gf, o=level: gf(sol(tt), p) - o, grid[j], grid[j + 1])
+                if _crossed(direction, vals[j], vals[j + 1]):
+                    root = brentq(lambda tt, gf=gf, o=off_k: gf(sol(tt), p) - o, grid[j], grid[j + 1],
+                                  xtol=4 * EPS_TIME, rtol=4 * np.finfo(float).eps)
                     if hit is None or root < hit[0]:
                         hit = (root, k)
                     break
-                if k in on_zero and direction * vals[j + 1] < -ZERO_BAND:   # left zero the other way
-                    del on_zero[k]
         if hit is None:
             values = new_values
             _record(ts, xs, dense_t, dense_x, sol, t0, t1, solver.y, dense_points)
@@ -372,7 +338,6 @@ def _integrate_mode(num, mode_name, mode, x, p, t, t_max, disarmed, rate_of,
         watched[k] = (g, watched[k][1], g.direction, 0.0, "fire")
         solver = new_solver(t_ev, x_ev)
         values = all_guards(x_ev, p) - offsets()
-        on_zero = _on_zero(watched, values)
 
 
 def _dop853_functions(num, mode_name: str, f, all_guards) -> DOP853Functions:

@@ -184,24 +184,3 @@ def test_a_mode_that_stops_advancing_is_a_named_failure(monkeypatch):
     # the same system, not stiff, integrates to the end well within the cap
     traj = simulate(stiff, np.array([0.0]), np.array([1.0]), "relax", t_max=1.0)
     assert traj.segments[-1].t[-1] == pytest.approx(1.0) and abs(traj.final_state[0] - (1 - math.exp(-1))) < 1e-8
-
-
-@pytest.mark.parametrize("method", ["DOP853", "scipy-DOP853"])
-@pytest.mark.parametrize("height", [1e-14, 0.0, -1e-14])
-def test_a_guard_that_starts_on_zero_and_falls_fires_whatever_its_rounding(height, method):
-    """A toe left on the ground at rest (an impact's "leave" outcome) and pulled into it: its
-    height starts within rounding of zero with zero rate, so it does not fire at once; it must
-    fire as it falls, whether the rounding put it at +1e-14 (a crossing) or -1e-14 (no sign
-    change: it fires where it has moved DEPARTURE past its start). Before, -1e-14 was missed and
-    the toe fell through the ground."""
-    from stability.simulate import DEPARTURE
-    g = 9.81
-    drop = Mode("drop", lambda x, p: ca.vertcat(x[1], -p[0] + 0 * x[0]), (
-        Guard("ground", lambda x, p: x[0], FALLING, next_mode="rest"),))
-    rest = Mode("rest", lambda x, p: ca.vertcat(0 * x[0], 0 * x[1]), ())
-    system = HybridSystem("toe", (Variable("z", "m"), Variable("v", "m/s")), (Variable("g"),),
-                          {"drop": drop, "rest": rest})
-    traj = simulate(system, [height, 0.0], [g], "drop", t_max=1.0, method=method)
-    assert [(e.mode, e.guard) for e in traj.events] == [("drop", "ground")]
-    fall = max(height, 0.0) if height > 0 else DEPARTURE    # how far it falls before it fires
-    assert traj.events[0].time == pytest.approx(np.sqrt(2 * fall / g), rel=1e-3)
