@@ -17,14 +17,6 @@ from studies.cli import main
 needs_compiler = pytest.mark.skipif(compiled.find_compiler() is None, reason="no C compiler on PATH")
 
 
-@pytest.fixture
-def cache(tmp_path, monkeypatch):
-    """A private cache directory and the default policy (the suite's conftest turns compiling off)."""
-    monkeypatch.setenv(compiled.CACHE_ENV, str(tmp_path / "cache"))
-    monkeypatch.delenv(compiled.COMPILE_ENV, raising=False)
-    return tmp_path / "cache"
-
-
 def _hopper():
     return get_model("hopper")
 

@@ -9,13 +9,6 @@ from stability import FALLING, Guard, HybridSystem, Mode, Variable, compiled, fu
 needs_compiler = pytest.mark.skipif(compiled.find_compiler() is None, reason="no C compiler on PATH")
 
 
-@pytest.fixture
-def cache(tmp_path, monkeypatch):
-    monkeypatch.setenv(compiled.CACHE_ENV, str(tmp_path / "cache"))
-    monkeypatch.delenv(function_cache.FUNCTION_CACHE_ENV, raising=False)
-    return tmp_path / "cache"
-
-
 def _ball(fingerprint, builds: list, drag: float = 0.05):
     """A ball with air drag; every build of its vector field or guards is appended to ``builds``."""
     def field(x, p):

@@ -67,6 +67,20 @@ def _compare(J_exact, J_other):
     }
 
 
+def _time_warm(pmap, z, p, durations, repeat: int):
+    """(map + Jacobian times, map value times, the last MapValue with its Jacobian): ``repeat``
+    warm calls of each, alternating."""
+    jac, value, mv = [], [], None
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        mv = pmap.with_jacobian(z, p, durations)
+        jac.append(time.perf_counter() - t0)
+        t0 = time.perf_counter()
+        pmap(z, p, durations)
+        value.append(time.perf_counter() - t0)
+    return jac, value, mv
+
+
 def _time_map_under(policy: str, system, section, fp, p, repeat: int, J_reference) -> dict:
     """Build the map along ``fp``'s sequence under compile ``policy`` and time it (fresh map object)."""
     from stability import compiled
@@ -80,14 +94,7 @@ def _time_map_under(policy: str, system, section, fp, p, repeat: int, J_referenc
     t0 = time.perf_counter()
     first = pmap.with_jacobian(fp.z, p, fp.durations)
     first_s = time.perf_counter() - t0
-    jac, value = [], []
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        mv = pmap.with_jacobian(fp.z, p, fp.durations)
-        jac.append(time.perf_counter() - t0)
-        t0 = time.perf_counter()
-        pmap(fp.z, p, fp.durations)
-        value.append(time.perf_counter() - t0)
+    jac, value, mv = _time_warm(pmap, fp.z, p, fp.durations, repeat)
     return {"map_build_s": build, "libraries_compiled": compiled.STATS.compiled - before.compiled,
             "libraries_from_disk": compiled.STATS.disk_hits - before.disk_hits,
             "libraries_in_memory": compiled.STATS.memory_hits - before.memory_hits,
@@ -163,14 +170,7 @@ def run(kst: float = 6.5, gait: str = "tripedal-vertical", calibration: str = "v
         t0 = time.perf_counter()
         cmap.with_jacobian(fp.z, p, fp.durations)
         first = time.perf_counter() - t0
-        cj, cv = [], []
-        for _ in range(repeat):
-            t0 = time.perf_counter()
-            cmv = cmap.with_jacobian(fp.z, p, fp.durations)
-            cj.append(time.perf_counter() - t0)
-            t0 = time.perf_counter()
-            cmap(fp.z, p, fp.durations)
-            cv.append(time.perf_counter() - t0)
+        cj, cv, cmv = _time_warm(cmap, fp.z, p, fp.durations, repeat)
         out["cvodes_route"] = {
             "map_build_s": build, "map_jacobian_first_s": first,
             "map_jacobian_s_median": statistics.median(cj), "map_value_s_median": statistics.median(cv),
@@ -288,14 +288,7 @@ def coulomb_jacobian_cost(repeat: int = 3, log=lambda *a: None) -> dict:
     sequence, durations = traj.sequence(), traj.durations()
     pmap = poincare_map(sys_, sec, sequence, model.solve.integrator, dict(model.solve.integrator_options or {}))
     pmap.with_jacobian(z0, p, durations)                       # first call: builds and loads
-    jac, value = [], []
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        mv = pmap.with_jacobian(z0, p, durations)
-        jac.append(time.perf_counter() - t0)
-        t0 = time.perf_counter()
-        pmap(z0, p, durations)
-        value.append(time.perf_counter() - t0)
+    jac, value, mv = _time_warm(pmap, z0, p, durations, repeat)
     log("coulomb: the saltation product along the hop ...")
     J_salt = saltation_jacobian(pmap, z0, p, mv.durations)
     short = float(np.min(mv.durations))
