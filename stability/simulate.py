@@ -20,7 +20,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from scipy.integrate import DOP853, LSODA, RK45, BDF, Radau
-from scipy.optimize import brentq
+from scipy.optimize import brentq, minimize_scalar
 
 from .dop853 import DOP853Functions, DOP853Solver
 from .system import FALLING, RISING, HybridSystem, ModeSequence, OutcomeUndefined, Transition, as_vector, numeric
@@ -243,6 +243,32 @@ def _crossed(direction: int, a: float, b: float) -> bool:
     return (a < 0.0 <= b) or (a > 0.0 >= b)
 
 
+def _leaving(watched, values, rate_of) -> tuple[int, ...]:
+    """The armed guards that start on zero (|g| <= ZERO_BAND) moving away from their firing side
+    (rate * direction < 0): e.g. a toe an impact has just sent up off the ground. Such a guard
+    has crossed to its non-firing side at the start, whatever the sign of its rounding, so a
+    later sample on the firing side is a crossing (the toe falling back), even when the whole
+    excursion lies inside the first sub-interval (measured: a toe of the rigid Coulomb robot
+    left at 1.4 mm/s and re-landed 4 us later, 1.4 nm up; its height started at +2.8e-16 with
+    SciPy's stepper, which found the re-landing, and at -2.8e-17 with the compiled one, which
+    missed it, and the toe went through the ground). A guard starting on zero with zero rate
+    is not covered: where it goes is the model's question (a contact law's force level)."""
+    out = []
+    for k, (g, _, direction, _, kind) in enumerate(watched):
+        rate = rate_of.get(g.name, 0.0)
+        if kind == "fire" and direction != 0 and abs(values[k]) <= ZERO_BAND and direction * rate < 0.0:
+            out.append(k)
+    return tuple(out)
+
+
+def _peak(fn, direction: int, a: float, b: float) -> float:
+    """Where fn is furthest on its non-firing side in [a, b] (the excursion of a guard that
+    started on zero moving away; bounded Brent search, the start included)."""
+    res = minimize_scalar(lambda tt: direction * fn(tt), bounds=(a, b), method="bounded",
+                          options={"xatol": 4 * EPS_TIME + 1e-12 * (b - a)})
+    return float(res.x) if direction * fn(res.x) < direction * fn(a) else a
+
+
 def _integrate_mode(num, mode_name, mode, x, p, t, t_max, disarmed, rate_of,
                     rtol, atol, method, max_step, dense_points):
     """Integrate one mode until an armed guard fires; re-arm disarmed guards on the way.
@@ -291,6 +317,9 @@ def _integrate_mode(num, mode_name, mode, x, p, t, t_max, disarmed, rate_of,
     ts, xs = [np.array([t])], [x[None, :].copy()]
     dense_t, dense_x = [], []
     values = all_guards(x, p) - offsets()
+    leaving = _leaving(watched, values, rate_of)
+    for k in leaving:   # its start counts as on its non-firing side (see _leaving)
+        values[k] = -watched[k][2] * np.inf
     steps, t_entry = 0, t
     while True:
         message = solver.step()
@@ -317,8 +346,12 @@ def _integrate_mode(num, mode_name, mode, x, p, t, t_max, disarmed, rate_of,
             vals = table[:, k]
             for j in range(SUBSAMPLES):
                 if _crossed(direction, vals[j], vals[j + 1]):
-                    root = brentq(lambda tt, gf=gf, o=off_k: gf(sol(tt), p) - o, grid[j], grid[j + 1],
-                                  xtol=4 * EPS_TIME, rtol=4 * np.finfo(float).eps)
+                    fn = (lambda tt, gf=gf, o=off_k: gf(sol(tt), p) - o)
+                    a = grid[j]
+                    if np.isinf(vals[j]):   # a leaving guard: search from its excursion's peak
+                        a = _peak(fn, direction, grid[j], grid[j + 1])
+                    root = a if direction * fn(a) >= 0.0 and np.isinf(vals[j]) else brentq(
+                        fn, a, grid[j + 1], xtol=4 * EPS_TIME, rtol=4 * np.finfo(float).eps)
                     if hit is None or root < hit[0]:
                         hit = (root, k)
                     break

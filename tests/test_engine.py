@@ -184,3 +184,27 @@ def test_a_mode_that_stops_advancing_is_a_named_failure(monkeypatch):
     # the same system, not stiff, integrates to the end well within the cap
     traj = simulate(stiff, np.array([0.0]), np.array([1.0]), "relax", t_max=1.0)
     assert traj.segments[-1].t[-1] == pytest.approx(1.0) and abs(traj.final_state[0] - (1 - math.exp(-1))) < 1e-8
+
+
+@pytest.mark.parametrize("method", ["DOP853", "scipy-DOP853"])
+@pytest.mark.parametrize("height", [1e-14, 0.0, -1e-14])
+def test_a_guard_that_starts_on_zero_moving_away_fires_when_it_comes_back(height, method):
+    """A toe an impact has just sent up at 1 mm/s and pulled back at 700 m/s^2 (as a light shin
+    of the rigid Coulomb robot is), on a body whose other coordinate (c = 1 m, at rest) makes the
+    solver's first step 1.4 ms long, as the robot's quaternion and trunk do: the toe's height
+    starts within rounding of zero and returns through it after 2 v / a = 2.9 us, 0.7 nm up,
+    inside the first sub-interval. It must land there whatever the sign of its rounding at the
+    start. Before, a start of -1e-14 (no sign change between any two samples) was missed and the
+    toe went through the ground."""
+    speed, pull = 1e-3, 700.0
+    bounce = Mode("bounce", lambda x, p: ca.vertcat(x[1], -p[0] + 0 * x[0], 0 * x[2]), (
+        Guard("ground", lambda x, p: x[0], FALLING, next_mode="rest"),))
+    rest = Mode("rest", lambda x, p: ca.vertcat(0 * x[0], 0 * x[1], 0 * x[2]), ())
+    system = HybridSystem("toe", (Variable("z", "m"), Variable("v", "m/s"), Variable("c", "m")),
+                          (Variable("a", "m/s^2"),), {"bounce": bounce, "rest": rest})
+    traj = simulate(system, [height, speed, 1.0], [pull], "bounce", t_max=1.0, method=method, atol=1e-6)
+    assert [(e.mode, e.guard) for e in traj.events] == [("bounce", "ground")]
+    # the root of height + v t - a t^2 / 2 = 0 after the rise
+    t_land = (speed + math.sqrt(speed**2 + 2 * pull * height)) / pull
+    assert traj.events[0].time == pytest.approx(t_land, rel=1e-9)
+    assert abs(traj.events[0].state_before[0]) < 1e-15
