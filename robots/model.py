@@ -100,6 +100,12 @@ class SolvePolicy:
     description: str = "Newton from the model's initial guess"
 
 
+#: The templates' policy (hopper, SLIP): the map by the variational equations at CVODES' default
+#: tolerances (1e-12), Newton from the model's guess. Measured (Dec 2026, studies.benchmarks.templates):
+#: the same fixed points and multipliers as the CVODES route to ~1e-11, and a faster Newton.
+TEMPLATE_SOLVE_POLICY = SolvePolicy(integrator="variational", integrator_options={"reltol": 1e-12, "abstol": 1e-12})
+
+
 @dataclass(frozen=True)
 class Model:
     name: str

@@ -32,7 +32,7 @@ import numpy as np
 
 from stability.system import FALLING, RISING, Guard, HybridSystem, Mode, Section, Variable
 
-from ..model import Model, Parameter
+from ..model import TEMPLATE_SOLVE_POLICY, Model, Parameter
 
 PARAMETERS = (
     Parameter("kt", "m/s^2", None, "AD gain k_t (mass-normalised), eq. controller", nonnegative=True),
@@ -178,4 +178,5 @@ def model() -> Model:
         search_range=_search_range,
         leg_deflection=leg_deflection,
         notes=("AD law: tau = k_t x2/|x| (four-quadrant angle from the x2 axis); injects energy over stance",),
+        solve=TEMPLATE_SOLVE_POLICY,
     )

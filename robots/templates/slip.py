@@ -35,7 +35,7 @@ import numpy as np
 
 from stability.system import HybridSystem, Section, Variable
 
-from ..model import Model, Parameter
+from ..model import TEMPLATE_SOLVE_POLICY, Model, Parameter
 from .point_mass import flight_mode, leg_length, leg_vector, stance_mode
 
 PARAMETERS = (
@@ -307,4 +307,5 @@ def model() -> Model:
         search_range=search_range,
         notes=("touchdown_angle in degrees from the horizontal (Seyfarth et al. 2002 convention)",
                "energy is the mass-specific energy E/m (J/kg), conserved: a 1-D apex-height map"),
+        solve=TEMPLATE_SOLVE_POLICY,
     )
