@@ -154,8 +154,9 @@ def test_hopper_continuation_in_kt_matches_independent_fixed_points():
     m = get_model("hopper")
     params = m.resolve({"kt": 2.0, "c": 11.9})
     p = m.vector(params)
-    fp = fixed_point(m.system, m.section, p, m.initial_guess(params), t_max=m.max_period, check=False)
-    br = continuation(m.system, m.section, p, "kt", fp, bounds=(2.0, 7.5), step=0.5, t_max=m.max_period)
+    route = {"integrator": m.solve.integrator, "integrator_options": m.solve.integrator_options}   # find_orbit's
+    fp = fixed_point(m.system, m.section, p, m.initial_guess(params), t_max=m.max_period, check=False, **route)
+    br = continuation(m.system, m.section, p, "kt", fp, bounds=(2.0, 7.5), step=0.5, t_max=m.max_period, **route)
     assert br.stop_reason.startswith("reached the bound") and br.events == []
     assert br.points[-1].parameter == 7.5
     assert br.points[-1].z[0] == pytest.approx(0.6584, abs=1e-4)
@@ -209,7 +210,8 @@ def test_homotopy_carries_a_hopper_orbit_between_two_parameter_vectors():
     m = get_model("hopper")
     a, b = m.resolve({"kt": 2.0, "c": 11.9}), m.resolve({"kt": 6.0, "c": 8.0})
     start = find_orbit(m, a, check=False)
-    fp, steps = homotopy(m.system, m.section, m.vector(a), m.vector(b), start.z, steps=4, t_max=m.max_period)
+    route = {"integrator": m.solve.integrator, "integrator_options": m.solve.integrator_options}   # find_orbit's
+    fp, steps = homotopy(m.system, m.section, m.vector(a), m.vector(b), start.z, steps=4, t_max=m.max_period, **route)
     assert [s.s for s in steps if s.converged] == [0.25, 0.5, 0.75, 1.0]
     ref = find_orbit(m, b, check=False)
     assert fp.z[0] == pytest.approx(ref.z[0], abs=1e-10)
