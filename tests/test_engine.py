@@ -89,8 +89,10 @@ def test_ballistic_flight_closed_form():
     assert traj.events[0].state_after[1] == pytest.approx(0.8 * G * t_impact, rel=1e-10)
 
 
-@pytest.mark.parametrize("e, b", [(0.5, 2.0), (0.8, 1.0), (0.0, 3.0)])
+@pytest.mark.parametrize("e, b", [(0.5, 2.0), (0.8, 1.0), (0.0, 3.0), (1e-6, 2.0)])
 def test_kicked_ball_fixed_point_and_multiplier_closed_form(e, b):
+    """The multiplier is exactly e; e = 0 (plastic) is an impact zero, e = 1e-6 (nearly plastic)
+    is a genuine multiplier, not one (the impact-zero threshold is 1e-8 relative)."""
     system, section = kicked_ball()
     p = [G, e, b]
     fp = fixed_point(system, section, p, [0.5])
@@ -208,3 +210,24 @@ def test_a_guard_that_starts_on_zero_moving_away_fires_when_it_comes_back(height
     t_land = (speed + math.sqrt(speed**2 + 2 * pull * height)) / pull
     assert traj.events[0].time == pytest.approx(t_land, rel=1e-9)
     assert abs(traj.events[0].state_before[0]) < 1e-15
+
+
+def test_a_level_crossed_and_recrossed_within_one_step_is_found():
+    """40 balls thrown up (integrated, not closed form, so the solver takes steps of up to 50 ms
+    on this quadratic flow) through a level 20 ms below their apex: the level is crossed upward
+    and back within 20 ms, less than one step, and every crossing must fire at its closed-form
+    time v0/g - 0.01 s (the README: a guard crossed twice within a step is not missed). Sampled
+    at the step end points only, 27 of the 40 were missed."""
+    half = 0.01   # s, half the time spent above the level
+    missed = []
+    for v0 in np.linspace(3.0, 6.0, 40):
+        level = v0**2 / (2 * G) - 0.5 * G * half**2
+        up = Mode("up", lambda x, p: ca.vertcat(x[1], -p[0] + 0 * x[0]), (
+            Guard("level", lambda x, p, h=level: x[0] - h, RISING, next_mode="done"),))
+        done = Mode("done", lambda x, p: ca.vertcat(0 * x[0], 0 * x[1]), ())
+        system = HybridSystem("throw", (Variable("z", "m"), Variable("v", "m/s")), (Variable("g", "m/s^2"),),
+                              {"up": up, "done": done})
+        traj = simulate(system, [0.0, v0], [G], "up", t_max=2.0, stop_at=("up", "level"))
+        if traj.status != "stopped" or abs(traj.events[0].time - (v0 / G - half)) > 1e-9:
+            missed.append(float(v0))
+    assert missed == []

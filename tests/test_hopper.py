@@ -139,3 +139,37 @@ def test_a_period_two_search_finds_the_same_orbit_with_squared_multipliers(capsy
     assert two.checks["multipliers_fd_max_abs_diff"] < 1e-7 and two.checks["map_vs_simulation_max_abs_err"] < 1e-9
     from studies.cli import main
     assert main(["fixed-point", "hopper", "--set", "kt=3", "--set", "c=11.9", "--returns", "0"]) == 2
+
+
+def test_min_leg_force_matches_the_touchdown_closed_form_and_the_momentum_balance():
+    """The README's min_leg_force = -4.2311 N (kt = 3, c = 11.9) by two routes that do not use
+    the diagnostics' leg-force expression: (1) at touchdown chi = 0 and chi' = -sqrt(2 g chi*),
+    so x1 = 0, x2 < 0 and the AD term is -mu k_t: F_td = c sqrt(2 g chi*) - mu k_t, the minimum
+    over stance (the spring and damper only add to it as the leg compresses); (2) along the
+    simulated stance, mu (chi'' + g) by central differences of the velocity (Newton's law for
+    the mass, with gravity in stance). A sign error in the AD term of the force makes the
+    minimum -32.8069 N."""
+    import numpy as np
+    from stability import simulate
+    from stability.system import numeric_section
+
+    prm = params(kt=3.0, c=11.9)
+    fp = find_orbit(MODEL, prm)
+    flags = MODEL.diagnostics(fp.orbit, prm)
+    chi_star, g, mass = fp.z[0], prm["gravity"], prm["mass"]
+    f_td = prm["c"] * math.sqrt(2 * g * chi_star) - mass * prm["kt"]
+    assert flags["min_leg_force"] == pytest.approx(f_td, abs=1e-9)
+    assert round(flags["min_leg_force"], 4) == -4.2311          # the README's digits
+    p = MODEL.vector(prm)
+    x0 = numeric_section(MODEL.system, MODEL.section).lift(fp.z, p)
+    traj = simulate(MODEL.system, x0, p, "flight", t_max=2.0, stop_at=("stance", "liftoff"),
+                    start_guard="apex", dense_points=20001)
+    seg = next(s for s in traj.segments if s.mode == "stance")
+    dt = np.diff(seg.t)
+    accel = (seg.x[2:, 1] - seg.x[:-2, 1]) / (dt[1:] + dt[:-1])
+    newton = mass * (accel + g)                                   # the leg's force on the mass
+    from robots.templates.hopper import _LEG_FORCE
+    diag = np.array([float(_LEG_FORCE(x, p)) for x in seg.x[1:-1]])
+    assert np.max(np.abs(newton - diag)) < 1e-5 * np.max(np.abs(diag))
+    assert int(np.argmin(newton)) == 0                          # the minimum is at touchdown
+    assert f_td <= newton[0] <= f_td + 0.05                       # and rising from F_td (~1900 N/s)

@@ -397,3 +397,34 @@ def test_bad_angle_settings_are_named():
         leg_controller(MODEL, qs, vs, LEGS, gains(), angle_sign="toe-backward")
     with pytest.raises(ControllerError, match=r"angle_frame = 'world'.*\('trunk', 'absolute'\)"):
         leg_controller(MODEL, qs, vs, LEGS, gains(), angle_frame="world")
+
+
+@pytest.mark.parametrize("calibration", ["template", "voltage"])
+def test_stance_legs_servo_to_the_liftoff_angle_and_flight_legs_to_the_touchdown_angle(calibration):
+    """The paper's fixed-angle stepping (Sec. III, Table 'Control Parameters'): a leg in stance is
+    driven to theta_lo ("when the robot is lifting off, theta_lo is set"), a leg in flight to
+    theta_td. With the tripedal fore-aft gait's angles, which differ per leg (the vertical gait's
+    are equal, so no other test sees the two swapped): at each leg's own set point and at rest
+    the angle torque is zero, and one radian off it gives the PD's P gain, in the mode where that
+    set point applies and not in the other."""
+    fore_aft = load_gait("tripedal-fore-aft")
+    td, lo = dict(fore_aft.touchdown_angle_rad), dict(fore_aft.liftoff_angle_rad)
+    assert all(td[l] != lo[l] for l in LEGS)
+    g = gains(touchdown_angle=td, liftoff_angle=lo)
+    chi = {"LF": 0.16, "LB": 0.13, "RB": 0.17}
+    zero = {l: 0.0 for l in LEGS}
+    for stance in (LEGS, [], ["LF", "RB"]):
+        target = {l: lo[l] if l in stance else td[l] for l in LEGS}
+        other = {l: td[l] if l in stance else lo[l] for l in LEGS}
+        q, v = state(chi, zero, theta=target, theta_dot=zero)
+        tau, _ = evaluate_with(q, v, stance, g, calibration)
+        q_off, _ = state(chi, zero, theta={l: target[l] - 1.0 for l in LEGS}, theta_dot=zero)
+        tau_off, _ = evaluate_with(q_off, v, stance, g, calibration)
+        q_other, _ = state(chi, zero, theta=other, theta_dot=zero)
+        tau_other, _ = evaluate_with(q_other, v, stance, g, calibration)
+        for l in LEGS:
+            i = leg_indices(MODEL, l).v_angle
+            assert abs(tau[i]) < 1e-12, (stance, l)
+            assert tau_off[i] > 0.0 and abs(tau_other[i]) > 1e-3 * abs(tau_off[i]), (stance, l)
+            if calibration == "template":
+                assert tau_off[i] == pytest.approx(physical_angle_gains(PARAMS)[0], rel=1e-12)
