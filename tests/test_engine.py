@@ -217,7 +217,7 @@ def test_a_level_crossed_and_recrossed_within_one_step_is_found():
     on this quadratic flow) through a level 20 ms below their apex: the level is crossed upward
     and back within 20 ms, less than one step, and every crossing must fire at its closed-form
     time v0/g - 0.01 s (the README: a guard crossed twice within a step is not missed). Sampled
-    at the step end points only, 27 of the 40 were missed."""
+    at the step end points only, 26 of the 40 were missed (measured; with SUBSAMPLES = 1)."""
     half = 0.01   # s, half the time spent above the level
     missed = []
     for v0 in np.linspace(3.0, 6.0, 40):
