@@ -96,12 +96,19 @@ class Mode:
     ``flow(x0, t, p)``, if given, is the closed-form solution of the vector
     field (e.g. ballistic flight); the Poincaré map then uses it instead of
     a numerical integrator.
+
+    ``jacobian(x, p) -> (df/dx, df/dp)``, if given, is the vector field's Jacobians by a route
+    the model chooses (e.g. implicit differentiation of its equations of motion, cheaper than
+    differentiating through their solve); the variational route of the map uses it, while
+    the saltation check and the CVODES route keep CasADi's own Jacobian of ``vector_field``,
+    so they cross-check it. None: CasADi's Jacobian everywhere.
     """
 
     name: str
     vector_field: SymbolicFn
     guards: tuple[Guard, ...]
     flow: Callable[[ca.SX, ca.SX, ca.SX], ca.SX] | None = None
+    jacobian: Callable[[ca.SX, ca.SX], tuple[ca.SX, ca.SX]] | None = None
 
     def guard(self, name: str) -> Guard:
         """The guard ``name`` of this mode, or the branch ``name`` of a chosen guard

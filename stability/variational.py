@@ -72,7 +72,8 @@ class _ModeFunctions:
                 return _dense(f"vdphi_{name}", [x, t, p], ca.cse([phi, ca.jacobian(phi, x), ca.jacobian(phi, t),
                                                                   ca.jacobian(phi, p)]))
             f = mode.vector_field(x, p)
-            return _dense(f"vdf_{name}", [x, p], ca.cse([f, ca.jacobian(f, x), ca.jacobian(f, p)]))
+            fx, fp = mode.jacobian(x, p) if mode.jacobian is not None else (ca.jacobian(f, x), ca.jacobian(f, p))
+            return _dense(f"vdf_{name}", [x, p], ca.cse([f, fx, fp]))
 
         names = [_identifier(f"vphi_{name}" if self.closed_form else f"vf_{name}"),
                  _identifier(f"vdphi_{name}" if self.closed_form else f"vdf_{name}")]

@@ -172,6 +172,16 @@ def vector_field(h, x, p, labels, stance):
     return ca.vertcat(h.configuration_rate(q, v), dynamics(h, x, p, labels, stance)[0])
 
 
+def vector_field_jacobians(h, x, p, labels, stance):
+    """(df/dx, df/dp) of :func:`vector_field` by implicit differentiation of the equations of
+    motion (:mod:`robots.minitaur.derivatives`)."""
+    from robots.minitaur import derivatives
+    a, lam, ctrl = dynamics(h, x, p, labels, stance)
+    stick, slip = _split(labels)
+    return derivatives.vector_field_jacobians(h, x, p, a, lam, ctrl.tau, stick=stick, slip=slip,
+                                              eta=SLIP_REGULARISATION)
+
+
 def _contact_legs(h, labels):
     return [leg for leg in h.legs if leg in labels]
 
@@ -635,6 +645,7 @@ def coulomb_hybrid_system(h) -> HybridSystem:
     """The robot's :class:`HybridSystem` on the rigid Coulomb ground: every (contact labelling,
     controller stance set) a mode (3^n 2^n: 216 for three legs; their functions are built when
     first visited)."""
+    from robots.minitaur import derivatives
     from robots.minitaur.modes import state_variables
     legs = h.legs
     subsets = [c for k in range(len(legs) + 1) for c in itertools.combinations(legs, k)]
@@ -644,8 +655,10 @@ def coulomb_hybrid_system(h) -> HybridSystem:
         labels = {l: s for l, s in raw.items() if s is not None}
         for stance in subsets:
             name = mode_name(labels, stance, legs)
+            jacobian = ((lambda lb, st: lambda x, p: vector_field_jacobians(h, x, p, lb, st))(labels, stance)
+                        if derivatives.covered(h, _split(labels)[0]) else None)
             modes[name] = Mode(name, (lambda lb, st: lambda x, p: vector_field(h, x, p, lb, st))(labels, stance),
-                               _guards(h, labels, stance))
+                               _guards(h, labels, stance), jacobian=jacobian)
     return HybridSystem("minitaur", states=state_variables(h),
                         parameters=tuple(Variable(p.name, p.unit, p.description) for p in h.parameters), modes=modes,
                         fingerprint=h.fingerprint())

@@ -210,13 +210,18 @@ def state_variables(h) -> tuple[Variable, ...]:
 
 
 def hybrid_system(h) -> HybridSystem:
-    """The robot's :class:`HybridSystem` ("minitaur"): every contact set of ``h.legs`` a mode."""
+    """The robot's :class:`HybridSystem` ("minitaur"): every contact set of ``h.legs`` a mode
+    (its Jacobians by implicit differentiation, :mod:`robots.minitaur.derivatives`)."""
+    from robots.minitaur import derivatives
     legs = h.legs
     modes = {}
     for k in range(len(legs) + 1):
         for stance in itertools.combinations(legs, k):
             name = mode_name(stance)
-            modes[name] = Mode(name, (lambda s: lambda x, p: h.vector_field(x, p, s))(stance), _guards(h, stance))
+            jacobian = ((lambda s: lambda x, p: h.vector_field_jacobians(x, p, s))(stance)
+                        if derivatives.covered(h, stance) else None)
+            modes[name] = Mode(name, (lambda s: lambda x, p: h.vector_field(x, p, s))(stance), _guards(h, stance),
+                               jacobian=jacobian)
     return HybridSystem(
         "minitaur", states=state_variables(h),
         parameters=tuple(Variable(p.name, p.unit, p.description) for p in h.parameters), modes=modes,

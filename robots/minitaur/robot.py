@@ -306,6 +306,14 @@ class MinitaurRobot:
         a, _, _ = self.dynamics(x, p, stance)
         return ca.vertcat(self.configuration_rate(q, v), a)
 
+    def vector_field_jacobians(self, x, p, stance):
+        """(df/dx, df/dp) of :meth:`vector_field` by implicit differentiation of the equations of
+        motion (:mod:`robots.minitaur.derivatives`; modes it does not cover, see its ``covered``,
+        keep CasADi's Jacobian)."""
+        from robots.minitaur import derivatives
+        a, lam, ctrl = self.dynamics(x, p, stance)
+        return derivatives.vector_field_jacobians(self, x, p, a, lam, ctrl.tau, stick=stance)
+
     def compliant_vector_field(self, x, p, contact, stance):
         q, v = self.split(x)
         a, _, _ = self.compliant_dynamics(x, p, contact, stance)
