@@ -33,7 +33,9 @@ METHODS = {"DOP853": DOP853Solver, "scipy-DOP853": DOP853, "RK45": RK45, "LSODA"
 
 
 class SimulationError(RuntimeError):
-    """A simulation that could not produce what was asked of it."""
+    """A simulation that could not produce what was asked of it. Raised by :func:`simulate`
+    it carries the run so far as ``trajectory`` (its events and completed segments, status
+    "failure", reason the message)."""
 
 
 class GuardNotReached(SimulationError):
@@ -148,64 +150,71 @@ def simulate(system: HybridSystem, x0, parameters, mode: str, *, t_max: float,
     t = 0.0
     disarmed = {start_guard} if start_guard else set()
     hits = 0
-    while True:
-        m = system.modes[mode]
-        f = num.vector_fields[mode]
-        rate_of = {}
-        immediate = None
-        start_values = num.mode_guards[mode](x, p)   # every guard of the mode, in its order
-        for g, value in zip(m.guards, start_values):
-            key = (mode, g.name)
-            if abs(value) <= ZERO_BAND:
-                rate = float(num.guard_gradients[key](x, p) @ f(x, p))
-                rate_of[g.name] = rate
-                if g.name in disarmed:
-                    continue
-                if _fires(g.direction, rate) and immediate is None:
-                    immediate = g
-        disarmed = {n for n in disarmed if n in rate_of}
-        if immediate is not None:
-            simultaneous = bool(traj.events) and t - traj.events[-1].time <= SIMULTANEOUS_TIME
-            traj.segments.append(Segment(mode, np.array([t]), x[None, :].copy()))
-            g_hit, x_event = immediate, x.copy()
-            if traj.events and simultaneous:
-                traj.events[-1].simultaneous = True
-            t_event = t
-        else:
-            g_hit, t_event, x_event, seg = _integrate_mode(
-                num, mode, m, x, p, t, t_max, disarmed, rate_of, rtol, atol, method, max_step, dense_points)
-            traj.segments.append(seg)
-            if g_hit is None:
-                traj.status, traj.reason = "time_limit", f"t_max = {t_max} s reached in mode {mode!r}"
+    try:
+        while True:
+            m = system.modes[mode]
+            f = num.vector_fields[mode]
+            rate_of = {}
+            immediate = None
+            start_values = num.mode_guards[mode](x, p)   # every guard of the mode, in its order
+            for g, value in zip(m.guards, start_values):
+                key = (mode, g.name)
+                if abs(value) <= ZERO_BAND:
+                    rate = float(num.guard_gradients[key](x, p) @ f(x, p))
+                    rate_of[g.name] = rate
+                    if g.name in disarmed:
+                        continue
+                    if _fires(g.direction, rate) and immediate is None:
+                        immediate = g
+            disarmed = {n for n in disarmed if n in rate_of}
+            if immediate is not None:
+                simultaneous = bool(traj.events) and t - traj.events[-1].time <= SIMULTANEOUS_TIME
+                traj.segments.append(Segment(mode, np.array([t]), x[None, :].copy()))
+                g_hit, x_event = immediate, x.copy()
+                if traj.events and simultaneous:
+                    traj.events[-1].simultaneous = True
+                t_event = t
+            else:
+                g_hit, t_event, x_event, seg = _integrate_mode(
+                    num, mode, m, x, p, t, t_max, disarmed, rate_of, rtol, atol, method, max_step, dense_points)
+                traj.segments.append(seg)
+                if g_hit is None:
+                    traj.status, traj.reason = "time_limit", f"t_max = {t_max} s reached in mode {mode!r}"
+                    break
+                simultaneous = False
+            fired = g_hit.name   # the guard of the mode that fired (a chosen guard's branch differs)
+            if g_hit.chosen:
+                try:
+                    g_hit = m.guard(g_hit.choose(x_event, p))
+                except OutcomeUndefined as exc:
+                    traj.events.append(Event(t_event, mode, g_hit.name, None, x_event, x_event.copy(), simultaneous))
+                    traj.status, traj.reason = "failure", f"event {mode}.{g_hit.name}: {exc}"
+                    break
+            key = (mode, g_hit.name)
+            x_after = np.asarray(num.resets[key](x_event, p)).reshape(-1)
+            event = Event(t_event, mode, g_hit.name, g_hit.next_mode, x_event, x_after, simultaneous)
+            traj.events.append(event)
+            if len(traj.events) > max_events:
+                raise TooManyEvents(f"more than max_events = {max_events} events by t = {t_event:.6g} s "
+                                    f"(last: {mode}.{g_hit.name}); a Zeno execution or a too small cap")
+            failed = next((name for name, c in num.conditions[key] if float(c(x_event, p)) < 0.0), None)
+            if g_hit.failure or failed:
+                traj.status = "failure"
+                traj.reason = g_hit.failure or f"event {mode}.{g_hit.name}: condition '{failed}' violated"
                 break
-            simultaneous = False
-        fired = g_hit.name   # the guard of the mode that fired (a chosen guard's branch differs)
-        if g_hit.chosen:
-            try:
-                g_hit = m.guard(g_hit.choose(x_event, p))
-            except OutcomeUndefined as exc:
-                traj.events.append(Event(t_event, mode, g_hit.name, None, x_event, x_event.copy(), simultaneous))
-                traj.status, traj.reason = "failure", f"event {mode}.{g_hit.name}: {exc}"
-                break
-        key = (mode, g_hit.name)
-        x_after = np.asarray(num.resets[key](x_event, p)).reshape(-1)
-        event = Event(t_event, mode, g_hit.name, g_hit.next_mode, x_event, x_after, simultaneous)
-        traj.events.append(event)
-        if len(traj.events) > max_events:
-            raise TooManyEvents(f"more than max_events = {max_events} events by t = {t_event:.6g} s "
-                                f"(last: {mode}.{g_hit.name}); a Zeno execution or a too small cap")
-        failed = next((name for name, c in num.conditions[key] if float(c(x_event, p)) < 0.0), None)
-        if g_hit.failure or failed:
-            traj.status = "failure"
-            traj.reason = g_hit.failure or f"event {mode}.{g_hit.name}: condition '{failed}' violated"
-            break
-        if stop_at in ((mode, g_hit.name), (mode, fired)):
-            hits += 1
-            if hits >= stop_count:
-                traj.status = "stopped"
-                break
-        disarmed = {fired} if g_hit.next_mode == mode else set()
-        mode, x, t = g_hit.next_mode, x_after, t_event
+            if stop_at in ((mode, g_hit.name), (mode, fired)):
+                hits += 1
+                if hits >= stop_count:
+                    traj.status = "stopped"
+                    break
+            disarmed = {fired} if g_hit.next_mode == mode else set()
+            mode, x, t = g_hit.next_mode, x_after, t_event
+    except SimulationError as exc:
+        # the run so far goes with the error (the events and the completed segments), so a
+        # caller can still report the hops before a stall or a Zeno execution
+        exc.trajectory = traj
+        traj.status, traj.reason = "failure", str(exc)
+        raise
     return traj
 
 

@@ -286,6 +286,9 @@ def cmd_simulate(args) -> int:
         _print_json(result)
     else:
         print(format_simulation(result))
+    if result.get("simulation_error"):   # a stall or a Zeno execution: the run so far is above
+        print(f"tripedal: simulation failed: {result['stopped']}", file=sys.stderr)
+        return EXIT_NO_ORBIT
     return 0
 
 

@@ -78,3 +78,28 @@ def test_minitaur_template_calibration_reports_the_failure():
     model = get_model("minitaur", calibration="template", contact="pinned")
     result = run_simulation(model, model.resolve({}), hops=2)
     assert result["status"] == "failure" and "leg" in result["stopped"] and result["files"] == []
+
+
+def test_a_run_that_ends_in_a_simulation_error_still_reports_its_hops(tmp_path):
+    """A Zeno execution or a stall raises inside the engine; the run up to it (its events and
+    completed segments) goes with the error, and the job reports it (status failure, the error
+    named, the apexes before it, the CSV written) instead of losing it. Here the hopper's event
+    cap is cut to 1 a return, so the 5-event cap of 4 hops is exceeded in the second hop."""
+    from dataclasses import replace
+
+    from stability import TooManyEvents, simulate
+    hopper = get_model("hopper")
+    capped = replace(hopper, solve=replace(hopper.solve, max_events_per_return=1))
+    params = capped.resolve({"kt": 5.5, "c": 11.9})
+    result = run_simulation(capped, params, hops=4, out_dir=tmp_path)
+    assert result["status"] == "failure" and result["simulation_error"].startswith("TooManyEvents: more than")
+    assert result["stopped"] == result["simulation_error"].split(": ", 1)[1]
+    assert len(result["events"]) == 6 and len(result["apex_heights"]) >= 1
+    full = run_simulation(hopper, params, hops=4)
+    assert result["apex_heights"] == full["apex_heights"][:len(result["apex_heights"])]
+    assert (tmp_path / "trajectory.csv").exists()
+    # the engine's side: the error carries the trajectory so far
+    x0 = np.array([0.1, 0.0])
+    with pytest.raises(TooManyEvents) as err:
+        simulate(hopper.system, x0, hopper.vector(params), "flight", t_max=10.0, max_events=3)
+    assert err.value.trajectory.status == "failure" and len(err.value.trajectory.events) == 4

@@ -13,7 +13,7 @@ import casadi as ca
 import numpy as np
 
 from robots.model import Model
-from stability import simulate
+from stability import SimulationError, simulate
 from studies.analysis.animation import animate
 from studies.store import write_csv
 
@@ -33,9 +33,17 @@ def run_simulation(model: Model, params: Mapping[str, float], hops: int = 10, ou
     z0 = model.start_point(params)
     zs, ps = ca.SX.sym("z", sec.nz), ca.SX.sym("p", sys_.np)
     x0 = np.asarray(ca.Function("lift", [zs, ps], [sec.lift(zs, ps)])(z0, p)).reshape(-1)
-    traj = simulate(sys_, x0, p, sec.mode, t_max=model.max_period * hops, stop_at=(sec.mode, sec.guard),
-                    stop_count=hops, start_guard=sec.guard, dense_points=dense_points,
-                    max_events=model.solve.max_events_per_return * (hops + 1))
+    error = None
+    try:
+        traj = simulate(sys_, x0, p, sec.mode, t_max=model.max_period * hops, stop_at=(sec.mode, sec.guard),
+                        stop_count=hops, start_guard=sec.guard, dense_points=dense_points,
+                        max_events=model.solve.max_events_per_return * (hops + 1))
+    except SimulationError as exc:
+        # a stall or a Zeno execution: report the run up to it (the CLI then exits 3)
+        traj = getattr(exc, "trajectory", None)
+        if traj is None or not traj.segments:
+            raise
+        error = f"{type(exc).__name__}: {exc}"
     xs = ca.SX.sym("x", sys_.nx)
     project = ca.Function("project", [xs, ps], [sec.project(xs, ps)])
     apexes = [e for e in traj.events if (e.mode, e.guard) == (sec.mode, sec.guard)]
@@ -55,6 +63,8 @@ def run_simulation(model: Model, params: Mapping[str, float], hops: int = 10, ou
         "duration_s": float(traj.t[-1]),
         "files": [],
     }
+    if error is not None:
+        result["simulation_error"] = error
     if model.diagnostics is not None:
         result["physics"] = model.diagnostics(traj, params)
     if out_dir is not None:
