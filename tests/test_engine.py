@@ -231,3 +231,19 @@ def test_a_level_crossed_and_recrossed_within_one_step_is_found():
         if traj.status != "stopped" or abs(traj.events[0].time - (v0 / G - half)) > 1e-9:
             missed.append(float(v0))
     assert missed == []
+
+
+def test_floquet_helpers_at_their_edges():
+    """Edges that the orbits of the suite never reach, found by a mutation run over
+    stability/floquet.py (TESTING.md): the relative error is relative to max(1, |J_ref|); an
+    impact zero is judged against 1e-8 times max(1, |J|) (a multiplier 1.7e-8 of a unit-scale
+    Jacobian is genuine, one of 5e-6 is a zero when |J| = 1e3); stability is strict (a
+    multiplier on the unit circle is not stable); no multipliers have spectral radius 0."""
+    from stability.floquet import is_stable, max_modulus, relative_error
+    assert relative_error(np.array([[1.5]]), np.array([[1.0]])) == pytest.approx(0.5, rel=1e-15)
+    assert relative_error(np.array([[101.0]]), np.array([[100.0]])) == pytest.approx(0.01, rel=1e-12)
+    assert [m.impact_zero for m in floquet_multipliers(np.diag([1.0, 1.7e-8]))] == [False, False]
+    assert [m.impact_zero for m in floquet_multipliers(np.diag([1e3, 5e-6]))] == [False, True]
+    assert not is_stable(floquet_multipliers(np.diag([1.0, 0.5])))
+    assert is_stable(floquet_multipliers(np.diag([0.999, 0.5])))
+    assert max_modulus([]) == 0.0
