@@ -11,6 +11,7 @@ from typing import Callable, Mapping
 
 import numpy as np
 
+from stability.poincare import DEFAULT_INTEGRATOR
 from stability.system import HybridSystem, Section
 
 
@@ -103,7 +104,8 @@ class SolvePolicy:
 #: The templates' policy (hopper, SLIP): the map by the variational equations at CVODES' default
 #: tolerances (1e-12), Newton from the model's guess. Measured (Dec 2026, studies.benchmarks.templates):
 #: the same fixed points and multipliers as the CVODES route to ~1e-11, and a faster Newton.
-TEMPLATE_SOLVE_POLICY = SolvePolicy(integrator="variational", integrator_options={"reltol": 1e-12, "abstol": 1e-12})
+TEMPLATE_SOLVE_POLICY = SolvePolicy(integrator="variational", integrator_options={   # CVODES' tolerances
+    k: DEFAULT_INTEGRATOR[k] for k in ("reltol", "abstol")})
 
 
 @dataclass(frozen=True)

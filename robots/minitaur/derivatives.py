@@ -18,7 +18,8 @@ The factorisations of M and of the Delassus matrix A M^-1 W^T are those of the v
 common subexpressions are merged this costs the inverse-dynamics Jacobian and a few solves with
 many right-hand sides. Measured (Dec 2026, triple stance on the pinned ground, after ``ca.cse``):
 48,307 instructions for [f, df/dx, df/dp] against 105,722 for CasADi's Jacobian of the whole
-vector field through its LDL solves, equal to it to 8e-15 relative. Redundant contact sets (the
+vector field through its LDL solves, equal to it to round-off (median 5e-15, worst 1.1e-13
+relative over ten random states). Redundant contact sets (the
 proximal solve of :func:`robots.minitaur.casadi_dynamics.contact_dynamics_function`, whose
 Delassus matrix is singular) are not covered: their modes keep CasADi's Jacobian.
 

@@ -1,7 +1,9 @@
 """The robot's vector-field Jacobians by implicit differentiation (robots.minitaur.derivatives)
 against CasADi's Jacobian of the vector field itself (through its LDL and Delassus solves): two
 routes to the same derivative, compared at random states, parameters varied too. They agree to
-round-off (~1e-14 relative); a missing term (the slip direction's dependence on the velocity,
+round-off: triple stance, ten random states, median 5e-15 and worst 1.1e-13 relative, and some
+draws of this test reach ~1e-12 (the three toes' Delassus solve is ill-conditioned there; the
+assert allows 1e-11). A missing term (the slip direction's dependence on the velocity,
 the friction coefficient in W, the drift's velocity dependence, the torques' dependence on the
 state) shows up at 1e-3 or more."""
 from __future__ import annotations
@@ -71,6 +73,8 @@ def test_redundant_contact_sets_keep_casadis_jacobian():
     from robots.minitaur import derivatives
     model = get_model("minitaur", gait="quadrupedal-fore-aft", contact="pinned")
     h = hybrid_of(model).robot
+    # the seven sets holding both front or both rear toes (their lateral rows are redundant)
+    assert sum(mode.jacobian is None for mode in model.system.modes.values()) == 7
     for name, mode in model.system.modes.items():
         stance = tuple(l for l in h.legs if l in name.split("+"))
         assert (mode.jacobian is None) == (not derivatives.covered(h, stance)), name
