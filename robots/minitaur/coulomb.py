@@ -676,6 +676,6 @@ def event_impulses(h, event, p) -> list[tuple[str, np.ndarray]]:
     def make():
         x, ps = ca.SX.sym("x", h.nq + h.nv), ca.SX.sym("p", len(h.parameters))
         return ca.Function("coulomb_impulses", [x, ps], [_impact_solve(h, x, ps, *sets.values(), post=post)[1]])
-    fn = h._cached(("coulomb_impulses", tuple(impact)), make)
+    fn = h.stored(("coulomb_impulses", tuple(impact)), make)
     imp = np.asarray(fn(event.state_before, p), dtype=float).reshape(-1, 3)
     return list(zip([l for l in h.legs if any(l in v for v in sets.values()) or l in post], imp))

@@ -223,7 +223,7 @@ class MinitaurRobot:
             self.pin_model, stance, solver=contact_solver_for(stance, self.gait)))
 
     def impulse_function(self, stance) -> ca.Function:
-        return self._cached(("impulse", tuple(stance)), lambda: cd.impulse_dynamics_function(
+        return self.stored(("impulse", tuple(stance)), lambda: cd.impulse_dynamics_function(
             self.pin_model, stance, solver=contact_solver_for(stance, self.gait)))
 
     def fingerprint(self) -> str:
@@ -238,6 +238,13 @@ class MinitaurRobot:
         if key not in self._numeric:
             self._numeric[key] = build()
         return self._numeric[key]
+
+    def stored(self, key: tuple, build) -> ca.Function:
+        """The CasADi function ``build()`` makes for ``key``, kept in this robot and on disk
+        (``stability.function_cache``, under :meth:`fingerprint`): building the robot's SX graphs
+        (an impact solve: ~0.3 s) is what a warm run would otherwise repeat."""
+        return self._cached(key, lambda: function_cache.cached_function(key, build, fingerprint=self.fingerprint(),
+                                                                        memo={}))
 
     def dynamics(self, x, p, stance):
         """(a, lambda or None, controller output) in mode ``stance``."""
