@@ -22,15 +22,19 @@ records, stored studies):
     orbit (:func:`decay_check`).
 The seconds each check took go to the ``timings`` dict given (not into the checks: they are
 the only machine-dependent numbers, and records of a sweep must not depend on the machine).
+The decay check runs in a forked process on a second core while the other two run, where that
+is safe (:mod:`stability.forked`); ``timings`` then also has ``check_decay_waited``, the seconds
+the parent waited for it after its own checks.
 """
 from __future__ import annotations
 
 import math
 import time
-from contextlib import contextmanager
+from contextlib import contextmanager, nullcontext
 
 import numpy as np
 
+from .forked import Forked
 from .floquet import finite_difference_jacobian, floquet_multipliers, relative_error, saltation_jacobian
 from .orbit import FixedPoint, section_points
 from .poincare import MapError, PoincareMap
@@ -86,6 +90,26 @@ def cross_checks(pmap: PoincareMap, fp: FixedPoint, *, fd_step: float = 1e-5, de
     checks["simultaneous_events"] = simultaneous + short
     checks["piecewise_smooth"] = bool(simultaneous or short)
 
+    decay = None
+    if decay_hops > 0:   # independent of the two checks below: on the second core if there is one
+        def run_decay():
+            t0 = time.perf_counter()
+            out = decay_check(fp, decay_hops, decay_perturbation, t_max=t_max, events_per_return=events_per_return)
+            return out, time.perf_counter() - t0
+        decay = Forked(run_decay)
+    with decay if decay is not None else nullcontext():
+        _independent_checks(pmap, fp, z, p, T, nonzero, fd_step, checks, timings)
+        if decay is not None:
+            t0 = time.perf_counter()
+            checks["decay"], timings["check_decay_simulation"] = decay.result()
+            if decay.forked:
+                timings["check_decay_waited"] = time.perf_counter() - t0
+    return checks
+
+
+def _independent_checks(pmap, fp, z, p, T, nonzero, fd_step, checks, timings) -> None:
+    """The exact Jacobian and its multipliers against central differences and against the
+    saltation product (keys: see the module docstring)."""
     with _timed(timings, "check_finite_differences"):
         try:
             J_fd = finite_difference_jacobian(pmap, z, p, T, step=fd_step)
@@ -107,11 +131,6 @@ def cross_checks(pmap: PoincareMap, fp: FixedPoint, *, fd_step: float = 1e-5, de
             checks["jacobian_saltation_max_rel_err"] = None
             checks["multipliers_saltation_max_abs_diff"] = None
             checks["saltation_note"] = f"not computed: {exc}"
-    if decay_hops > 0:
-        with _timed(timings, "check_decay_simulation"):
-            checks["decay"] = decay_check(fp, decay_hops, decay_perturbation, t_max=t_max,
-                                          events_per_return=events_per_return)
-    return checks
 
 
 def decay_rate(deviations, skip: int = 3) -> float:
