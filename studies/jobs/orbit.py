@@ -22,8 +22,8 @@ from typing import Mapping
 import numpy as np
 
 from robots.model import Model
-from stability import (FailureEvent, FixedPoint, NoFixedPoint, first_return, fixed_point, fixed_points,
-                       section_points)
+from stability import (FailureEvent, FixedPoint, NoFixedPoint, SimulationError, first_return, fixed_point,
+                       fixed_points, section_points)
 from stability.checks import decay_rate
 from stability.floquet import IMPACT_ZERO
 from studies.store import json_safe
@@ -49,14 +49,21 @@ def _options(model: Model, check: bool) -> dict:
 
 def settle(model: Model, params: Mapping[str, float]) -> tuple[np.ndarray, float]:
     """The section points of the model's settling run from its start, and its wall time [s];
-    raises FailureEvent (naming why) when the run stops before ``settle_returns`` returns."""
+    raises FailureEvent (naming why) when the run stops before ``settle_returns`` returns, and a
+    SimulationError that stops it (a stall, a Zeno execution) again with the run and its build
+    options named."""
     count = model.solve.settle_returns
+    built = f" ({', '.join(f'{k} = {v}' for k, v in model.options.items())})" if model.options else ""
     t0 = time.perf_counter()
-    zs, traj = section_points(model.system, model.section, model.start_point(params), model.vector(params), count,
-                              t_max_per_return=model.max_period, rtol=SETTLE_RTOL,
-                              events_per_return=model.solve.max_events_per_return)
+    try:
+        zs, traj = section_points(model.system, model.section, model.start_point(params), model.vector(params),
+                                  count, t_max_per_return=model.max_period, rtol=SETTLE_RTOL,
+                                  events_per_return=model.solve.max_events_per_return)
+    except SimulationError as exc:   # a stall or a Zeno execution: the same error, saying where and on what
+        named = type(exc)(f"the settling simulation from the start pose{built}: {exc}")
+        named.trajectory = getattr(exc, "trajectory", None)
+        raise named from None
     if traj.status != "stopped" or len(zs) < count:
-        built = f" ({', '.join(f'{k} = {v}' for k, v in model.options.items())})" if model.options else ""
         raise FailureEvent(f"the settling simulation from the start pose{built} stopped after {len(zs)} of {count} "
                            f"returns: {traj.reason or traj.status}")
     return zs, time.perf_counter() - t0
