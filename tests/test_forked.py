@@ -1,8 +1,11 @@
 """stability.forked: a computation in a forked child gives the parent's own result, its
 exceptions, and runs inline where a fork is unsafe (other threads) or switched off."""
 import os
+import subprocess
+import sys
 import threading
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -18,7 +21,8 @@ def alone(monkeypatch):
     """Two usable cores pretended; skip if another test left threads running in this process
     (then Forked rightly runs inline, and forking here would be the unsafe case)."""
     if threading.active_count() > 1:
-        pytest.skip(f"{threading.active_count() - 1} other threads alive in the test process")
+        others = [t.name for t in threading.enumerate() if t is not threading.current_thread()]
+        pytest.skip(f"other threads alive in the test process: {others}")
     monkeypatch.setattr(forked, "_usable_cores", lambda: 2)
 
 
@@ -112,3 +116,16 @@ def test_a_fixed_points_decay_check_forked_is_the_inline_one_and_decays_at_the_m
     for key in a:
         np.testing.assert_array_equal(a[key], b[key])
     assert a["fitted_rate_per_hop"] == pytest.approx(0.5, rel=1e-4)   # 1e-2 off: the map is not linear
+
+
+def test_the_fork_tests_run_in_a_fresh_process_when_this_one_has_threads():
+    """Dask leaves idle threads in the test process (``Dask-Offload_0``, ``tqdm_monitor``), and
+    Forked rightly runs inline there: the tests above then skip. So that they are never skipped
+    in the suite, this runs them again in a fresh interpreter, which has no such threads."""
+    if threading.active_count() == 1:
+        pytest.skip("no other threads here: the fork tests above ran in this process")
+    out = subprocess.run([sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", __file__,
+                          "-k", "not fresh_process"], capture_output=True, text=True,
+                         cwd=Path(__file__).resolve().parents[1], timeout=600)
+    assert out.returncode == 0 and "6 passed" in out.stdout, out.stdout[-2000:]
+
