@@ -54,6 +54,7 @@ def test_fold_and_period_doubling_of_a_closed_form_map():
     down = continuation(system, section, p, "lam", fp, bounds=(-1.0, 2.0), step=0.05, direction=-1, t_max=5.0)
     folds = down.events_of("fold")
     assert len(folds) == 1 and "bound" in down.stop_reason
+    assert [e.kind for e in down.events] == ["fold"]      # det(J - I) changes sign at a fold too: no branch point
     assert folds[0].value == pytest.approx(0.0, abs=1e-9)
     assert folds[0].z[0] == pytest.approx(0.0, abs=1e-6)
     assert folds[0].multiplier == pytest.approx(1.0, abs=1e-6)
@@ -137,6 +138,73 @@ def test_a_mode_sequence_change_stops_the_branch():
     assert change.value == pytest.approx(1.5, abs=1e-6)
     assert "kick" in change.to_sequence and "mode sequence changed" in br.stop_reason
     assert br.points[-1].parameter < 1.5
+
+
+def test_a_transcritical_branch_point_of_a_harvested_population():
+    """The census map of ``toy_systems.harvested_logistic`` (logistic growth over a year, the
+    fraction kappa kept at the harvest) has, in closed form, an extinct branch u = 0 with
+    multiplier kappa e^lam and a surviving branch u* = lam (kappa e^lam - 1) / (e^lam - 1) with
+    multiplier 1 / (kappa e^lam), crossing at lam* = -ln kappa (= ln 2): a transcritical branch
+    point, det(J - I) changing sign on each branch while lam keeps increasing along it (no fold).
+    The year's flow is integrated by CVODES, not evaluated from the closed form.
+
+    Extinct branch: located by Brent on det(J - I) along the chord; its error is Brent's xtol
+    (1e-10 of a chord 0.225 long in lam: 2e-11) plus the multiplier's integration error (1.3e-11
+    measured at the points): measured 1.2e-11, asserted 1e-9. Reporting this crossing as a
+    "fold" (the kinds swapped in ``_events_between``) fails here; a fold also reported as a
+    branch point (``and not fold`` dropped) fails the fold test above. Surviving branch (u* < 0
+    below lam*, a population only above it): at a
+    branch point [J - I, dP/dlam] = 0, so the corrector orthogonal to the chord is singular there
+    and, near it, lands on the crossing extinct branch; Brent gives up and the event is placed by
+    linear interpolation of det(J - I) between the two branch points (located False; 5.3e-4 from
+    lam* at step 0.1, 1.7e-2 at step 0.3). It is checked against that interpolation of the closed
+    form, and against lam* if it is ever located."""
+    from toy_systems import harvested_logistic
+
+    system, section = harvested_logistic()
+    kappa = 0.5
+    lam_star = -math.log(kappa)
+
+    def surviving(lam):
+        return lam * (kappa * math.exp(lam) - 1) / (math.exp(lam) - 1)
+
+    p = np.array([0.3, kappa])
+    extinct = continuation(system, section, p, "lam", fixed_point(system, section, p, [0.0], t_max=5.0, check=False),
+                           bounds=(0.3, 1.1), step=0.1, t_max=5.0)
+    assert "bound" in extinct.stop_reason and extinct.points[-1].parameter == pytest.approx(1.1)
+    (bp,) = extinct.events
+    assert bp.kind == "branch_point" and bp.located
+    print(f"\nextinct branch: branch point at {bp.value!r} (ln 2 {bp.value - lam_star:+.1e}), "
+          f"multiplier {bp.multiplier.real!r}")
+    assert bp.value == pytest.approx(lam_star, abs=1e-9)
+    assert bp.multiplier == pytest.approx(1.0, abs=1e-9) and bp.z[0] == 0.0
+    assert bp.stability == "lost" and (bp.unstable_before, bp.unstable_after) == (0, 1)
+    for pt in extinct.points:          # on the closed form, and lam increasing all along: no fold
+        assert pt.z[0] == 0.0 and abs(pt.tangent[-1]) > 0.99
+        assert pt.multipliers[0].value.real == pytest.approx(kappa * math.exp(pt.parameter), abs=1e-10)
+    # the sweep's test between two neighbouring points cannot tell a fold from a branch point
+    a, b = next((a, b) for a, b in zip(extinct.points, extinct.points[1:]) if a.parameter < lam_star < b.parameter)
+    (swept,) = events_between_points("lam", a.parameter, a.multipliers, b.parameter, b.multipliers)
+    assert swept.kind == "branch_point_or_fold" and not swept.located
+    f_a, f_b = (kappa * math.exp(pt.parameter) - 1 for pt in (a, b))       # det(J - I) in closed form
+    assert swept.value == pytest.approx(a.parameter + f_a / (f_a - f_b) * (b.parameter - a.parameter), abs=1e-9)
+
+    lam0 = 0.3
+    fp = fixed_point(system, section, p, [surviving(lam0)], t_max=5.0, check=False)
+    alive = continuation(system, section, p, "lam", fp, bounds=(0.3, 1.1), step=0.1, t_max=5.0)
+    for pt in alive.points:            # followed, not switched to the extinct branch
+        assert pt.z[0] == pytest.approx(surviving(pt.parameter), abs=1e-8)
+    (bp,) = alive.events
+    assert bp.kind == "branch_point" and bp.stability == "gained"
+    assert (bp.unstable_before, bp.unstable_after) == (1, 0)
+    lo, hi = bp.bracket
+    f_lo, f_hi = (math.exp(lam_star - lam) - 1 for lam in (lo, hi))        # det(J - I) in closed form
+    secant = lo + f_lo / (f_lo - f_hi) * (hi - lo)
+    print(f"surviving branch: branch point at {bp.value!r} (located {bp.located}; secant {secant!r})")
+    if bp.located:
+        assert bp.value == pytest.approx(lam_star, abs=1e-9)
+    else:   # interpolated from the ends' det(J - I), their multipliers 2.5e-9 off: 2.6e-9 from the secant
+        assert bp.value == pytest.approx(secant, abs=1e-8)
 
 
 def test_events_between_sweep_points():

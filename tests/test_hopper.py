@@ -6,10 +6,21 @@ import pytest
 
 from robots.registry import get_model
 from stability import first_return, liouville_multiplier, poincare_map
-from studies.benchmarks.baselines.scipy_templates import hopper_fixed_point
+from studies.benchmarks.baselines.scipy_templates import hopper_fixed_point, hopper_return_map
 from studies.jobs.orbit import find_all_orbits, find_orbit
 
 MODEL = get_model("hopper")
+
+#: What the README prints for `tripedal fixed-point hopper --set kt=3 --set c=11.9` (section
+#: "A short tour"): the orbit's digits and its checks. The asserts below allow at most 10x the
+#: printed check values (round-off: their last digits depend on the machine, the README says).
+README_KT3 = {"chi": "0.07347577048", "apex_height": "0.2534757705", "period": "0.5082608633",
+              "multiplier": "0.75714253", "residual": 4.12e-13, "jacobian_fd": 9.66e-11,
+              "multipliers_fd": 9.66e-11, "saltation": 3.27e-13, "map_vs_simulation": 1.61e-12}
+#: chi printed to 11 decimals: +-5e-12 m on 0.0735 m, 6.8e-11 relative; the period to 10: 1e-10.
+README_CHI_REL, README_PERIOD_REL = 1e-10, 1e-10
+#: 10x the README's Jacobian-vs-FD agreement of the multipliers (9.66e-11).
+MULTIPLIER_ABS = 10 * README_KT3["multipliers_fd"]
 #: CVODES runs at rtol = atol = 1e-12; over a stance of ~1e3 steps its global error is ~1e-10,
 #: so closed-form comparisons of integrated segments use 1e-9 (ballistic ones 1e-12).
 INTEGRATED = 1e-9
@@ -76,29 +87,71 @@ def test_liouville_formula_gives_the_multiplier(kt, c, gravity):
     prm = params(kt=kt, c=c, stance_gravity=gravity)
     fp = find_orbit(MODEL, prm)
     pmap = poincare_map(MODEL.system, MODEL.section, fp.sequence)
+    # measured: 3.9e-12 to 2.4e-11 relative over the four cases (was asserted to 1e-8)
     assert liouville_multiplier(pmap, fp.z, fp.parameters, fp.durations) == pytest.approx(
-        fp.multipliers[0].value.real, rel=1e-8)
+        fp.multipliers[0].value.real, abs=MULTIPLIER_ABS)
 
 
-@pytest.mark.parametrize("kt, c, gravity", [(2.0, 11.9, True), (7.5, 11.9, True), (4.0, 11.9, False),
-                                            (3.0, 3.2, True)])
+def _baseline_multiplier(chi, baseline_params, rel_step=3e-3):
+    """dP/dchi of the SciPy baseline's map (rtol 1e-13) by Richardson-extrapolated central
+    differences, steps rel_step chi and half that: truncation O(h^4), integration noise / h small.
+    (The baseline's own multiplier, one central difference of step 1e-6, is off by 5e-11 to
+    1.7e-8 here: its integration noise over the step.) Measured against tripedal: <= 7.8e-12."""
+    def P(x):
+        return hopper_return_map(x, baseline_params, rtol=1e-13, atol=1e-15)["chi_next"]
+
+    h = rel_step * chi
+    d1 = (P(chi + h) - P(chi - h)) / (2 * h)
+    d2 = (P(chi + h / 2) - P(chi - h / 2)) / h
+    return (4 * d2 - d1) / 3
+
+
+@pytest.mark.parametrize("kt, c, gravity", [(3.0, 11.9, True), (2.0, 11.9, True), (7.5, 11.9, True),
+                                            (4.0, 11.9, False), (3.0, 3.2, True)])
 def test_agrees_with_independent_scipy_implementation(kt, c, gravity):
+    """The fixed point, period and multiplier against the SciPy baseline (solve_ivp stance,
+    closed-form flight, fsolve), to the README's printed precision (kt = 3, c = 11.9 is the
+    README's orbit). Measured (Dec 2026) over the five cases: chi 1.8e-12 to 2.7e-11 relative,
+    period 4e-14 to 1.1e-11 relative, multiplier <= 7.8e-12 (Richardson on the baseline's map).
+    The old tolerances (1e-8 relative, 2e-7) let the templates' integrator run at 1e-9 unseen."""
     prm = params(kt=kt, c=c, stance_gravity=str(gravity).lower())
     fp = find_orbit(MODEL, prm)
-    ref = hopper_fixed_point({"kt": kt, "c": c, "stance_gravity": gravity}, chi_guess=float(fp.z[0]) * 1.05,
-                             rtol=1e-12, atol=1e-14)
-    assert fp.z[0] == pytest.approx(ref["chi"], rel=1e-8)
-    assert fp.multipliers[0].value.real == pytest.approx(ref["multiplier"], abs=2e-7)  # FD in the baseline
-    assert fp.period == pytest.approx(ref["period"], rel=1e-8)
+    base_params = {"kt": kt, "c": c, "stance_gravity": gravity}
+    ref = hopper_fixed_point(base_params, chi_guess=float(fp.z[0]) * 1.05, rtol=1e-12, atol=1e-14)
+    assert fp.z[0] == pytest.approx(ref["chi"], rel=README_CHI_REL)
+    assert fp.period == pytest.approx(ref["period"], rel=README_PERIOD_REL)
+    assert fp.multipliers[0].value.real == pytest.approx(_baseline_multiplier(ref["chi"], base_params),
+                                                         abs=MULTIPLIER_ABS)
 
 
-def test_fixed_point_checks_are_tight():
-    fp = find_orbit(MODEL, params(kt=5.5, c=11.9))
+def test_the_readmes_fixed_point_digits():
+    """Regression pins: the digits the README prints for kt = 3, c = 11.9 (the independent
+    check of the same orbit is the kt = 3 case of the SciPy test above)."""
+    prm = params(kt=3.0, c=11.9)
+    fp = find_orbit(MODEL, prm)
+    assert f"{fp.z[0]:.11f}" == README_KT3["chi"]
+    assert f"{MODEL.apex_height(fp.z, prm):.10f}" == README_KT3["apex_height"]
+    assert f"{fp.period:.10f}" == README_KT3["period"]
+    assert f"{fp.multipliers[0].value.real:.8f}" == README_KT3["multiplier"]
+
+
+@pytest.mark.parametrize("kt", [3.0, 5.5])
+def test_fixed_point_checks_are_tight(kt):
+    """Each check at most 10x what the README prints at kt = 3 (residual 4.12e-13, Jacobian vs
+    central FD 9.66e-11, multipliers 9.66e-11, vs saltation product 3.27e-13, map vs simulation
+    1.61e-12). Measured (Dec 2026): kt = 3 the README's values (saltation 3.26e-13); kt = 5.5
+    2.7e-13, 1.1e-11, 1.1e-11, 6.6e-13, 5.2e-12. The old bounds were 1e-11, 1e-6, 1e-8 and 1e-8."""
+    fp = find_orbit(MODEL, params(kt=kt, c=11.9))
     c = fp.checks
-    assert c["residual"] < 1e-11
-    assert c["jacobian_fd_max_rel_err"] < 1e-6
-    assert c["jacobian_saltation_max_rel_err"] < 1e-8
-    assert c["map_vs_simulation_max_abs_err"] < 1e-8
+    print(f"\nkt = {kt}: " + ", ".join(f"{k} {c[k]:.3g}" for k in (
+        "residual", "jacobian_fd_max_rel_err", "multipliers_fd_max_abs_diff", "jacobian_saltation_max_rel_err",
+        "multipliers_saltation_max_abs_diff", "map_vs_simulation_max_abs_err")))
+    assert c["residual"] < 10 * README_KT3["residual"]
+    assert c["jacobian_fd_max_rel_err"] < 10 * README_KT3["jacobian_fd"]
+    assert c["multipliers_fd_max_abs_diff"] < 10 * README_KT3["multipliers_fd"]
+    assert c["jacobian_saltation_max_rel_err"] < 10 * README_KT3["saltation"]
+    assert c["multipliers_saltation_max_abs_diff"] < 10 * README_KT3["saltation"]
+    assert c["map_vs_simulation_max_abs_err"] < 10 * README_KT3["map_vs_simulation"]
     assert not c["piecewise_smooth"]
 
 
@@ -133,10 +186,13 @@ def test_a_period_two_search_finds_the_same_orbit_with_squared_multipliers(capsy
     params = model.resolve({"kt": 3.0, "c": 11.9})
     one, two = find_orbit(model, params), find_orbit(model, params, returns=2)
     assert two.returns == 2 and len(two.sequence) == 2 * len(one.sequence)
-    assert two.z == pytest.approx(one.z, abs=1e-10)
-    assert two.period == pytest.approx(2 * one.period, rel=1e-10)
-    assert two.multipliers[0].value == pytest.approx(one.multipliers[0].value ** 2, abs=1e-9)
-    assert two.checks["multipliers_fd_max_abs_diff"] < 1e-7 and two.checks["map_vs_simulation_max_abs_err"] < 1e-9
+    # measured: z 1.3e-12, period 3e-12 relative, multiplier 3.4e-13, FD 1.3e-10, simulation 3.4e-12;
+    # bounds: the README's printed chi (5e-12) and period digits, 10x its FD and simulation checks
+    assert two.z == pytest.approx(one.z, abs=5e-12)
+    assert two.period == pytest.approx(2 * one.period, rel=README_PERIOD_REL)
+    assert two.multipliers[0].value == pytest.approx(one.multipliers[0].value ** 2, abs=MULTIPLIER_ABS)
+    assert two.checks["multipliers_fd_max_abs_diff"] < 10 * README_KT3["multipliers_fd"]
+    assert two.checks["map_vs_simulation_max_abs_err"] < 10 * README_KT3["map_vs_simulation"]
     from studies.cli import main
     assert main(["fixed-point", "hopper", "--set", "kt=3", "--set", "c=11.9", "--returns", "0"]) == 2
 

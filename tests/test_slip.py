@@ -117,6 +117,77 @@ def test_window_edges_by_bisection():
         assert sign * (fp["multiplier"] + 1.0) > 1e-3
 
 
+#: The baseline's integration tolerances for the window's ends (its default is 1e-10 / 1e-12).
+BASELINE_RTOL, BASELINE_ATOL = 1e-12, 1e-14
+
+
+def _baseline_min_gap(alpha: float, samples: int = 24) -> float:
+    """min over y of P(y) - y on the SciPy baseline's map at touchdown angle ``alpha`` (deg):
+    its own scan of the admissible apex heights, then a bounded Brent search around the scan's
+    lowest point. Nothing of tripedal's map or its min_return_gap is used."""
+    from scipy.optimize import minimize_scalar
+    from studies.benchmarks.baselines.scipy_templates import slip_params, slip_return_map
+
+    p = slip_params(touchdown_angle=alpha)
+
+    def gap(y):
+        return slip_return_map(y, p, rtol=BASELINE_RTOL, atol=BASELINE_ATOL)["y_next"] - y
+
+    ys = np.linspace(p["leg_length"] * math.sin(math.radians(alpha)) + 1e-6, p["energy"] / p["gravity"] - 1e-6,
+                     samples)
+    F = np.full(samples, np.nan)
+    for i, y in enumerate(ys):
+        try:
+            F[i] = gap(y)
+        except ValueError:          # no next apex (the mass is thrown backwards or falls)
+            pass
+    i = int(np.nanargmin(F))
+    assert 0 < i < samples - 1 and np.isfinite(F[i - 1]) and np.isfinite(F[i + 1]), F
+    return float(minimize_scalar(gap, bounds=(ys[i - 1], ys[i + 1]), method="bounded",
+                                 options={"xatol": 1e-10}).fun)
+
+
+def test_window_ends_agree_with_the_scipy_baseline_to_1e_4_deg():
+    """The self-stable window's ends (README: "from the fold at 66.31° ... to the period doubling
+    at 68.85°", and the Python API's comment "fold at 66.3055 deg") located a second time, on the
+    SciPy baseline alone (solve_ivp stance, closed-form flight, fsolve, central differences):
+
+    * the fold: Brent in the touchdown angle on min_y (P(y) - y) of the baseline's map
+      (:func:`_baseline_min_gap`): two fixed points exist where the minimum is <= 0;
+    * the flip: Brent in the touchdown angle on lambda + 1, lambda the baseline's central-difference
+      multiplier (step 1e-6) at its fsolve fixed point, warm-started from the previous angle.
+
+    Measured (Dec 2026): tripedal's ``slip.fold_angle()`` 66.3054952298, the baseline's
+    66.3054952322 (2.4e-9 deg apart); ``slip.flip_angle()`` 68.8535987888 against 68.8535987828
+    (6e-9 deg; a step of 1e-5 moves the baseline's flip by 6e-7 deg: the map's derivatives grow
+    near the touchdown height, 4 mm below the fixed point). The assert allows 1e-4 deg, the
+    README's fourth decimal; the old window test checks only +-0.01 deg. Caught here and not by
+    it: a degrees-to-radians constant truncated to 0.017453 (both ends 1.1e-3 deg off), and
+    ``min_return_gap``'s Brent bracket cut to (ys[i_min - 1], ys[i_min]) (the fold 0.044 deg off).
+    About 4 s."""
+    from scipy.optimize import brentq
+    from studies.benchmarks.baselines.scipy_templates import slip_fixed_point
+
+    fold_base = brentq(_baseline_min_gap, 66.0, 67.0, xtol=1e-9)
+    last = [0.94]
+
+    def lambda_plus_one(alpha):
+        fp = slip_fixed_point({"touchdown_angle": alpha}, last[0], rtol=BASELINE_RTOL, atol=BASELINE_ATOL)
+        last[0] = fp["y"]
+        return fp["multiplier"] + 1.0
+
+    flip_base = brentq(lambda_plus_one, 68.0, 69.0, xtol=1e-9)
+    fold, flip = slip.fold_angle(), slip.flip_angle()
+    print(f"\nfold: tripedal {fold:.10f}, baseline {fold_base:.10f} deg ({abs(fold - fold_base):.1e}); "
+          f"flip: tripedal {flip:.10f}, baseline {flip_base:.10f} deg ({abs(flip - flip_base):.1e})")
+    assert fold == pytest.approx(fold_base, abs=1e-4)
+    assert flip == pytest.approx(flip_base, abs=1e-4)
+    # the README's printed digits, from the independent route and from tripedal's
+    for value, digits, printed in ((fold_base, 2, "66.31"), (fold_base, 4, "66.3055"), (flip_base, 2, "68.85"),
+                                   (fold, 2, "66.31"), (fold, 4, "66.3055"), (flip, 2, "68.85")):
+        assert f"{value:.{digits}f}" == printed
+
+
 def test_backward_liftoff_is_rejected_with_a_clear_message():
     par = params(touchdown_angle=68.0)
     p = MODEL.vector(par)

@@ -99,3 +99,33 @@ def ball_with_chosen_impact() -> tuple[HybridSystem, Section]:
     section = Section("air", "apex", (Variable("h", "m"),), lambda z, p: ca.vertcat(z[0], 0.0),
                       lambda x, p: x[0], removed=("flow direction (apex)",))
     return system, section
+
+
+def harvested_logistic() -> tuple[HybridSystem, Section]:
+    """A population u growing logistically, u' = u (lam - u), censused and harvested once a year.
+
+    State (u, s), s' = 1 the time since the last harvest; parameters (lam, kappa). The guard
+    ``harvest`` (s = 1, rising) keeps the fraction kappa: u -> kappa u, s -> 0. The flow of one
+    year is the logistic solution phi(u) = lam u e^lam / (lam + u (e^lam - 1)), so the census map
+    is P(u) = kappa phi(u), in closed form:
+
+    * the extinct branch u = 0 for every lam, multiplier kappa e^lam;
+    * the surviving branch u*(lam) = lam (kappa e^lam - 1) / (e^lam - 1), multiplier
+      1 / (kappa e^lam).
+
+    They cross at lam* = -ln kappa (a transcritical bifurcation): there each branch's multiplier
+    passes +1 while lam keeps increasing along it (no fold). The extinct branch loses stability
+    there, the surviving one gains it.
+    """
+    def flow_field(x, p):
+        return ca.vertcat(x[0] * (p[0] - x[0]), 1.0)
+
+    year = Mode("year", flow_field, (
+        Guard("harvest", lambda x, p: x[1] - 1.0, RISING, next_mode="year",
+              reset=lambda x, p: ca.vertcat(p[1] * x[0], 0.0)),
+    ))
+    system = HybridSystem("harvested_logistic", (Variable("u"), Variable("s", "yr")),
+                          (Variable("lam", "1/yr"), Variable("kappa")), {"year": year})
+    section = Section("year", "harvest", (Variable("u"),), lambda z, p: ca.vertcat(z[0], 0.0),
+                      lambda x, p: x[0], removed=("flow direction (the clock s)",))
+    return system, section
