@@ -27,7 +27,13 @@ A vertical pronk has v ~ 0: sigma is then undefined (reported as None with the r
 Check: on a periodic orbit the joints' net work per hop, T mean(tau . v), equals the kinetic
 energy the plastic touchdowns take (the pinned toes do no work; potential and kinetic energy
 return to their values).  Both numbers are reported (``net_joint_work_per_hop_J``,
-``impact_loss_per_hop_J``) so the sampled powers are checked on every orbit.
+``impact_loss_per_hop_J``) and their relative difference, ``energy_balance_rel_err``, with
+``energy_balance_closes`` = it is below :data:`ENERGY_BALANCE_REL`, so the sampled powers are
+checked on every orbit. Measured (Dec 2026) with 200 samples per segment: 4.7e-4 on the pinned
+vertical orbit, 8e-5 to 5.5e-4 over the stored anchor study's gains, all quadrature error (800
+samples: 4.9e-6; ``tests/minitaur/test_pinned_orbit_regression.py``). On a ground whose toes do
+work (sliding toes dissipate, compliant ones store energy) the balance has further terms and the
+flag says only that these two numbers differ.
 """
 from __future__ import annotations
 
@@ -41,6 +47,9 @@ from studies.analysis.robot_cycle import OrbitSamples, time_average
 
 #: m/s; below this average forward speed sigma is not computed (a vertical pronk drifts ~mm/hop).
 MIN_SPEED = 0.02
+#: |net joint work - impact loss| / impact loss above which a sampled orbit's energy balance is
+#: flagged as not closing (the quadrature of 200 samples per segment leaves up to 5.5e-4).
+ENERGY_BALANCE_REL = 1e-3
 
 
 def energetics(samples: OrbitSamples, params: Mapping[str, float], robot) -> dict:
@@ -87,8 +96,11 @@ def energetics(samples: OrbitSamples, params: Mapping[str, float], robot) -> dic
         # energy balance of a periodic orbit: the joints' net work = the kinetic energy the impacts take
         "net_joint_work_per_hop_J": p_net_mech * samples.period,
         "impact_loss_per_hop_J": float(sum(samples.impact_losses_J)),
+        "energy_balance_rel_err": _balance(p_net_mech * samples.period, float(sum(samples.impact_losses_J))),
         "mu_r_kg": mu_r, "model_mass_kg": mass,
     }
+    out["energy_balance_closes"] = (out["energy_balance_rel_err"] is not None
+                                    and out["energy_balance_rel_err"] <= ENERGY_BALANCE_REL)
     if abs(speed) < MIN_SPEED:
         out.update(sigma_paper=None, sigma_physical=None, sigma_battery=None,
                    sigma_note=f"|v| = {abs(speed):.3g} m/s < {MIN_SPEED} m/s: a vertical pronk; sigma undefined")
@@ -98,3 +110,8 @@ def energetics(samples: OrbitSamples, params: Mapping[str, float], robot) -> dic
                    sigma_physical=out["physical_power_W"] / weight_speed,
                    sigma_battery=p_battery / weight_speed)
     return out
+
+
+def _balance(work_J: float, loss_J: float) -> float | None:
+    """|work - loss| / loss, None where no energy is lost (the ratio means nothing there)."""
+    return abs(work_J - loss_J) / loss_J if loss_J > 0 else None

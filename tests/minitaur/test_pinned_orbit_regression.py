@@ -18,7 +18,9 @@ missing Coriolis term or a wrong impact set moves them by 1e-4 or more. The whol
 the VM (no compiler) in about a minute on 2 cores.
 
 The momentum balances of this ground's trajectory CSV are checked by
-tests/minitaur/test_trajectory_csv.py (the ``pinned`` fixture).
+tests/minitaur/test_trajectory_csv.py (the ``pinned`` fixture). The energy balance that the cost
+of transport and the anchoring study report for an orbit (the joints' net work per hop = the
+kinetic energy the touchdowns take) is asserted on this orbit by the last test.
 """
 from __future__ import annotations
 
@@ -107,3 +109,65 @@ def test_multipliers_match_the_baselines_finite_differences(orbit, baseline):
     slowest = fp.multipliers[0].value
     assert abs(slowest.imag) < 1e-12 and slowest.real == pytest.approx(-0.6625028520, abs=1e-9)
     assert fp.stable
+
+
+#: |W - L| / L on this orbit, W the joints' net work per hop (Simpson's rule segment by segment on
+#: the sampled tau . v), L the kinetic energy its three plastic touchdowns take (Pinocchio's
+#: kinetic energy before and after each impact). Measured (Dec 2026): 4.73e-4 with the 200
+#: samples per segment that ``studies.analysis.robot_cycle`` uses for the studies (the stored
+#: anchor study has the same 4.73e-4 at k_st = 6.5), 4.9e-6 with 800 (-6.0e-5 with 400): the rest
+#: is quadrature error, most of it in the legs' fast transients. The trapezoidal rule leaves
+#: 3.9e-3, a dropped touchdown 0.16 to 1.75.
+BALANCE_REL = 1e-3          # the studies' sampling; the slow study tests use the same bound
+BALANCE_REL_FINE = 2e-5     # 800 samples per segment
+
+
+def _imbalance(energetics: dict) -> float:
+    work, loss = energetics["net_joint_work_per_hop_J"], energetics["impact_loss_per_hop_J"]
+    return abs(work - loss) / loss
+
+
+def test_cost_of_transport_energy_balance_closes_on_the_orbit(orbit):
+    """``studies.analysis.cost_of_transport.energetics`` on the sampled orbit: on a periodic orbit
+    of the pinned ground (the toes do no work, gravity returns what it takes) the joints' net work
+    per hop equals the kinetic energy the plastic touchdowns dissipate. Two routes that share no
+    code: the controller's joint power integrated over the period, and Pinocchio's kinetic energy
+    at the impacts; the orbit's return of its mechanical energy is checked by a third (Pinocchio's
+    kinetic + potential energy at the period's ends). The README's cot section says the balance
+    holds to 1e-4; with the studies' 200 samples per segment it holds here to 4.7e-4 (see
+    BALANCE_REL), to 4.9e-6 with 800. Broken samples fail it: a dropped touchdown loss, a
+    stance segment's power left out. About 3 s beside the orbit fixture."""
+    from dataclasses import replace
+
+    from robots.minitaur.diagnostics import mechanical_energy
+    from robots.minitaur.hybrid import hybrid_of
+    from stability import first_return
+    from studies.analysis.cost_of_transport import energetics
+    from studies.analysis.robot_cycle import CYCLE_POINTS, sample_orbit
+
+    model, params, p, fp = orbit
+    h = hybrid_of(model)
+    with policy_override("never"):
+        samples = sample_orbit(model, params, fp.z)
+        fine = sample_orbit(model, params, fp.z, points=4 * CYCLE_POINTS)
+        traj = first_return(model.system, model.section, fp.z, p, t_max=model.max_period)
+    # a periodic orbit: its mechanical energy returns (the balance has no dE term)
+    returned = mechanical_energy(h, traj.segments[-1].x[-1]) - mechanical_energy(h, traj.segments[0].x[0])
+    assert abs(returned) < 1e-9
+    assert samples.period == pytest.approx(fp.period, abs=1e-9)
+    # three touchdowns (RB, LB, LF), each dissipating: the balance means something on this ground
+    assert len(samples.impact_losses_J) == 3 and min(samples.impact_losses_J) > 0.01
+    e, e_fine = energetics(samples, params, h), energetics(fine, params, h)
+    print(f"\nW = {e['net_joint_work_per_hop_J']:.9f} J, L = {e['impact_loss_per_hop_J']:.9f} J: "
+          f"imbalance {_imbalance(e):.2e} (200 samples per segment), {_imbalance(e_fine):.2e} (800)")
+    assert e["impact_loss_per_hop_J"] == pytest.approx(e_fine["impact_loss_per_hop_J"], rel=1e-12)
+    assert _imbalance(e) < BALANCE_REL
+    assert _imbalance(e_fine) < BALANCE_REL_FINE
+    assert e["energy_balance_rel_err"] == pytest.approx(_imbalance(e), rel=1e-12) and e["energy_balance_closes"]
+    # broken samples do not close
+    dropped = replace(samples, impact_losses_J=samples.impact_losses_J[1:])
+    broken = energetics(dropped, params, h)
+    assert _imbalance(broken) > 100 * BALANCE_REL and not broken["energy_balance_closes"]
+    stance = samples.segment == samples.segment[np.argmax(samples.any_stance)]
+    unpowered = replace(samples, mechanical_power=np.where(stance, 0.0, samples.mechanical_power))
+    assert _imbalance(energetics(unpowered, params, h)) > 100 * BALANCE_REL
