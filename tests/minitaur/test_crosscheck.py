@@ -222,3 +222,28 @@ def test_cli_bad_input_exits_2_with_one_line(capsys, argv, needle):
 def test_cli_crosscheck_is_for_the_robot_only(capsys):
     assert main(["crosscheck", "hopper", "--set", "kt=3"]) == 2
     assert "minitaur" in capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_mujoco_stiff_contact_reproduces_the_rigid_coulomb_orbit():
+    """Issue 11's target on the one orbit the rigid Coulomb ground has (mu = 3.0, S = 6.5 mm:
+    README, "The ground"): MuJoCo, stiffened toward rigid (solref 0.5 ms, timestep 0.25 ms), pronks
+    20 hops from the same start under the same controller and settles on the same orbit: apex
+    heights within 5 mm and periods within 3 % over the settled hops (measured Dec 21 2026: 0.081
+    mm and 0.46 %), the touchdown order the same in every hop (RB, then LB, then LF), roll and
+    pitch at apex within 0.01 rad (0.5 and 1.0 mrad). At MuJoCo's default softness (1 ms) the
+    order of LB and LF flips from hop 3 on and MuJoCo settles on a period-2 pattern (5.8 mm,
+    9.4 %): the agreement comes with the stiffness, as it must if both model the same rigid
+    limit. About 140 s (tripedal's 20 coulomb hops in the VM, the suite's policy)."""
+    model = get_model("minitaur")
+    params = model.resolve({"friction": 3.0, "stance_compression": 0.0065})
+    result = run_crosscheck(model, params, 20, solref=(0.0005, 1.0), timestep_s=0.00025)
+    assert result["hops_reached"] == {"tripedal": 20, "mujoco": 20}
+    assert result["falls"] == {"tripedal": None, "mujoco": None}
+    settled = result["settled"]
+    assert settled["apex_height_max_abs_diff_m"] < 0.005 and settled["period_max_rel_diff"] < 0.03
+    assert result["target"]["met"]
+    assert result["touchdown_order_agrees"] == 20
+    assert settled["roll_max_abs_diff_rad"] < 0.01 and settled["pitch_max_abs_diff_rad"] < 0.01
+    assert result["tripedal"]["contact"]["max_friction_utilisation"] <= 1 + 1e-9
+    assert result["tripedal"]["contact"]["min_normal_force_N"] >= -1e-9
