@@ -270,6 +270,25 @@ def _leaving(watched, values, rate_of) -> tuple[int, ...]:
     return tuple(out)
 
 
+def _earlier_excursion(hit, watched, table, grid, sol, p, shift, all_guards, crossing):
+    """``hit`` (time, guard index), or an earlier crossing of another guard within the same
+    sub-interval that the samples did not see: a guard whose excursion onto its firing side lies
+    between two samples and includes the event time (e.g. a height guard grazed at an apex that
+    is itself an event: the height is largest exactly there). One guard call at the event."""
+    t_ev, k_ev = hit
+    j = min(max(int(np.searchsorted(grid, t_ev, side="right")) - 1, 0), len(grid) - 2)
+    at_event = all_guards(sol(t_ev), p) - shift
+    for k, (_, _, direction, _, _) in enumerate(watched):
+        if k == k_ev or not _crossed(direction, table[j, k], at_event[k]):
+            continue
+        if _crossed(direction, table[j, k], table[j + 1, k]):
+            continue   # seen by the samples: the loop above has its root already
+        root = crossing(k, table[j, k], grid[j], t_ev)
+        if root < hit[0]:
+            hit = (root, k)
+    return hit
+
+
 def _peak(fn, direction: int, a: float, b: float) -> float:
     """Where fn is furthest on its non-firing side in [a, b] (the excursion of a guard that
     started on zero moving away; bounded Brent search, the start included)."""
@@ -351,19 +370,27 @@ def _integrate_mode(num, mode_name, mode, x, p, t, t_max, disarmed, rate_of,
             table = np.vstack([values] + [all_guards(y, p) - shift for y in states[1:]])   # (SUBSAMPLES+1, n)
         hit = None   # (time, index)
         new_values = table[-1]
+
+        def crossing(k, start, a, b):
+            """The root of guard k in [a, b], where it crossed from value ``start`` at a."""
+            g, gf, direction, off_k, kind = watched[k]
+            fn = (lambda tt, gf=gf, o=off_k: gf(sol(tt), p) - o)
+            if np.isinf(start):   # a leaving guard: search from its excursion's peak
+                a = _peak(fn, direction, a, b)
+                if direction * fn(a) >= 0.0:
+                    return a
+            return brentq(fn, a, b, xtol=4 * EPS_TIME, rtol=4 * np.finfo(float).eps)
+
         for k, (g, gf, direction, off_k, kind) in enumerate(watched):
             vals = table[:, k]
             for j in range(SUBSAMPLES):
                 if _crossed(direction, vals[j], vals[j + 1]):
-                    fn = (lambda tt, gf=gf, o=off_k: gf(sol(tt), p) - o)
-                    a = grid[j]
-                    if np.isinf(vals[j]):   # a leaving guard: search from its excursion's peak
-                        a = _peak(fn, direction, grid[j], grid[j + 1])
-                    root = a if direction * fn(a) >= 0.0 and np.isinf(vals[j]) else brentq(
-                        fn, a, grid[j + 1], xtol=4 * EPS_TIME, rtol=4 * np.finfo(float).eps)
+                    root = crossing(k, vals[j], grid[j], grid[j + 1])
                     if hit is None or root < hit[0]:
                         hit = (root, k)
                     break
+        if hit is not None:
+            hit = _earlier_excursion(hit, watched, table, grid, sol, p, shift, all_guards, crossing)
         if hit is None:
             values = new_values
             _record(ts, xs, dense_t, dense_x, sol, t0, t1, solver.y, dense_points)

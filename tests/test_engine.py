@@ -233,6 +233,36 @@ def test_a_level_crossed_and_recrossed_within_one_step_is_found():
     assert missed == []
 
 
+@pytest.mark.parametrize("closed_form", [True, False])
+@pytest.mark.parametrize("above_m", [-1e-9, 1e-9, 1e-7, 3e-6])
+def test_a_level_grazed_at_another_event_fires(closed_form, above_m):
+    """A ball thrown so that its apex (an event, the return's end) is ``above_m`` over a sensor
+    level: the level is crossed and would be recrossed only after the apex, so its excursion
+    lies between two guard samples and ends at the apex, where the height is largest. It must
+    fire (at its closed-form time) whenever the apex is above the level, down to 1 nm, and not
+    when it is below. Before the check at the event time, excursions up to ~3e-6 m were missed
+    with the closed-form flight (continuation located the grazing 4e-6 off in the kick)."""
+    v0 = 4.0
+    level = v0**2 / (2 * G) - above_m
+    flow = (lambda x, t, p: ca.vertcat(x[0] + x[1] * t - 0.5 * p[0] * t**2, x[1] - p[0] * t)) if closed_form else None
+    up = Mode("up", lambda x, p: ca.vertcat(x[1], -p[0] + 0 * x[0]), (
+        Guard("level", lambda x, p: x[0] - level, RISING, next_mode="after"),
+        Guard("apex", lambda x, p: x[1], FALLING, next_mode="done")), flow=flow)
+    after = Mode("after", lambda x, p: ca.vertcat(x[1], -p[0] + 0 * x[0]), (
+        Guard("apex", lambda x, p: x[1], FALLING, next_mode="done"),), flow=flow)
+    done = Mode("done", lambda x, p: ca.vertcat(0 * x[0], 0 * x[1]), ())
+    system = HybridSystem("graze", (Variable("z", "m"), Variable("v", "m/s")), (Variable("g", "m/s^2"),),
+                          {"up": up, "after": after, "done": done})
+    traj = simulate(system, [0.0, v0], [G], "up", t_max=1.0)
+    guards = [e.guard for e in traj.events]
+    if above_m < 0:
+        assert guards == ["apex"]
+    else:
+        assert guards == ["level", "apex"]
+        t_level = (v0 - math.sqrt(2 * G * above_m)) / G
+        assert traj.events[0].time == pytest.approx(t_level, abs=1e-9)
+
+
 def test_floquet_helpers_at_their_edges():
     """Edges that the orbits of the suite never reach, found by a mutation run over
     stability/floquet.py (TESTING.md): the relative error is relative to max(1, |J_ref|); an
