@@ -15,6 +15,7 @@ from .orbit import FixedPoint, NoFixedPoint, SequenceChanged, first_return, sect
 from .checks import cross_checks, decay_check, match_multipliers
 from .fixed_points import fixed_point, fixed_points
 from .sweep import Grid, PointResult, iter_sweep, sweep
-from .continuation import Branch, BranchPoint, HomotopyFailed, HomotopyStep, continuation, homotopy
+from .continuation import (Branch, BranchPoint, HomotopyFailed, HomotopyStep, PiecewiseBranch, SequenceSwitch,
+                           continuation, continuation_across, homotopy)
 
 __all__ = [name for name in dir() if not name.startswith("_")]

@@ -31,7 +31,8 @@ method on points corrected onto the branch along the chord):
 * ``period_doubling`` - det(J + I) changes sign (a real multiplier crosses -1);
 * ``neimark_sacker`` - a complex pair crosses the unit circle.
 
-plus ``sequence_change`` (the flow leaves the followed mode sequence; the branch stops there).
+plus ``sequence_change`` (the flow leaves the followed mode sequence; the branch stops there;
+:func:`continuation_across` goes on along the sequence the flow takes past it).
 Each is a :class:`ContinuationEvent`; its ``stability`` is "lost", "gained" or "unchanged" in
 the direction of travel, and ``as_dict()`` is its JSON form.
 """
@@ -138,6 +139,9 @@ class Branch:
     points: list[BranchPoint] = field(default_factory=list)
     events: list[ContinuationEvent] = field(default_factory=list)
     stop_reason: str = ""
+    #: at a sequence change: the branch's point bisected to the change (within ``locate_xtol``
+    #: of it on the chord), the last one on ``sequence``, with its one-sided multipliers
+    last_on_sequence: BranchPoint | None = None
 
     @property
     def values(self) -> np.ndarray:
@@ -344,8 +348,8 @@ def continuation(system: HybridSystem, section: Section, parameters, parameter: 
         if check_sequence:
             change = _sequence_change(system, section, prob, fp.sequence, b, t_max)
             if change is not None:
-                event = _locate_sequence_change(system, section, prob, fp.sequence, a, b, t_max, change,
-                                                locate_xtol)
+                event, branch.last_on_sequence = _locate_sequence_change(system, section, prob, fp.sequence, a, b,
+                                                                         t_max, change, locate_xtol)
                 branch.events.append(event)
                 branch.stop_reason = (f"mode sequence changed near {name} = {event.value:.10g}: "
                                       f"{fp.sequence} -> {event.to_sequence}")
@@ -486,8 +490,9 @@ def _sequence_change(system, section, prob, sequence, pt: BranchPoint, t_max) ->
     return None
 
 
-def _locate_sequence_change(system, section, prob, sequence, a, b, t_max, change, xtol) -> ContinuationEvent:
-    """Bisect along the chord for the last point that keeps ``sequence``."""
+def _locate_sequence_change(system, section, prob, sequence, a, b, t_max, change,
+                            xtol) -> tuple[ContinuationEvent, BranchPoint]:
+    """Bisect along the chord for the last point that keeps ``sequence``: the event, and that point."""
     at, _ = _on_chord(prob, a, b)
     t_ok, t_bad, to = 0.0, 1.0, change
     for _ in range(60):
@@ -512,7 +517,108 @@ def _locate_sequence_change(system, section, prob, sequence, a, b, t_max, change
     return ContinuationEvent("sequence_change", prob.pmap.system.parameter_names[prob.index],
                              float(0.5 * (lam_ok + lam_bad)), None, a.unstable_count, None, "unchanged",
                              (float(lam_ok), float(lam_bad)), True, tuple(float(v) for v in ok.z),
-                             from_sequence=str(sequence), to_sequence=to)
+                             from_sequence=str(sequence), to_sequence=to), ok
+
+
+# -- across mode-sequence changes -----------------------------------------------------------------
+
+@dataclass
+class SequenceSwitch:
+    """Where a piecewise branch passes from one mode sequence to the next.
+
+    The map is only piecewise smooth there (a grazing guard, events reordering), so its
+    Jacobian has two one-sided limits: ``multipliers_before`` at the last point on the old
+    sequence (bisected to within the continuation's ``locate_xtol``), ``multipliers_after``
+    at the first point of the new branch, ``parameter_after`` (just past the change by the
+    switch offset). The two branches are not joined as if the map were smooth there.
+    """
+
+    event: ContinuationEvent
+    parameter_before: float
+    multipliers_before: list[Multiplier]
+    parameter_after: float | None = None
+    multipliers_after: list[Multiplier] | None = None
+    note: str = ""                   # why no branch follows (no fixed point past it, ...), else ""
+
+    def as_dict(self) -> dict:
+        def mults(ms):
+            return None if ms is None else [{"re": m.value.real, "im": m.value.imag, "abs": m.modulus} for m in ms]
+        return {"event": self.event.as_dict(), "parameter_before": self.parameter_before,
+                "multipliers_before": mults(self.multipliers_before), "parameter_after": self.parameter_after,
+                "multipliers_after": mults(self.multipliers_after), "note": self.note}
+
+
+@dataclass
+class PiecewiseBranch:
+    """Branches of one orbit family on successive mode sequences (:func:`continuation_across`)."""
+
+    branches: list[Branch]
+    switches: list[SequenceSwitch]
+    stop_reason: str
+
+    @property
+    def events(self) -> list[ContinuationEvent]:
+        return [e for br in self.branches for e in br.events]
+
+
+def continuation_across(system: HybridSystem, section: Section, parameters, parameter: str | int, start, *,
+                        bounds: tuple[float, float], max_switches: int = 4, switch_offset: float | None = None,
+                        **options) -> PiecewiseBranch:
+    """:func:`continuation`, going on where the flow leaves the followed mode sequence.
+
+    At a ``sequence_change`` event (bisected to the parameter where it happens), the orbit
+    family is solved again just past the change, ``switch_offset`` further in the direction of
+    travel (default 1e-3 of the step, in the parameter's units), by :func:`fixed_point` seeded
+    from the last point on the old sequence: its seed simulation takes the sequence the flow
+    takes there. The continuation goes on along that sequence with the same options. Up to
+    ``max_switches`` switches; each is a :class:`SequenceSwitch` with both one-sided spectra. It
+    stops (``stop_reason`` says why) at a bound, when a branch stops for another reason, or
+    when no fixed point is found past a change (then the switch's ``note`` says so: the family
+    may end there, e.g. at a border-collision fold).
+    """
+    if max_switches < 0:
+        raise ValueError(f"max_switches must be >= 0, got {max_switches!r}")
+    step = float(options.get("step", 0.1))
+    offset = step * 1e-3 if switch_offset is None else float(switch_offset)
+    if not (offset > 0 and np.isfinite(offset)):
+        raise ValueError(f"switch_offset must be a positive finite number, got {switch_offset!r}")
+    lo, hi = sorted(map(float, bounds))
+    fp_options = {k: options[k] for k in ("t_max", "integrator", "integrator_options", "tol") if k in options}
+    branches: list[Branch] = []
+    switches: list[SequenceSwitch] = []
+    current = start
+    while True:
+        br = continuation(system, section, parameters, parameter, current, bounds=bounds, **options)
+        branches.append(br)
+        last = br.events[-1] if br.events else None
+        if last is None or last.kind != "sequence_change" or br.last_on_sequence is None:
+            return PiecewiseBranch(branches, switches, br.stop_reason)
+        ok = br.last_on_sequence
+        switch = SequenceSwitch(last, ok.parameter, list(ok.multipliers))
+        switches.append(switch)
+        if len(switches) > max_switches:
+            switch.note = f"max_switches = {max_switches} reached"
+            return PiecewiseBranch(branches, switches, f"{br.stop_reason}; {switch.note}")
+        heading = 1.0 if ok.tangent is None or ok.tangent[-1] >= 0 else -1.0
+        lam_bad = last.bracket[1]
+        lam = lam_bad + heading * offset
+        if not (lo <= lam <= hi):
+            switch.note = f"the bound is reached before {br.parameter} = {lam:.12g}, past the change"
+            return PiecewiseBranch(branches, switches, f"{br.stop_reason}; {switch.note}")
+        p = br.base_parameters.copy()
+        p[br.parameter_index] = lam
+        try:
+            fp = fixed_point(system, section, p, ok.z, check=False, **fp_options)
+        except (NoFixedPoint, SimulationError, MapError) as exc:
+            switch.note = f"no fixed point at {br.parameter} = {lam:.12g} past the change: {exc}"
+            return PiecewiseBranch(branches, switches, f"{br.stop_reason}; {switch.note}")
+        if fp.sequence == br.sequence:
+            switch.note = (f"at {br.parameter} = {lam:.12g}, past the change, Newton returned to the old sequence "
+                           f"{br.sequence}: the family does not continue on {last.to_sequence}")
+            return PiecewiseBranch(branches, switches, f"{br.stop_reason}; {switch.note}")
+        switch.parameter_after, switch.multipliers_after = lam, list(fp.multipliers)
+        options = {**options, "direction": int(heading)}
+        parameters, current = p, fp
 
 
 # -- events from a sweep (no branch, only neighbouring points) ------------------------------------

@@ -292,3 +292,46 @@ def test_homotopy_carries_a_hopper_orbit_between_two_parameter_vectors():
     assert "stalled at s =" in str(err.value) and not err.value.steps[-1].converged
     with pytest.raises(ValueError, match="steps = 0"):
         homotopy(m.system, m.section, m.vector(a), m.vector(b), start.z, steps=0)
+
+
+def test_continuation_across_a_grazing_sequence_change_matches_both_closed_forms():
+    """The kicked ball with a sensor at height H (``toy_systems.kicked_ball_with_sensor``),
+    continued in the kick b. Below b_c = (1 - e) sqrt(2 g H) the apex stays under H: impact ->
+    apex, fixed impact speed s = b / (1 - e), multiplier e. Above it the ball rises through H
+    and the sensor scales its speed by kappa: impact -> sensor -> apex, with s^2 = 2 g H (1 -
+    kappa^2) + kappa^2 (e s + b)^2 and multiplier kappa^2 e (e s + b) / s (-> kappa^2 e at b_c).
+    At b_c the apex grazes H: the map is continuous but its derivative jumps from e to kappa^2 e.
+    ``continuation_across`` must stop the first branch there (located to 1e-8), report both
+    one-sided multipliers, and follow the second sequence on its own closed form up to the bound."""
+    from stability import continuation_across
+    from toy_systems import kicked_ball_with_sensor
+
+    system, section = kicked_ball_with_sensor()
+    g, e, H, kappa = 9.81, 0.5, 0.5, 0.8
+    b_c = (1 - e) * math.sqrt(2 * g * H)
+
+    def above(b):   # the sensor branch: impact speed s and multiplier, in closed form
+        A, B, C = 1 - kappa**2 * e**2, -2 * kappa**2 * e * b, -(kappa**2 * b**2 + 2 * g * H * (1 - kappa**2))
+        s = (-B + math.sqrt(B * B - 4 * A * C)) / (2 * A)
+        return s**2 / (2 * g), kappa**2 * e * (e * s + b) / s
+
+    p = np.array([g, e, 1.2, H, kappa])
+    fp = fixed_point(system, section, p, [0.3], t_max=5.0, check=False)
+    pw = continuation_across(system, section, p, "b", fp, bounds=(1.0, 2.4), step=0.1, t_max=5.0)
+    assert len(pw.branches) == 2 and len(pw.switches) == 1 and "bound" in pw.stop_reason
+    first, second = pw.branches
+    assert "sensor" not in str(first.sequence) and "sensor" in str(second.sequence)
+    (switch,) = pw.switches
+    assert switch.event.kind == "sequence_change" and switch.event.value == pytest.approx(b_c, abs=1e-8)
+    assert switch.parameter_before <= b_c <= switch.parameter_after
+    assert switch.multipliers_before[0].value.real == pytest.approx(e, abs=1e-9)
+    assert switch.multipliers_after[0].value.real == pytest.approx(above(switch.parameter_after)[1], abs=1e-9)
+    assert abs(switch.multipliers_after[0].value.real - kappa**2 * e) < 1e-3    # the one-sided limit
+    for pt in first.points:
+        assert pt.z[0] == pytest.approx((pt.parameter / (1 - e))**2 / (2 * g), rel=1e-10)
+    for pt in second.points:
+        h, lam = above(pt.parameter)
+        assert pt.z[0] == pytest.approx(h, rel=1e-10) and pt.multipliers[0].value.real == pytest.approx(lam, abs=1e-9)
+    assert second.points[-1].parameter == pytest.approx(2.4)
+    d = switch.as_dict()
+    assert d["event"]["kind"] == "sequence_change" and d["multipliers_before"][0]["re"] == pytest.approx(e, abs=1e-9)
