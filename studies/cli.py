@@ -243,7 +243,8 @@ def cmd_continuation(args) -> int:
         raise UsageError(f"--step must be > 0, got {args.step}")
     try:
         result = run_continuation(model.name, args.parameter, args.to, parse_sets(args.set),
-                                  model_options=_options(args), step=args.step, method=args.method, out=args.out)
+                                  model_options=_options(args), step=args.step, method=args.method,
+                                  across=args.across, out=args.out)
     except (KeyError, ValueError) as exc:
         if isinstance(exc, ParameterError):
             raise
@@ -490,6 +491,9 @@ def build_parser() -> argparse.ArgumentParser:
                                               "templates a tenth of the range in arclength)")
     p.add_argument("--method", choices=("arclength", "natural"),
                    help="default: the model's (templates arclength, robot natural)")
+    p.add_argument("--across", type=int, default=0, metavar="K",
+                   help="go on past up to K mode-sequence changes, along the sequence the flow takes there "
+                        "(each switch reported with both one-sided spectra; default 0: stop at the first)")
     p.add_argument("--out", metavar="FILE", help="also write the JSON result here")
     p.add_argument("--json", action="store_true", help="print the JSON result on stdout")
     p.set_defaults(func=cmd_continuation)

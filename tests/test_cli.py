@@ -141,11 +141,24 @@ def test_continuation_json_reports_points_events_and_the_stop(capsys, tmp_path):
     res = json.loads(stdout)
     assert code == 0 and [e["kind"] for e in res["events"]] == ["sequence_change"]
     assert 0.5 < res["events"][0]["value"] < 3.2 and "mode sequence changed" in res["stop_reason"]
+    # --across 1: past the change the orbit does not return within t_max: the switch says so, with
+    # the spectrum on the side it has, and the branch is the same as without --across
+    code, stdout, _ = run(capsys, "continuation", "hopper", "--set", "kt=5", "--set", "c=3.2",
+                          "--set", "stance_gravity=0", "--parameter", "c", "--to", "0.5", "--across", "1", "--json")
+    across = json.loads(stdout)
+    assert code == 0 and len(across["switches"]) == 1 and across["mode_sequences"] == [res["mode_sequence"]]
+    (switch,) = across["switches"]
+    assert switch["event"] == res["events"][0] and switch["multipliers_after"] is None
+    assert "no fixed point" in switch["note"] and switch["note"] in across["stop_reason"]
+    assert switch["multipliers_before"][0]["abs"] == pytest.approx(res["points"][-1]["max_abs_multiplier"], abs=1e-3)
+    assert [p["parameter"] for p in across["points"]] == [p["parameter"] for p in res["points"]]
+    assert {p["branch"] for p in across["points"]} == {0}
 
 
 @pytest.mark.parametrize("argv, needle", [
     (["continuation", "hopper", "--set", "kt=2", "--parameter", "nope", "--to", "3"], "nope"),
     (["continuation", "hopper", "--set", "kt=2", "--parameter", "kt", "--to", "2"], "--to"),
+    (["continuation", "hopper", "--set", "kt=2", "--parameter", "kt", "--to", "3", "--across", "-1"], "--across"),
     (["anchor", "--gait", "no-such-gait"], "no-such-gait"),
     (["anchor", "--vary", "kst=5:6"], "--vary"),
     (["fixed-point", "hopper", "--set", "kt=3", "--from-gait", "tripedal-vertical"], "--from-gait"),
