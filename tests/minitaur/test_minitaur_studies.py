@@ -1,12 +1,15 @@
 """The robot studies end to end (slow: a robot orbit takes minutes; run with ``pytest -m slow``).
 
 * the anchoring test at one gain: its robot orbit is the fixed-point job's, its verdict is
-  built from the criteria, and the sampled period's energy closes (net joint work = impact
-  losses on a periodic orbit);
+  built from the criteria, the sampled period's energy closes (net joint work = impact
+  losses on a periodic orbit), and orbit, spectrum, energetics and verdict equal the shipped
+  study's (``paper_figures/stored/anchor.json``) at that gain;
 * the cost of transport of the quadrupedal fore-aft orbit: the appendix's heat formula
   (squared mean currents) is below the true Joule heat (Jensen), and the energy closes.
 """
+import json
 import math
+from pathlib import Path
 
 import pytest
 
@@ -28,6 +31,21 @@ def test_anchor_study_at_one_gain(tmp_path):
     assert point["verdict"] in ("anchored", "not anchored") and set(point["failed"]) <= set(point["criteria"])
     assert 0.0 <= point["projection_distance"] < 10.0
     assert "k_st = 6.5" in format_anchor(res)
+    # the shipped study (paper_figures/stored/anchor.json) at the same gain, recomputed: its robot
+    # orbit, spectrum, energetics and verdict are what the code gives today (issue 15 item 3)
+    stored = json.loads((Path(__file__).resolve().parents[2] / "paper_figures" / "stored" / "anchor.json").read_text())
+    i = stored["kst"].index(6.5)
+    old = stored["calibrations"]["voltage"]["robot"][i]
+    assert old["mode_sequence"] == robot["mode_sequence"]
+    assert robot["apex_height"] == pytest.approx(old["apex_height"], abs=1e-9)
+    assert robot["period"] == pytest.approx(old["period"], abs=1e-9)
+    for now, then in zip(robot["multipliers"], old["multipliers"]):
+        assert complex(now["re"], now["im"]) == pytest.approx(complex(then["re"], then["im"]), abs=1e-7)
+    for key in ("net_joint_work_per_hop_J", "impact_loss_per_hop_J", "joule_power_W", "fore_aft_speed_m_s"):
+        assert en[key] == pytest.approx(old["energetics"][key], rel=1e-6, abs=1e-12), key
+    old_point = stored["calibrations"]["voltage"]["points"][i]
+    assert point["verdict"] == old_point["verdict"] and point["failed"] == old_point["failed"]
+    assert point["projection_distance"] == pytest.approx(old_point["projection_distance"], rel=1e-6)
 
 
 def test_quadrupedal_fore_aft_cost_of_transport(tmp_path):
