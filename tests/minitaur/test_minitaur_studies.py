@@ -5,7 +5,8 @@
   losses on a periodic orbit), and orbit, spectrum, energetics and verdict equal the shipped
   study's (``paper_figures/stored/anchor.json``) at that gain;
 * the cost of transport of the quadrupedal fore-aft orbit: the appendix's heat formula
-  (squared mean currents) is below the true Joule heat (Jensen), and the energy closes.
+  (squared mean currents) is below the true Joule heat (Jensen), the energy closes, and its
+  row equals the shipped study's (``paper_figures/stored/cot.json``) at that gain.
 """
 import json
 import math
@@ -58,3 +59,11 @@ def test_quadrupedal_fore_aft_cost_of_transport(tmp_path):
     assert en["fore_aft_speed_m_s"] > 0.02 and math.isfinite(en["sigma_paper"]) and en["sigma_physical"] > 0
     assert en["paper_heat_power_W"] < en["joule_power_W"]          # mean(I)^2 <= mean(I^2), motor by motor
     assert en["net_joint_work_per_hop_J"] == pytest.approx(en["impact_loss_per_hop_J"], rel=1e-3)
+    # the shipped cot study (paper_figures/stored/cot.json) at the same gain, recomputed
+    stored = json.loads((Path(__file__).resolve().parents[2] / "paper_figures" / "stored" / "cot.json").read_text())
+    old = next(row for row in stored["rows"] if row["gait"] == "quadrupedal-fore-aft" and row["kst"] == 6.5)
+    assert r["stable"] == old["stable"] and r["max_abs_multiplier"] == pytest.approx(old["max_abs_multiplier"], abs=1e-7)
+    assert r["period"] == pytest.approx(old["period"], abs=1e-9)
+    for key in ("fore_aft_speed_m_s", "sigma_paper", "sigma_physical", "joule_power_W", "paper_heat_power_W",
+                "positive_mechanical_power_W"):
+        assert en[key] == pytest.approx(old[key], rel=1e-6), key
