@@ -67,3 +67,24 @@ def test_quadrupedal_fore_aft_cost_of_transport(tmp_path):
     for key in ("fore_aft_speed_m_s", "sigma_paper", "sigma_physical", "joule_power_W", "paper_heat_power_W",
                 "positive_mechanical_power_W"):
         assert en[key] == pytest.approx(old[key], rel=1e-6), key
+
+
+def test_a_point_of_the_shipped_stability_map_recomputed():
+    """``paper_figures/stored/map.json`` (the k_st x rest_length_LB map of the vertical gait): its
+    point k_st = 6.5, rho_LB = 0.128 m solved again, seeded as the map seeds it (warm, from its
+    neighbour rho_LB = 0.138 m: from the start pose the settling run at 0.128 m chatters, 840
+    events by t = 0.749 s, a named failure): the same orbit, apex to 1e-9 m and max |multiplier|
+    to 1e-7. 12 min in the VM under load (two robot orbits)."""
+    from robots.registry import get_model
+    from studies.jobs.orbit import find_orbit
+    from studies.jobs.paper_data import CONTACT, VERTICAL
+
+    stored = json.loads((Path(__file__).resolve().parents[2] / "paper_figures" / "stored" / "map.json").read_text())
+    old = next(row for row in stored["rows"] if row["values"] == {"kst": 6.5, "rest_length_LB": 0.128})
+    model = get_model("minitaur", gait=VERTICAL, calibration="voltage", contact=CONTACT)
+    neighbour = find_orbit(model, model.resolve({"kst": 6.5, "rest_length_LB": 0.138}), check=False)
+    params = model.resolve({"kst": 6.5, "rest_length_LB": 0.128})
+    fp = find_orbit(model, params, neighbour.z, check=False)
+    assert fp.stable == old["stable"]
+    assert model.apex_height(fp.z, params) == pytest.approx(old["apex_height"], abs=1e-9)
+    assert max(m.modulus for m in fp.multipliers) == pytest.approx(old["max_abs_multiplier"], abs=1e-7)
