@@ -542,7 +542,7 @@ class SequenceSwitch:
 
     def as_dict(self) -> dict:
         def mults(ms):
-            return None if ms is None else [{"re": m.value.real, "im": m.value.imag, "abs": m.modulus} for m in ms]
+            return None if ms is None else [m.as_dict() for m in ms]
         return {"event": self.event.as_dict(), "parameter_before": self.parameter_before,
                 "multipliers_before": mults(self.multipliers_before), "parameter_after": self.parameter_after,
                 "multipliers_after": mults(self.multipliers_after), "note": self.note}

@@ -96,11 +96,11 @@ def energetics(samples: OrbitSamples, params: Mapping[str, float], robot) -> dic
         # energy balance of a periodic orbit: the joints' net work = the kinetic energy the impacts take
         "net_joint_work_per_hop_J": p_net_mech * samples.period,
         "impact_loss_per_hop_J": float(sum(samples.impact_losses_J)),
-        "energy_balance_rel_err": _balance(p_net_mech * samples.period, float(sum(samples.impact_losses_J))),
         "mu_r_kg": mu_r, "model_mass_kg": mass,
     }
-    out["energy_balance_closes"] = (out["energy_balance_rel_err"] is not None
-                                    and out["energy_balance_rel_err"] <= ENERGY_BALANCE_REL)
+    balance = _balance(out["net_joint_work_per_hop_J"], out["impact_loss_per_hop_J"])
+    out["energy_balance_rel_err"] = balance
+    out["energy_balance_closes"] = balance is not None and balance <= ENERGY_BALANCE_REL
     if abs(speed) < MIN_SPEED:
         out.update(sigma_paper=None, sigma_physical=None, sigma_battery=None,
                    sigma_note=f"|v| = {abs(speed):.3g} m/s < {MIN_SPEED} m/s: a vertical pronk; sigma undefined")
