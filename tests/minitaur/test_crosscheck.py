@@ -243,6 +243,9 @@ def test_mujoco_stiff_contact_reproduces_the_rigid_coulomb_orbit():
     settled = result["settled"]
     assert settled["apex_height_max_abs_diff_m"] < 0.005 and settled["period_max_rel_diff"] < 0.03
     assert result["target"]["met"]
+    # what the two engines achieve here, with a margin of about 6x and 3x: a drift of either
+    # model by a fraction of the bound shows
+    assert settled["apex_height_max_abs_diff_m"] < 5e-4 and settled["period_max_rel_diff"] < 0.015
     assert result["touchdown_order_agrees"] == 20
     assert settled["roll_max_abs_diff_rad"] < 0.01 and settled["pitch_max_abs_diff_rad"] < 0.01
     assert result["tripedal"]["contact"]["max_friction_utilisation"] <= 1 + 1e-9
