@@ -25,6 +25,7 @@ import casadi as ca
 import numpy as np
 from scipy.integrate._ivp import dop853_coefficients as _dop
 
+from .compiled import compile_function
 from .system import Buffered
 
 N_STAGES = _dop.N_STAGES                 #: 12 stages; the 13th is f(y_new) (first same as last)
@@ -43,6 +44,25 @@ def _combination(coefficients, terms):
     return out
 
 
+#: A step function around SX functions of at most this many instructions in all is expanded to
+#: one SX function: CasADi's VM then runs it 2-2.5x faster than the MX graph calling them (measured
+#: on the hopper's stance, 27 instructions: a trial step 6.3 -> 2.9 us, a sensitivity step 11.4 ->
+#: 4.5 us). Larger ones (the robot's, 10^4+ instructions, 13 copies in a step) stay MX graphs, as
+#: do compiled ones, which cannot be expanded.
+EXPAND_MAX_INSTRUCTIONS = 2000
+
+
+def _expanded(fn: ca.Function, *inner: ca.Function, compile: str | None = "never") -> ca.Function:
+    """``fn`` as one SX function if every function it calls (``inner``) is a small SX function,
+    then compiled under the policy ``compile`` (:mod:`stability.compiled`; "auto" compiles it
+    from AUTO_MIN_INSTRUCTIONS on: the SLIP's fused step, 5659 instructions, 32 -> 1.8 us a call);
+    else unchanged (an MX graph around its functions, compiled or not, as they are)."""
+    if all(g.class_name() == "SXFunction" for g in inner) and \
+            sum(g.n_instructions() for g in inner) <= EXPAND_MAX_INSTRUCTIONS:
+        return compile_function(fn.expand(), policy=compile)
+    return fn
+
+
 def error_norm(h: float, e5: float, e3: float, n: int) -> float:
     """SciPy's DOP853 error norm from the squared norms of the scaled 5th- and 3rd-order
     error estimates (``DOP853._estimate_error_norm``)."""
@@ -57,7 +77,7 @@ class DOP853Functions:
     parts of each step."""
 
     def __init__(self, f: ca.Function, guards: ca.Function | None = None, subsamples: int = 1, *,
-                 dense: bool = True):
+                 dense: bool = True, compile: str | None = "never"):
         nx, npar = f.size1_in(0), f.size1_in(1)
         self.nx, self.subsamples = nx, subsamples
         y, f0, h, p = ca.MX.sym("y", nx), ca.MX.sym("f0", nx), ca.MX.sym("h"), ca.MX.sym("p", npar)
@@ -70,13 +90,14 @@ class DOP853Functions:
         scale = atol + ca.fmax(ca.fabs(y), ca.fabs(y_new)) * rtol
         e5 = ca.sumsqr(_combination(_E5, K) / scale)
         e3 = ca.sumsqr(_combination(_E3, K) / scale)
-        self.step = Buffered(ca.Function("dop853_step", [y, f0, h, p, rtol, atol],
-                                         [y_new, ca.vertcat(e5, e3), ca.horzcat(*K)]), vectors=(0, 1))
+        self.step = Buffered(_expanded(ca.Function("dop853_step", [y, f0, h, p, rtol, atol],
+                                                   [y_new, ca.vertcat(e5, e3), ca.horzcat(*K)]), f, compile=compile),
+                             vectors=(0, 1))
         self.has_guards = guards is not None
         if dense:
-            self._build_dense(f, guards, nx, npar, subsamples)
+            self._build_dense(f, guards, nx, npar, subsamples, compile)
 
-    def _build_dense(self, f, guards, nx, npar, subsamples):
+    def _build_dense(self, f, guards, nx, npar, subsamples, compile):
         h, p = ca.MX.sym("h"), ca.MX.sym("p", npar)
 
         # dense output (SciPy's Dop853DenseOutput): three more stages, then F (7 x nx)
@@ -92,7 +113,14 @@ class DOP853Functions:
         outputs = [ca.horzcat(*F)]
         if guards is not None:
             outputs.append(ca.horzcat(*[guards(x, p) for x in states]))
-        self.dense = Buffered(ca.Function("dop853_dense", [y_old, y_end, Km, h, p], outputs), vectors=())
+        inner = [f] if guards is None else [f, guards]
+        self.dense = Buffered(_expanded(ca.Function("dop853_dense", [y_old, y_end, Km, h, p], outputs), *inner,
+                                        compile=compile), vectors=())
+        if guards is not None:   # every guard at one fraction of the step, for the event search
+            Fm, fraction = ca.MX.sym("F", nx, len(F)), ca.MX.sym("fraction")
+            at = guards(self._interpolate([Fm[:, i] for i in range(len(F))], y_old, fraction), p)
+            self.guard_at = Buffered(_expanded(ca.Function("dop853_guard_at", [y_old, Fm, fraction, p], [at]),
+                                               guards, compile=compile))
 
     @staticmethod
     def _interpolate(F, y_old, x: float):
@@ -135,7 +163,7 @@ def initial_step(f, y0, p, f0, interval: float, max_step: float, rtol: float, at
         return 0.0
 
     def rms(v):
-        return float(np.linalg.norm(v) / math.sqrt(v.size))
+        return math.sqrt(float(v @ v) / v.size)
 
     scale = atol + np.abs(y0) * rtol
     d0, d1 = rms(y0 / scale), rms(f0 / scale)
@@ -216,6 +244,12 @@ class DOP853Solver:
             raise ValueError("these DOP853 functions were built without guards")
         return self._dense_call()[1].T
 
+    def guards_at(self, t: float) -> np.ndarray:
+        """Every guard at time t of the last step, on its dense output (a view: copy to keep)."""
+        if not self.fns.has_guards:
+            raise ValueError("these DOP853 functions were built without guards")
+        return self.fns.guard_at(self._y_old, self._dense_call()[0], (t - self.t_old) / self._h, self.p)[0]
+
 
 class SensitivityStep:
     """Theta(t + h) from Theta(t) through one step whose stages ``K`` are known, by internal
@@ -227,7 +261,7 @@ class SensitivityStep:
     ``derivatives(x, p) -> [f, df/dx, df/dp]``; the last ``n_par`` of Theta's ``columns`` are
     derivatives with respect to p."""
 
-    def __init__(self, derivatives: ca.Function, columns: int, n_par: int):
+    def __init__(self, derivatives: ca.Function, columns: int, n_par: int, compile: str | None = "never"):
         nx, npar = derivatives.size1_in(0), derivatives.size1_in(1)
         y, h, p = ca.MX.sym("y", nx), ca.MX.sym("h"), ca.MX.sym("p", npar)
         rtol, atol = ca.MX.sym("rtol"), ca.MX.sym("atol")
@@ -248,8 +282,9 @@ class SensitivityStep:
         scale = atol + ca.fmax(ca.fabs(theta), ca.fabs(theta_new)) * rtol
         e5 = ca.sumsqr(_combination(_E5[:N_STAGES], dK) / scale)
         e3 = ca.sumsqr(_combination(_E3[:N_STAGES], dK) / scale)
-        self.fn = Buffered(ca.Function(f"dop853_sensitivity_{columns}_{n_par}", [y, Km, theta, h, p, rtol, atol],
-                                       [theta_new, ca.vertcat(e5, e3)]), vectors=(1,))
+        self.fn = Buffered(_expanded(ca.Function(f"dop853_sensitivity_{columns}_{n_par}",
+                                                 [y, Km, theta, h, p, rtol, atol], [theta_new, ca.vertcat(e5, e3)]),
+                                     derivatives, compile=compile), vectors=(1,))
         self.size = nx * columns
 
     def __call__(self, y, K, theta, h, p, rtol: float, atol: float) -> tuple[np.ndarray, float]:

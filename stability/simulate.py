@@ -55,7 +55,8 @@ ARMING_BAND = 1e-8    #: a disarmed guard is re-armed once |g| exceeds this
 SIMULTANEOUS_TIME = 1e-9  #: events closer than this (s) are reported as simultaneous
 SUBSAMPLES = 4            #: guard samples per solver step (catches a zero crossed twice in one step)
 DEFAULT_MAX_STEP = 0.05   #: s, integrated modes; with SUBSAMPLES, guards sampled at least every 12.5 ms
-CLOSED_FORM_STEP = 0.01   #: s, closed-form modes (steps cost no integration): guards every 2.5 ms
+CLOSED_FORM_STEP = 0.04   #: s, closed-form modes (steps cost no integration) ...
+CLOSED_FORM_SAMPLES = 16  #: ... with this many guard samples per step: guards every 2.5 ms
 EPS_TIME = 1e-15          #: s, the event time resolution asked of Brent's method
 #: Solver steps one mode may take before the run stops as stalled. Measured (Dec 2026, DOP853):
 #: the robot's longest mode took 1944 steps on the stiff compliant ground, 116 pinned, 386 on
@@ -135,9 +136,11 @@ def simulate(system: HybridSystem, x0, parameters, mode: str, *, t_max: float,
     More than ``max_events`` events raise :class:`TooManyEvents`.
     ``dense_points`` > 0 samples each segment on that many points instead of
     the solver's steps (for plots).  Guards are sampled ``SUBSAMPLES`` times
-    per step of at most ``max_step`` seconds: a guard that crosses zero and
-    back within less than max_step / SUBSAMPLES can be missed (say so if a
-    model needs finer sampling, by passing a smaller ``max_step``).
+    per step of at most ``max_step`` seconds (closed-form modes:
+    ``CLOSED_FORM_SAMPLES`` times per step of at most min(max_step,
+    ``CLOSED_FORM_STEP``)): a guard that crosses zero and back between two
+    samples can be missed (say so if a model needs finer sampling, by passing
+    a smaller ``max_step``).
     """
     if mode not in system.modes:
         raise KeyError(f"unknown mode {mode!r}; modes are {list(system.modes)}")
@@ -219,21 +222,37 @@ def simulate(system: HybridSystem, x0, parameters, mode: str, *, t_max: float,
 
 
 class _ClosedFormSolver:
-    """Steps a mode's closed-form flow like a SciPy OdeSolver (no integration error)."""
+    """Steps a mode's closed-form flow like a SciPy OdeSolver (no integration error). Each step is
+    one call of ``samples`` (:attr:`NumericSystem.flow_samples` at CLOSED_FORM_SAMPLES points),
+    which gives the step's end and every guard at its sub-samples (``guard_samples()``)."""
 
-    def __init__(self, flow, p, t0, y0, t_bound, max_step):
-        self.flow, self.p, self.t0, self.y0 = flow, p, t0, np.array(y0, dtype=float)
+    def __init__(self, flow, samples, at, p, t0, y0, t_bound, max_step):
+        self.flow, self.samples, self.at, self.p = flow, samples, at, p
+        self.t0, self.y0 = t0, np.array(y0, dtype=float)
         self.t, self.t_old, self.y, self.t_bound = t0, t0, self.y0.copy(), t_bound
         self.max_step = max_step if np.isfinite(max_step) else (t_bound - t0) / 100
         self.status = "running"
+        self.fractions, self._guards, self._tau = _CLOSED_FORM_FRACTIONS, None, np.zeros(1)
 
     def step(self):
         self.t_old = self.t
         self.t = min(self.t + self.max_step, self.t_bound)
-        self.y = self.flow(self.y0, self.t - self.t0, self.p)
+        taus = (self.t_old - self.t0) + (self.t - self.t_old) * self.fractions[1:]
+        taus[-1] = self.t - self.t0
+        states, guards = self.samples(self.y0, taus, self.p)
+        self.y, self._guards = states[:, -1].copy(), guards.T.copy()
         if self.t >= self.t_bound:
             self.status = "finished"
         return None
+
+    def guard_samples(self) -> np.ndarray:
+        """(CLOSED_FORM_SAMPLES, n_guards): every guard at the step's sub-samples, the last at its end."""
+        return self._guards
+
+    def guards_at(self, t: float) -> np.ndarray:
+        """Every guard at time t (``at``: the flow samples at one point; a view: copy to keep)."""
+        self._tau[0] = t - self.t0
+        return self.at(self.y0, self._tau, self.p)[1][:, 0]
 
     def dense_output(self):
         def sol(tt):
@@ -243,6 +262,11 @@ class _ClosedFormSolver:
         return sol
 
 
+#: The sub-sample points of a step as fractions of it: 0, 1/SUBSAMPLES, ..., 1.
+_FRACTIONS = np.linspace(0.0, 1.0, SUBSAMPLES + 1)
+_CLOSED_FORM_FRACTIONS = np.linspace(0.0, 1.0, CLOSED_FORM_SAMPLES + 1)
+
+
 def _crossed(direction: int, a: float, b: float) -> bool:
     """Did a guard go from value a to value b through zero in its firing direction?"""
     if direction == RISING:
@@ -250,6 +274,21 @@ def _crossed(direction: int, a: float, b: float) -> bool:
     if direction == FALLING:
         return a > 0.0 >= b
     return (a < 0.0 <= b) or (a > 0.0 >= b)
+
+
+def _no_crossing(direction: int, values: list[float]) -> bool:
+    """True when a guard's samples cannot hold a crossing in its firing direction (a quick
+    test before :func:`_crossed` on each pair): falling needs a later sample <= 0, rising a
+    later sample >= 0, either both signs. A NaN sample makes it False (then every pair is tried;
+    so do +inf and -inf together, whose sum is NaN)."""
+    total = sum(values)
+    if total != total:
+        return False
+    if direction == FALLING:
+        return min(values[1:]) > 0.0
+    if direction == RISING:
+        return max(values[1:]) < 0.0
+    return min(values) > 0.0 or max(values) < 0.0
 
 
 def _leaving(watched, values, rate_of) -> tuple[int, ...]:
@@ -263,22 +302,22 @@ def _leaving(watched, values, rate_of) -> tuple[int, ...]:
     missed it, and the toe went through the ground). A guard starting on zero with zero rate
     is not covered: where it goes is the model's question (a contact law's force level)."""
     out = []
-    for k, (g, _, direction, _, kind) in enumerate(watched):
+    for k, (g, direction, _, kind) in enumerate(watched):
         rate = rate_of.get(g.name, 0.0)
         if kind == "fire" and direction != 0 and abs(values[k]) <= ZERO_BAND and direction * rate < 0.0:
             out.append(k)
     return tuple(out)
 
 
-def _earlier_excursion(hit, watched, table, grid, sol, p, shift, all_guards, crossing):
+def _earlier_excursion(hit, watched, table, grid, guards_at, shift, crossing):
     """``hit`` (time, guard index), or an earlier crossing of another guard within the same
     sub-interval that the samples did not see: a guard whose excursion onto its firing side lies
     between two samples and includes the event time (e.g. a height guard grazed at an apex that
     is itself an event: the height is largest exactly there). One guard call at the event."""
     t_ev, k_ev = hit
     j = min(max(int(np.searchsorted(grid, t_ev, side="right")) - 1, 0), len(grid) - 2)
-    at_event = all_guards(sol(t_ev), p) - shift
-    for k, (_, _, direction, _, _) in enumerate(watched):
+    at_event = guards_at(t_ev) - shift
+    for k, (_, direction, _, _) in enumerate(watched):
         if k == k_ev or not _crossed(direction, table[j, k], at_event[k]):
             continue
         if _crossed(direction, table[j, k], table[j + 1, k]):
@@ -317,29 +356,28 @@ def _integrate_mode(num, mode_name, mode, x, p, t, t_max, disarmed, rate_of,
 
     all_guards = num.mode_guards[mode_name]   # every guard of the mode in one call
 
-    def guard_value(k):   # guard k alone, for Brent's method (one call of all guards: compiled, shared terms)
-        return lambda y, p: float(all_guards(y, p)[k])
-
-    watched = []   # (guard, function, direction, offset): fires when function - offset crosses 0
-    for k, g in enumerate(mode.guards):
-        gf = guard_value(k)
+    watched = []   # (guard, direction, offset, kind): fires when the guard - offset crosses 0
+    for g in mode.guards:
         if g.name in disarmed:
             sign = np.sign(rate_of.get(g.name, 1.0) or 1.0)
-            watched.append((g, gf, 0, ARMING_BAND * sign, "arm"))
+            watched.append((g, 0, ARMING_BAND * sign, "arm"))
         else:
-            watched.append((g, gf, g.direction, 0.0, "fire"))
+            watched.append((g, g.direction, 0.0, "fire"))
     flow = num.flows.get(mode_name)
     stepper = _dop853_functions(num, mode_name, f, all_guards) if solver_cls is DOP853Solver and flow is None else None
+    samples = num.flow_samples[(mode_name, CLOSED_FORM_SAMPLES)] if flow is not None else None
+    at = num.flow_samples[(mode_name, 1)] if flow is not None else None
+    sampled = stepper is not None or flow is not None   # the solver gives the guards on the sub-grid
 
     def new_solver(t0, y0):
         if flow is not None:   # closed-form flow (e.g. ballistic flight): sample it, no integration
-            return _ClosedFormSolver(flow, p, t0, y0, t_max, min(max_step, CLOSED_FORM_STEP))
+            return _ClosedFormSolver(flow, samples, at, p, t0, y0, t_max, min(max_step, CLOSED_FORM_STEP))
         if stepper is not None:
             return DOP853Solver(stepper, f, p, t0, y0, t_max, rtol=rtol, atol=atol, max_step=max_step)
         return solver_cls(rhs, t0, y0, t_max, rtol=rtol, atol=atol, max_step=max_step)
 
     def offsets():
-        return np.array([off for (_, _, _, off, _) in watched])
+        return np.array([off for (_, _, off, _) in watched])
 
     solver = new_solver(t, x)
     ts, xs = [np.array([t])], [x[None, :].copy()]
@@ -347,7 +385,7 @@ def _integrate_mode(num, mode_name, mode, x, p, t, t_max, disarmed, rate_of,
     values = all_guards(x, p) - offsets()
     leaving = _leaving(watched, values, rate_of)
     for k in leaving:   # its start counts as on its non-firing side (see _leaving)
-        values[k] = -watched[k][2] * np.inf
+        values[k] = -watched[k][1] * np.inf
     steps, t_entry = 0, t
     while True:
         message = solver.step()
@@ -361,36 +399,48 @@ def _integrate_mode(num, mode_name, mode, x, p, t, t_max, disarmed, rate_of,
                                   f"singular there")
         t0, t1 = solver.t_old, solver.t
         sol = solver.dense_output()
-        grid = np.linspace(t0, t1, SUBSAMPLES + 1)
+        fractions = getattr(solver, "fractions", _FRACTIONS)
+        grid = t0 + (t1 - t0) * fractions
+        grid[-1] = t1
         shift = offsets()
-        if stepper is not None:   # the guards on the sub-grid came with the step's dense output
-            table = np.vstack([values, solver.guard_samples() - shift])
+        if sampled:   # the guards on the sub-grid came with the step (its dense output, or the flow)
+            on_grid = solver.guard_samples()
+            table = np.empty((on_grid.shape[0] + 1, on_grid.shape[1]))
+            table[0] = values
+            np.subtract(on_grid, shift, out=table[1:])
         else:
             states = sol(grid).T
             table = np.vstack([values] + [all_guards(y, p) - shift for y in states[1:]])   # (SUBSAMPLES+1, n)
         hit = None   # (time, index)
         new_values = table[-1]
 
+        if sampled:   # every guard at a time of the step, in one call
+            guards_at = solver.guards_at
+        else:
+            def guards_at(tt, sol=sol):
+                return all_guards(sol(tt), p)
+
         def crossing(k, start, a, b):
             """The root of guard k in [a, b], where it crossed from value ``start`` at a."""
-            g, gf, direction, off_k, kind = watched[k]
-            fn = (lambda tt, gf=gf, o=off_k: gf(sol(tt), p) - o)
+            g, direction, off_k, kind = watched[k]
+            fn = (lambda tt, o=off_k: float(guards_at(tt)[k]) - o)
             if np.isinf(start):   # a leaving guard: search from its excursion's peak
                 a = _peak(fn, direction, a, b)
                 if direction * fn(a) >= 0.0:
                     return a
             return brentq(fn, a, b, xtol=4 * EPS_TIME, rtol=4 * np.finfo(float).eps)
 
-        for k, (g, gf, direction, off_k, kind) in enumerate(watched):
-            vals = table[:, k]
-            for j in range(SUBSAMPLES):
+        for k, (vals, (g, direction, off_k, kind)) in enumerate(zip(table.T.tolist(), watched)):
+            if _no_crossing(direction, vals):
+                continue
+            for j in range(len(grid) - 1):
                 if _crossed(direction, vals[j], vals[j + 1]):
                     root = crossing(k, vals[j], grid[j], grid[j + 1])
                     if hit is None or root < hit[0]:
                         hit = (root, k)
                     break
         if hit is not None:
-            hit = _earlier_excursion(hit, watched, table, grid, sol, p, shift, all_guards, crossing)
+            hit = _earlier_excursion(hit, watched, table, grid, guards_at, shift, crossing)
         if hit is None:
             values = new_values
             _record(ts, xs, dense_t, dense_x, sol, t0, t1, solver.y, dense_points)
@@ -400,11 +450,11 @@ def _integrate_mode(num, mode_name, mode, x, p, t, t_max, disarmed, rate_of,
         t_ev, k = hit
         x_ev = sol(t_ev)
         _record(ts, xs, dense_t, dense_x, sol, t0, t_ev, x_ev, dense_points)
-        g, _, _, _, kind = watched[k]
+        g, _, _, kind = watched[k]
         if kind == "fire":
             return g, t_ev, x_ev, _segment(mode_name, ts, xs, dense_t, dense_x, dense_points, t)
         # a disarmed guard left its band around zero: watch it for real from here on
-        watched[k] = (g, watched[k][1], g.direction, 0.0, "fire")
+        watched[k] = (g, g.direction, 0.0, "fire")
         solver = new_solver(t_ev, x_ev)
         values = all_guards(x_ev, p) - offsets()
 
@@ -414,7 +464,7 @@ def _dop853_functions(num, mode_name: str, f, all_guards) -> DOP853Functions:
     key = ("dop853", mode_name, num.compile)
     cache = num.system.derived
     if key not in cache:
-        cache[key] = DOP853Functions(f.fn, all_guards.fn, SUBSAMPLES)
+        cache[key] = DOP853Functions(f.fn, all_guards.fn, SUBSAMPLES, compile=num.compile)
     return cache[key]
 
 

@@ -273,7 +273,10 @@ class Buffered:
 
     def __call__(self, *inputs):
         for buf, value in zip(self.args, inputs):
-            buf[:] = value if np.ndim(value) < 2 else np.ravel(value, order="F")
+            if type(value) is np.ndarray and value.ndim == 2:
+                buf[:] = value.ravel(order="F")
+            else:
+                buf[:] = value
         self._eval()
         return self.out
 
@@ -360,7 +363,8 @@ class NumericSystem:
     of a mode as one vector function) and ``flows`` (closed-form flows
     (x0, t, p) -> x(t), None where the mode has none) by mode name;
     ``guards``, ``guard_gradients``, ``resets``, ``reset_jacobians`` and
-    ``conditions`` by (mode, guard or branch name).
+    ``conditions`` by (mode, guard or branch name); ``flow_samples`` by (mode, number of
+    samples).
     """
 
     def __init__(self, system: HybridSystem, compile: str | None = None):
@@ -370,6 +374,7 @@ class NumericSystem:
         self.vector_fields, self.mode_guards = _OnDemand(hot), _OnDemand(hot)
         self.jacobians = _OnDemand(self._build_jacobian)
         self.flows = _OnDemand(self._build_flow)
+        self.flow_samples = _OnDemand(self._build_flow_samples)
         self.guards = _OnDemand(self._build_guard)
         self.guard_gradients = _OnDemand(self._build_guard_gradient)
         self.resets = _OnDemand(self._build_reset)
@@ -436,6 +441,25 @@ class NumericSystem:
                 return _dense(f"phi_{name}", [self._x, t, self._p], mode.flow(self._x, t, self._p))
             flow = FastFunction(self._cached(("phi", name), build))
         self.flows[name] = flow
+
+    def _build_flow_samples(self, key) -> None:
+        """``(mode name, k)``: a closed-form mode's flow and all its guards at k times in one call,
+        (x0, tau (k,), p) -> [x(tau_1..k) (nx, k), guards (n_guards, k)], tau measured from x0's
+        time (None where the mode has no closed-form flow). One call per simulation step instead
+        of 2 k + 1 (the flow and the guards at each sample, and the step's end)."""
+        name, k = key
+        mode = self._mode(name)
+        fn = None
+        if mode.flow is not None:
+            def build():
+                tau = ca.SX.sym("tau", k)
+                states = [mode.flow(self._x, tau[i], self._p) for i in range(k)]
+                guards = [ca.vertcat(*[g.function(xi, self._p) for g in mode.guards]) if mode.guards
+                          else ca.SX.zeros(0, 1) for xi in states]
+                return ca.Function(_identifier(f"phi_samples_{name}_{k}"), [self._x, tau, self._p],
+                                   ca.cse([ca.densify(ca.horzcat(*states)), ca.densify(ca.horzcat(*guards))]))
+            fn = Buffered(self._cached(("phi_samples", name, k), build), vectors=())
+        dict.__setitem__(self.flow_samples, key, fn)
 
     def _build_guard(self, key) -> None:
         mode_name, guard_name = key

@@ -35,10 +35,10 @@ import math
 import casadi as ca
 import numpy as np
 
-from .compiled import compile_functions
+from .compiled import compile_function, compile_functions
 from .function_cache import system_function, system_identity
 from .dop853 import (ERROR_EXPONENT as _ORDER_EXPONENT, MAX_FACTOR as _MAX_FACTOR, MIN_FACTOR as _MIN_FACTOR,
-                     N_STAGES, SAFETY as _SAFETY, DOP853Functions, SensitivityStep, error_norm)
+                     EXPAND_MAX_INSTRUCTIONS, N_STAGES, SAFETY as _SAFETY, DOP853Functions, SensitivityStep, error_norm)
 from .map_value import EVENT_TIME_STEP, MapError, MapValue, check_sequence
 from .system import Buffered, HybridSystem, ModeSequence, Section, _identifier, as_vector, identity_reset
 
@@ -87,15 +87,44 @@ class _ModeFunctions:
         fns = compile_functions(functions if identity else functions(), label=f"{system.name}-{name}-variational",
                                 policy=compile, identity=identity, names=names)
         self.value, self.derivatives = Buffered(fns[0]), Buffered(fns[1])
-        self.steps = None if self.closed_form else DOP853Functions(fns[0], dense=False)
+        self.compile = compile
+        self.steps = None if self.closed_form else DOP853Functions(fns[0], dense=False, compile=compile)
         self._sensitivities = {}
 
     def sensitivity(self, columns: int, n_par: int) -> SensitivityStep:
         """The step carrying a derivative matrix of ``columns`` columns (the last ``n_par`` by p)."""
         key = (columns, n_par)
         if key not in self._sensitivities:
-            self._sensitivities[key] = SensitivityStep(self.derivatives.fn, columns, n_par)
+            self._sensitivities[key] = SensitivityStep(self.derivatives.fn, columns, n_par, self.compile)
         return self._sensitivities[key]
+
+    def fused(self, columns: int, n_par: int) -> Buffered | None:
+        """The trial step and the derivative matrix's step in one call, (y, f0, theta, h, p, rtol,
+        atol) -> [y_new, state errors, K, theta_new, theta errors], where the mode's functions are
+        small SX functions (``dop853.EXPAND_MAX_INSTRUCTIONS``: the templates), as one SX function
+        compiled under the mode's policy; None otherwise (the robot: a rejected trial step would
+        waste the expensive derivative step)."""
+        key = ("fused", columns, n_par)
+        if key not in self._sensitivities:
+            fn = None
+            if self.closed_form is False and _small_sx(self.value.fn, self.derivatives.fn):
+                step = DOP853Functions(self.value.fn, dense=False).step.fn           # expanded, in the VM
+                sens = SensitivityStep(self.derivatives.fn, columns, n_par).fn.fn
+                nx, npar = step.size1_in(0), step.size1_in(3)
+                y, f0, h, p = ca.MX.sym("y", nx), ca.MX.sym("f0", nx), ca.MX.sym("h"), ca.MX.sym("p", npar)
+                theta, rtol, atol = ca.MX.sym("theta", nx, columns), ca.MX.sym("rtol"), ca.MX.sym("atol")
+                y_new, errs, K = step(y, f0, h, p, rtol, atol)
+                theta_new, errs_theta = sens(y, K, theta, h, p, rtol, atol)
+                fn = Buffered(compile_function(ca.Function(
+                    f"dop853_fused_{columns}_{n_par}", [y, f0, theta, h, p, rtol, atol],
+                    [y_new, errs, K, theta_new, errs_theta]).expand(), policy=self.compile), vectors=(0, 1, 4))
+            self._sensitivities[key] = fn
+        return self._sensitivities[key]
+
+
+def _small_sx(*functions: ca.Function) -> bool:
+    return all(f.class_name() == "SXFunction" for f in functions) and \
+        sum(f.n_instructions() for f in functions) <= EXPAND_MAX_INSTRUCTIONS
 
 
 class _TransitionFunctions:
@@ -173,6 +202,7 @@ class VariationalMap:
         y = y.copy()
         f0 = np.array(mf.value(y, p)[0])
         sensitivity = None if theta is None else mf.sensitivity(theta.shape[1], n_par)
+        fused = None if theta is None else mf.fused(theta.shape[1], n_par)
         h = self._initial_step(y, f0, t_end)
         steps = 0
         while t < t_end:
@@ -182,13 +212,21 @@ class VariationalMap:
             if last:
                 h = t_end - t
             hs = direction * h
-            y_new, errs, K = mf.steps.step(y, f0, hs, p, self.rtol, self.atol)
-            err = error_norm(h, float(errs[0]), float(errs[1]), nx)
-            steps += 1
-            theta_new = None
-            if err <= 1.0 and theta is not None:   # the derivatives' error counts too (errconS)
-                theta_new, err_theta = sensitivity(y, K, theta, hs, p, self.rtol, self.atol)
-                err = max(err, err_theta)
+            if fused is not None:   # the same step, both parts in one call
+                y_new, errs, K, theta_new, errs_theta = fused(y, f0, theta, hs, p, self.rtol, self.atol)
+                err = error_norm(h, float(errs[0]), float(errs[1]), nx)
+                if err <= 1.0:
+                    err = max(err, error_norm(hs, float(errs_theta[0]), float(errs_theta[1]), sensitivity.size))
+                    theta_new = theta_new.copy()
+                steps += 1
+            else:
+                y_new, errs, K = mf.steps.step(y, f0, hs, p, self.rtol, self.atol)
+                err = error_norm(h, float(errs[0]), float(errs[1]), nx)
+                steps += 1
+                theta_new = None
+                if err <= 1.0 and theta is not None:   # the derivatives' error counts too (errconS)
+                    theta_new, err_theta = sensitivity(y, K, theta, hs, p, self.rtol, self.atol)
+                    err = max(err, err_theta)
             if err <= 1.0:
                 if theta is not None:
                     theta = theta_new
@@ -206,8 +244,8 @@ class VariationalMap:
 
     def _initial_step(self, y, f0, t_end):
         scale = self.atol + np.abs(y) * self.rtol
-        d0 = float(np.sqrt(np.mean((y / scale) ** 2)))
-        d1 = float(np.sqrt(np.mean((f0 / scale) ** 2)))
+        u, v = y / scale, f0 / scale
+        d0, d1 = math.sqrt(float(u @ u) / u.size), math.sqrt(float(v @ v) / v.size)   # RMS norms
         h = 1e-6 if d0 < 1e-5 or d1 < 1e-5 else 0.01 * d0 / d1
         return min(h, t_end)
 
@@ -249,14 +287,15 @@ class VariationalMap:
             J = D[:, :nz].copy()
             Jp = D[:, nz:].copy() if n_par else None
         T = np.array(times)
-        if np.any(~np.isfinite(T)) or np.any(T < -1e-12):
+        if not all(math.isfinite(t) and t >= -1e-12 for t in times):
             raise MapError(f"segment durations {T.tolist()} s along {self.sequence}: a negative or "
                            f"non-finite event time, so this sequence is not what the flow does here")
         return z_next, T, np.array(pre_event).T, J, Jp
 
-    def _event_derivatives(self, tf, x_e, theta_e, f_e, p, n_par):
-        """(dT, dx_e): the event time's and the event state's derivatives (implicit function)."""
-        _, gx, gp = tf.guard(x_e, p)
+    def _event_derivatives(self, tf, x_e, theta_e, f_e, p, n_par, guard=None):
+        """(dT, dx_e): the event time's and the event state's derivatives (implicit function);
+        ``guard``: the guard's gradients (g_x, g_p) at x_e where known."""
+        _, gx, gp = tf.guard(x_e, p) if guard is None else (None,) + tuple(guard)
         gx = np.array(gx).reshape(-1)
         rate = float(gx @ f_e)
         dg = gx @ theta_e
@@ -297,10 +336,10 @@ class VariationalMap:
     def _closed_form_segment(self, mf, tf, x, theta, p, Tg, n_par, tr):
         T = float(Tg)
         for _ in range(MAX_EVENT_ITERATIONS + 1):
-            phi, _, phit, _ = mf.derivatives(x, T, p)
-            g, gx, _ = tf.guard(phi, p)
+            phi, phix, phit, phip = mf.derivatives(x, T, p)
+            g, gx, gp = tf.guard(phi, p)
             g = float(g[0])
-            rate = float(np.array(gx).reshape(-1) @ np.array(phit).reshape(-1))
+            rate = float(gx.reshape(-1) @ phit.reshape(-1))
             if not math.isfinite(g) or rate == 0.0 or not math.isfinite(rate):
                 raise MapError(f"event {tr.mode}[{tr.guard}]: guard {g!r} with rate {rate!r} at t = {T:.6g} s")
             step = -g / rate
@@ -310,14 +349,14 @@ class VariationalMap:
         else:
             raise MapError(f"event {tr.mode}[{tr.guard}]: Newton did not converge in "
                            f"{MAX_EVENT_ITERATIONS} iterations (|g| = {abs(g):.3g})")
-        phi, phix, phit, phip = (np.array(a) for a in mf.derivatives(x, T, p))
-        x_e, f_e = phi.reshape(-1), phit.reshape(-1)
+        # the last iteration's flow and guard are at the event time T (it stopped before moving T)
+        x_e, f_e = phi.reshape(-1).copy(), phit.reshape(-1).copy()
         if theta is None:
             return T, x_e, None, f_e
         theta_e = phix @ theta
         if n_par:
             theta_e[:, -n_par:] += phip
-        _, dx_e = self._event_derivatives(tf, x_e, theta_e, f_e, p, n_par)
+        _, dx_e = self._event_derivatives(tf, x_e, theta_e, f_e, p, n_par, guard=(gx, gp))
         return T, x_e, dx_e, f_e
 
     # -- the interface of PoincareMap -----------------------------------------------------------

@@ -123,3 +123,38 @@ def test_the_simulation_finds_the_same_events_with_either_stepper():
 def test_an_unknown_method_is_named():
     with pytest.raises(ValueError, match="method must be one of"):
         simulate(_drag_ball(), [1.0, 0.0], [9.81, 0.8, 1.5, 0.05], "air", t_max=1.0, method="euler")
+
+
+def test_the_guards_at_a_time_are_the_guards_of_the_dense_output():
+    """``guards_at(t)`` (one CasADi call: interpolant and guards, used by the event search) gives
+    the guards of ``dense_output()(t)`` anywhere in the step, its ends included."""
+    fast = FastFunction(F)
+    solver = DOP853Solver(DOP853Functions(F, G, 4), fast, P, 0.0, Y0, 6.0, rtol=1e-9, atol=1e-12, max_step=0.3)
+    for _ in range(5):
+        assert solver.step() is None
+        dense = solver.dense_output()
+        for t in np.linspace(solver.t_old, solver.t, 6):
+            np.testing.assert_allclose(solver.guards_at(t), np.asarray(G(dense(t), P)).reshape(-1),
+                                       rtol=0, atol=1e-13)
+    with pytest.raises(ValueError, match="without guards"):
+        DOP853Solver(DOP853Functions(F), fast, P, 0.0, Y0, 1.0, rtol=1e-9, atol=1e-12, max_step=0.3).guards_at(0.0)
+
+
+def test_small_step_functions_are_expanded_and_agree_with_the_graph():
+    """A step around a small SX vector field is expanded to one SX function (2-2.5x faster in
+    CasADi's VM); it computes what the MX graph computes, to rounding, and a large or compiled
+    vector field is left as the graph."""
+    import stability.dop853 as dop
+    fns = DOP853Functions(F, dense=False)
+    assert fns.step.fn.class_name() == "SXFunction"
+    f0 = np.asarray(F(Y0, P)).reshape(-1)
+    ours = [np.array(o) for o in fns.step(Y0, f0, 0.05, P, 1e-10, 1e-12)]
+    graph = DOP853Functions(F, dense=False)
+    old, dop.EXPAND_MAX_INSTRUCTIONS = dop.EXPAND_MAX_INSTRUCTIONS, 0   # nothing counts as small
+    try:
+        graph = DOP853Functions(F, dense=False)
+    finally:
+        dop.EXPAND_MAX_INSTRUCTIONS = old
+    assert graph.step.fn.class_name() == "MXFunction"
+    for a, b in zip(ours, graph.step(Y0, f0, 0.05, P, 1e-10, 1e-12)):
+        np.testing.assert_allclose(a, b, rtol=1e-14, atol=1e-14)

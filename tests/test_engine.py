@@ -277,3 +277,47 @@ def test_floquet_helpers_at_their_edges():
     assert not is_stable(floquet_multipliers(np.diag([1.0, 0.5])))
     assert is_stable(floquet_multipliers(np.diag([0.999, 0.5])))
     assert max_modulus([]) == 0.0
+
+
+def test_closed_form_samples_are_the_flow_and_guards_at_each_time():
+    """``flow_samples`` (a closed-form mode's flow and every guard at k times, one call: the
+    simulation's step) against the flow and the guards evaluated point by point."""
+    from stability.system import numeric
+    system, _ = kicked_ball()
+    num = numeric(system, "never")
+    p = np.array([G, 0.8, 1.5])
+    x0 = np.array([0.7, 2.1])
+    taus = np.array([0.0, 0.013, 0.2, 0.45, 0.61])
+    states, guards = num.flow_samples[("air", len(taus))](x0, taus, p)
+    for i, tau in enumerate(taus):
+        expected = np.array([x0[0] + x0[1] * tau - 0.5 * G * tau**2, x0[1] - G * tau])
+        np.testing.assert_allclose(states[:, i], expected, rtol=0, atol=1e-15)
+        np.testing.assert_allclose(guards[:, i], [expected[0], expected[1]], rtol=0, atol=1e-15)
+    assert guards.shape == (2, len(taus))
+    no_flow = numeric(line(), "never")
+    assert no_flow.flow_samples[("run", 4)] is None
+
+
+def test_the_quick_no_crossing_test_never_hides_a_crossing():
+    """The simulation skips a guard's pairwise crossing test when its samples cannot hold a
+    crossing; on random sample columns (signs, zeros, NaN and infinities mixed) it may skip only
+    where no pair crosses, in every direction."""
+    from stability.simulate import _crossed, _no_crossing
+    rng = np.random.default_rng(7)
+    choices = np.array([-2.0, -1e-12, 0.0, 1e-12, 3.0, np.nan, np.inf, -np.inf])
+    skipped = 0
+    for _ in range(4000):
+        n = int(rng.integers(2, 18))
+        values = rng.choice(choices, size=n, p=[0.2, 0.1, 0.1, 0.1, 0.3, 0.05, 0.1, 0.05]).tolist()
+        for direction in (FALLING, RISING, 0):
+            crosses = any(_crossed(direction, a, b) for a, b in zip(values[:-1], values[1:]))
+            if _no_crossing(direction, values):
+                skipped += 1
+                assert not crosses, (direction, values)
+    assert skipped > 300
+    # and it skips the common case, a guard far from zero on its non-firing side all step long
+    assert _no_crossing(FALLING, [0.3, 0.2, 0.1, 1e-300]) and _no_crossing(RISING, [-0.3, -1e-300, -0.1])
+    assert _no_crossing(0, [0.3, 0.2]) and _no_crossing(0, [-0.3, -0.2])
+    assert not _no_crossing(FALLING, [0.3, 0.0]) and not _no_crossing(RISING, [-0.3, 0.0])
+    # a leaving guard's start (-direction * inf) counts as its non-firing side
+    assert _no_crossing(FALLING, [np.inf, 0.2]) and not _no_crossing(FALLING, [np.inf, -0.2])

@@ -187,3 +187,31 @@ def test_the_derivatives_of_a_stiff_mode_are_error_controlled():
     vm = poincare_map(system, section, ModeSequence((Transition("run", "lap"),)), "variational",
                       {"reltol": 1e-10, "abstol": 1e-12})
     assert vm.with_jacobian([0.0], [2.0], [1.0]).jacobian[0, 0] == pytest.approx(math.exp(-2.0), rel=1e-9)
+
+
+def test_the_fused_step_is_the_trial_step_and_the_sensitivity_step():
+    """The templates' one-call step (state, its error, stages, Theta and Theta's error) returns
+    what the two separate calls return, to rounding; the robot-sized route keeps them apart."""
+    from robots.registry import get_model
+    from stability.variational import _mode_functions
+
+    model = get_model("slip")
+    p = model.vector(model.resolve({}))
+    mf = _mode_functions(model.system, "stance", "never")
+    fused = mf.fused(model.system.nx, 0)
+    assert fused is not None
+    rng = np.random.default_rng(3)
+    y = np.array([0.9, 0.2, -1.0, 0.5, 0.1])[:model.system.nx] + 0.01 * rng.standard_normal(model.system.nx)
+    theta = np.eye(model.system.nx) + 0.1 * rng.standard_normal((model.system.nx, model.system.nx))
+    f0 = np.array(mf.value(y, p)[0])
+    h = 0.004
+    y_new, errs, K, theta_new, errs_theta = (np.array(o) for o in fused(y, f0, theta, h, p, 1e-10, 1e-12))
+    y_ref, errs_ref, K_ref = (np.array(o) for o in mf.steps.step(y, f0, h, p, 1e-10, 1e-12))
+    theta_ref, err_theta_ref = mf.sensitivity(model.system.nx, 0)(y, K_ref, theta, h, p, 1e-10, 1e-12)
+    np.testing.assert_allclose(y_new, y_ref, rtol=1e-14, atol=1e-15)
+    np.testing.assert_allclose(K, K_ref, rtol=1e-13, atol=1e-13)
+    np.testing.assert_allclose(errs, errs_ref, rtol=1e-6, atol=1e-30)
+    np.testing.assert_allclose(theta_new, theta_ref, rtol=1e-13, atol=1e-14)
+    from stability.dop853 import error_norm
+    assert error_norm(h, float(errs_theta[0]), float(errs_theta[1]), theta.size) == \
+        pytest.approx(err_theta_ref, rel=1e-6)
