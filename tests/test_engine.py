@@ -321,3 +321,84 @@ def test_the_quick_no_crossing_test_never_hides_a_crossing():
     assert not _no_crossing(FALLING, [0.3, 0.0]) and not _no_crossing(RISING, [-0.3, 0.0])
     # a leaving guard's start (-direction * inf) counts as its non-firing side
     assert _no_crossing(FALLING, [np.inf, 0.2]) and not _no_crossing(FALLING, [np.inf, -0.2])
+
+
+def _sqrt_height_ball():
+    """The kicked ball with a nonlinear section coordinate z = sqrt(h) at the apex, read back by a
+    projection that also weighs the velocity: project(x) = sqrt(x_h) + 0.3 x_v (x_v = 0 on the
+    section, so it is a valid chart; its Jacobian is not). The return map is exactly linear in
+    it: z' = e z + b / sqrt(2 g), so dz'/dz = e everywhere."""
+    system, _ = kicked_ball()
+    section = Section("air", "apex", (Variable("z", "m^0.5"),), lambda z, p: ca.vertcat(z[0] ** 2, 0.0),
+                      lambda x, p: ca.sqrt(x[0]) + 0.3 * x[1], removed=("flow direction (apex)",))
+    return system, section
+
+
+@pytest.mark.parametrize("integrator", ["cvodes", "variational"])
+def test_a_nonlinear_section_chart_through_the_map_fd_and_the_saltation_product(integrator):
+    """A section chart whose lift, projection and projection Jacobian are nonlinear (and whose
+    projection sees the velocity, which the flow-projection at the section removes): the exact
+    Jacobian, central differences and the saltation product all give e (the closed form), off the
+    fixed point. With the linear charts of the other models a wrong saltation matrix at the
+    section, or the projection's Jacobian taken at another event's state, cancels out."""
+    system, section = _sqrt_height_ball()
+    e, b, z = 0.6, 1.5, 0.7
+    p = [G, e, b]
+    traj = first_return(system, section, [z], p)
+    pmap = poincare_map(system, section, traj.sequence(), integrator)
+    value = pmap.with_jacobian([z], p, traj.durations())
+    assert value.z_next[0] == pytest.approx(e * z + b / math.sqrt(2 * G), rel=1e-12)
+    assert value.jacobian[0, 0] == pytest.approx(e, rel=1e-10)
+    assert finite_difference_jacobian(pmap, [z], p, value.durations)[0, 0] == pytest.approx(e, rel=1e-8)
+    assert saltation_jacobian(pmap, [z], p, value.durations)[0, 0] == pytest.approx(e, rel=1e-10)
+
+
+@pytest.mark.parametrize("integrator", ["cvodes", "variational"])
+def test_liouville_with_a_reset_whose_determinant_is_not_one(integrator):
+    """Liouville's formula on the kicked ball: the flight has zero divergence, so the whole
+    multiplier e comes from det S of the impact (the guard's rate jumps from v- to v+ = -v- at the
+    fixed point, S = DR + (f+ - DR f-) dg / (dg f-), det S = e). The hopper's guard (chi) has det
+    S = 1, so a wrong saltation term vanishes there. Non-planar models are refused."""
+    from stability import liouville_multiplier
+    system, section = kicked_ball()
+    e, b = 0.45, 2.0
+    p = [G, e, b]
+    fp = fixed_point(system, section, p, [0.5], integrator=integrator, check=False)
+    pmap = poincare_map(system, section, fp.sequence, integrator)
+    assert liouville_multiplier(pmap, fp.z, p, fp.durations) == pytest.approx(e, rel=1e-9)
+    from types import SimpleNamespace
+    for nx, nz in ((5, 1), (2, 2), (3, 2)):   # e.g. the SLIP (5 states, 1-D section)
+        fake = SimpleNamespace(system=SimpleNamespace(nx=nx), section=SimpleNamespace(nz=nz))
+        with pytest.raises(ValueError, match="planar flow with a 1-D section"):
+            liouville_multiplier(fake, [0.5], p, fp.durations)
+
+
+def test_finite_differences_scale_their_step_with_the_coordinate():
+    """The FD step is step * max(1, |z_j|): on a linear map at |z| ~ 1e8 that step is exact, while
+    an unscaled 1e-5 would be below the coordinate's resolution (its rounding ~1e-3 relative)."""
+    from types import SimpleNamespace
+    A = np.array([[0.5, -2.0], [1.25, 0.75]])
+
+    class Linear:
+        section = SimpleNamespace(nz=2)
+
+        def __call__(self, z, p, durations):
+            return SimpleNamespace(z_next=A @ np.asarray(z, dtype=float) + 3.0)
+
+    J = finite_difference_jacobian(Linear(), np.array([1.0e8, -3.0e8]), None, None)
+    np.testing.assert_allclose(J, A, rtol=1e-12, atol=0)
+
+
+def test_the_impact_zero_threshold_is_strict():
+    """|lambda| < 1e-8 max(1, |J|) is an impact zero; exactly at the threshold it is not."""
+    assert [m.impact_zero for m in floquet_multipliers(np.diag([1.0, 1e-8]))] == [False, False]
+    assert [m.impact_zero for m in floquet_multipliers(np.diag([1.0, 0.999e-8]))] == [False, True]
+
+
+def test_a_multiplier_as_json():
+    """``Multiplier.as_dict`` (every report's and study file's form): re, im, abs, and the
+    impact-zero flag only where it is set."""
+    from stability.floquet import Multiplier
+    assert Multiplier(complex(0.3, -0.4)).as_dict() == {"re": 0.3, "im": -0.4, "abs": pytest.approx(0.5, rel=1e-15)}
+    assert Multiplier(0j, impact_zero=True).as_dict() == {"re": 0.0, "im": 0.0, "abs": 0.0, "impact_zero": True}
+    assert Multiplier(complex(-2.0, 0.0)).impact_zero is False and Multiplier(-2.0 + 0j).modulus == 2.0
