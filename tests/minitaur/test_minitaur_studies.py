@@ -88,3 +88,53 @@ def test_a_point_of_the_shipped_stability_map_recomputed():
     assert fp.stable == old["stable"]
     assert model.apex_height(fp.z, params) == pytest.approx(old["apex_height"], abs=1e-9)
     assert max(m.modulus for m in fp.multipliers) == pytest.approx(old["max_abs_multiplier"], abs=1e-7)
+
+
+
+def _no_orbit_solves(monkeypatch):
+    """Make any robot orbit solve of a sweep fail the test (a resumed study must reuse its own)."""
+    import studies.jobs.sweep as sweep_module
+
+    def refuse(*args, **kwargs):
+        raise AssertionError("a resumed study solved a robot orbit again")
+    monkeypatch.setattr(sweep_module, "find_orbit", refuse)
+
+
+def test_anchor_and_cot_from_the_command_line_on_one_gain_then_resumed(tmp_path, monkeypatch, capsys):
+    """``tripedal anchor`` and ``tripedal cot`` end to end at k_st = 6.5 (pinned, the voltage
+    calibration): exit 0, the JSON result and its figures written, the anchor's robot orbit the
+    shipped study's; then both run again into the same folders, with every robot orbit solve
+    forbidden, and give the same results from the stored orbits (resume)."""
+    from studies.cli import main
+
+    stored = json.loads((Path(__file__).resolve().parents[2] / "paper_figures" / "stored" / "anchor.json").read_text())
+    old = stored["calibrations"]["voltage"]["robot"][stored["kst"].index(6.5)]
+    anchor = ["anchor", "--gait", "tripedal-vertical", "--contact", "pinned", "--vary", "kst=6.5:6.5:1",
+              "--calibration", "voltage", "--out", str(tmp_path / "anchor"), "--quiet", "--json"]
+    cot = ["cot", "--contact", "pinned", "--vary", "kst=6.5:6.5:1", "--out", str(tmp_path / "cot"), "--quiet", "--json"]
+    results = {}
+    for run in ("first", "resumed"):
+        if run == "resumed":
+            _no_orbit_solves(monkeypatch)
+        for name, argv in (("anchor", anchor), ("cot", cot)):
+            assert main(argv) == 0
+            out = capsys.readouterr().out
+            results[(name, run)] = json.loads(out)
+            assert (tmp_path / name / f"{name}.json").exists()
+    robot = results[("anchor", "first")]["calibrations"]["voltage"]["robot"][0]
+    assert robot["converged"] and robot["mode_sequence"] == old["mode_sequence"]
+    assert robot["apex_height"] == pytest.approx(old["apex_height"], abs=1e-9)
+    assert (tmp_path / "anchor" / "anchor.png").stat().st_size > 0
+    for name in ("anchor", "cot"):
+        first, again = results[(name, "first")], results[(name, "resumed")]
+        assert _without_timings(first) == _without_timings(again), name
+
+
+def _without_timings(obj):
+    """A study's JSON with its wall-clock fields removed (they differ between runs)."""
+    if isinstance(obj, dict):
+        return {k: _without_timings(v) for k, v in obj.items() if "seconds" not in k and "timing" not in k
+                and k not in ("elapsed_s", "wall_s")}
+    if isinstance(obj, list):
+        return [_without_timings(v) for v in obj]
+    return obj
