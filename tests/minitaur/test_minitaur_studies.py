@@ -6,7 +6,13 @@
   study's (``paper_figures/stored/anchor.json``) at that gain;
 * the cost of transport of the quadrupedal fore-aft orbit: the appendix's heat formula
   (squared mean currents) is below the true Joule heat (Jensen), the energy closes, and its
-  row equals the shipped study's (``paper_figures/stored/cot.json``) at that gain.
+  row equals the shipped study's (``paper_figures/stored/cot.json``) at that gain;
+* a point of the shipped stability map (``paper_figures/stored/map.json``) solved again;
+* ``tripedal anchor`` and ``tripedal cot`` from the command line at one gain, then resumed
+  (every robot orbit solve forbidden the second time: the same results from the stored orbits).
+
+The cycles study (``paper_figures/stored/cycles.json``) is cheap to recompute and is checked in
+the default suite (``test_stored_studies.py``).
 """
 import json
 import math
