@@ -109,6 +109,19 @@ TEMPLATE_SOLVE_POLICY = SolvePolicy(integrator="variational", integrator_options
 
 
 @dataclass(frozen=True)
+class Perturbation:
+    """A named perturbation of an orbit's section point, for the robustness study: a size of 1
+    (in ``unit``) moves the section coordinates by ``direction`` (a vector, section units per
+    ``unit``). ``max_size``: the largest size the study tries by default."""
+
+    name: str
+    unit: str
+    description: str
+    direction: tuple[float, ...]
+    max_size: float
+
+
+@dataclass(frozen=True)
 class Model:
     name: str
     system: HybridSystem
@@ -141,6 +154,19 @@ class Model:
     #: for the simulate job's ``animation.gif`` (None: no animation). A NaN row breaks a line, a
     #: single point is drawn as a marker, a name starting with "~" is an inactive part (grey)
     skeleton: Callable[[np.ndarray], dict[str, np.ndarray]] | None = None
+    #: the robustness study's named perturbations (an apex height, a pitch, an impulse); empty:
+    #: one per section coordinate (:meth:`perturbations_or_coordinates`)
+    perturbations: tuple[Perturbation, ...] = ()
+
+    def perturbations_or_coordinates(self) -> tuple[Perturbation, ...]:
+        """The model's perturbations, or one per section coordinate (size in its unit, tried up to
+        0.1 of its unit by default) where it declares none."""
+        if self.perturbations:
+            return self.perturbations
+        n = self.section.nz
+        return tuple(Perturbation(v.name, v.unit, f"the section coordinate {v.name}",
+                                  tuple(1.0 if j == i else 0.0 for j in range(n)), 0.1)
+                     for i, v in enumerate(self.section.coordinates))
 
     @property
     def parameter_names(self) -> list[str]:

@@ -15,6 +15,7 @@ from .orbit import FixedPoint, NoFixedPoint, SequenceChanged, first_return, sect
 from .checks import cross_checks, decay_check, match_multipliers
 from .fixed_points import fixed_point, fixed_points
 from .sweep import Grid, PointResult, iter_sweep, sweep
+from .robustness import Extent, Trial, basin_extent
 from .continuation import (Branch, BranchPoint, HomotopyFailed, HomotopyStep, PiecewiseBranch, SequenceSwitch,
                            continuation, continuation_across, homotopy)
 

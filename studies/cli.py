@@ -293,6 +293,44 @@ def cmd_simulate(args) -> int:
     return 0
 
 
+def cmd_robustness(args) -> int:
+    from studies.jobs.robustness import format_robustness, pick_perturbations, run_robustness
+
+    model = _model(args)
+    params = model.resolve(parse_sets(args.set))
+    max_sizes = {}
+    for item in args.max or []:
+        name, sep, value = item.partition("=")
+        if not sep:
+            raise UsageError(f"--max expects NAME=SIZE, got {item!r}")
+        try:
+            max_sizes[name.strip()] = float(value)
+        except ValueError:
+            raise UsageError(f"--max {item!r}: SIZE must be a number") from None
+    try:   # bad names and sizes: exit 2 before any orbit
+        pick_perturbations(model, args.perturb, max_sizes)
+    except ValueError as exc:
+        raise UsageError(str(exc)) from None
+    for flag, value, ok in (("--returns", args.returns, args.returns >= 1), ("--tol", args.tol, args.tol > 0),
+                            ("--bisections", args.bisections, args.bisections >= 0)):
+        if not ok:
+            raise UsageError(f"{flag} must be {'> 0' if flag == '--tol' else '>= 1' if flag == '--returns' else '>= 0'}, "
+                             f"got {value}")
+    print(f"tripedal: {model.name}: the orbit ({model.solve.description}), then per perturbation and sign a "
+          f"bisection of {args.returns}-return simulations", file=sys.stderr)
+    result, files = run_robustness(model, params, args.out, names=args.perturb, max_sizes=max_sizes,
+                                   returns=args.returns, tol=args.tol, bisections=args.bisections,
+                                   progress=not args.quiet)
+    if args.json:
+        _print_json(result)
+    else:
+        print(format_robustness(result))
+    print(f"tripedal: robustness: {', '.join(str(f) for f in files)}", file=sys.stderr)
+    if not result["orbit"]["stable"]:
+        return EXIT_NO_ORBIT
+    return 0
+
+
 def cmd_crosscheck(args) -> int:
     from studies.jobs.crosscheck import ENGINES, CrosscheckError, format_crosscheck, run_crosscheck
 
@@ -533,6 +571,21 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", metavar="DIR", help="write trajectory.csv and plots here")
     p.add_argument("--json", action="store_true", help="print per-hop results as JSON on stdout")
     p.set_defaults(func=cmd_simulate)
+
+    p = model_command("robustness", "the largest perturbation of the orbit's apex state (and, for the robot, the "
+                                    "largest horizontal push at apex) that it survives, both signs, by bisection")
+    p.add_argument("--perturb", nargs="+", metavar="NAME",
+                   help="only these perturbations (default all; the robot: apex_height roll pitch fore_aft_speed "
+                        "impulse_fore_aft impulse_sideways; a template: its section coordinates)")
+    p.add_argument("--max", action="append", metavar="NAME=SIZE", help="the largest size tried for NAME (repeatable)")
+    p.add_argument("--returns", type=int, default=30, help="returns to the section a survivor makes (default 30)")
+    p.add_argument("--tol", type=float, default=1e-3,
+                   help="the last return within this of the orbit in the perturbed coordinates (default 1e-3)")
+    p.add_argument("--bisections", type=int, default=6, help="bisection steps per perturbation and sign (default 6)")
+    p.add_argument("--out", default="robustness", metavar="DIR", help="robustness.json and .png/.pdf (default ./robustness)")
+    p.add_argument("--json", action="store_true", help="print the whole result as JSON on stdout")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=cmd_robustness)
 
     p = model_command("crosscheck", "hop the robot in tripedal and in an independent engine (MuJoCo), compare "
                                     "hop by hop", "minitaur")

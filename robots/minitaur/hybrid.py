@@ -54,7 +54,7 @@ from robots.minitaur.statics import static_pose
 from robots.minitaur.skeleton import skeleton
 from robots.minitaur.trajectory import plot_panels, trajectory_columns
 from robots.minitaur.pinocchio_model import leg_name
-from robots.model import Model, ModelOption, SolvePolicy
+from robots.model import Model, ModelOption, Perturbation, SolvePolicy
 from stability.poincare import DEFAULT_INTEGRATOR
 from stability.system import HybridSystem, Section
 
@@ -257,7 +257,24 @@ def model_from_hybrid(h: MinitaurHybrid, options: Mapping[str, object] | None = 
          "pinned": "contact = pinned: bilateral no-slip toes (an idealisation); friction only scores the friction needed",
          }[h.contact],
     )
-    return Model(name="minitaur", system=h.system, section=h.section, parameters=h.parameters,
+    names = h.section.coordinate_names
+
+    def unit(name, scale=1.0):
+        return tuple(scale if n == name else 0.0 for n in names)
+    mass = h.params.total_mass_kg
+    perturbations = (   # issue 14 item 6: one apex coordinate at a time, and horizontal impulses
+        Perturbation("apex_height", "m", "trunk (and so CoM) height at apex", unit("z"), 0.05),
+        Perturbation("roll", "rad", "trunk tilt about the heading frame's x at apex (~ roll)", unit("tilt_x"), 0.3),
+        Perturbation("pitch", "rad", "trunk tilt about the heading frame's y at apex (~ pitch)", unit("tilt_y"), 0.3),
+        Perturbation("fore_aft_speed", "m/s", "trunk (and CoM) velocity forward at apex", unit("vx_heading"), 0.5),
+        Perturbation("impulse_fore_aft", "N s", "a horizontal impulse forward on the whole robot at its CoM "
+                     f"(every body's velocity changed by P / m, m = {mass:.4g} kg; joint rates unchanged)",
+                     unit("vx_heading", 1.0 / mass), 3.0),
+        Perturbation("impulse_sideways", "N s", "a horizontal impulse to the left on the whole robot at its CoM "
+                     f"(every body's velocity changed by P / m, m = {mass:.4g} kg; joint rates unchanged)",
+                     unit("vy_heading", 1.0 / mass), 3.0),
+    )
+    return Model(name="minitaur", system=h.system, section=h.section, parameters=h.parameters, perturbations=perturbations,
                  initial_guess=guess, start=start, apex_height=apex_height,
                  diagnostics=lambda traj, params: diagnostics(h.robot, traj, params), max_period=2.0, notes=notes,
                  options=dict(options), solve=COMPLIANT_SOLVE_POLICY if h.contact == "compliant" else SOLVE_POLICY,

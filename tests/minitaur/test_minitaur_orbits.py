@@ -151,3 +151,41 @@ def test_variational_map_agrees_with_the_cvodes_route_at_the_orbit(voltage):
     ea, eb = np.linalg.eigvals(va.jacobian), np.linalg.eigvals(cv.jacobian)
     for lam in ea[np.abs(ea) > 1e-3]:
         assert np.abs(eb - lam).min() < 1e-8
+
+
+def test_the_robustness_perturbations_are_what_they_say(voltage):
+    """The robot's named perturbations for the robustness study, through the section's lift and
+    Pinocchio's centroidal momentum (an independent route): an impulse P at the CoM, fore-aft or
+    sideways, changes the robot's linear momentum by exactly P along the heading frame's x or y
+    and neither its angular momentum about the CoM nor any joint rate; apex height, roll and pitch
+    move only the trunk height and the tilt rotation vector's x and y."""
+    h = hybrid_of(voltage)
+    lift, project, _, _ = _functions(voltage)
+    params = voltage.resolve({})
+    p = voltage.vector(params)
+    z = voltage.start_point(params)
+    z[3 + 2 * len(h.legs)] = 0.05        # some forward speed and a tilt, so the frames matter
+    z[1:3] = [0.04, -0.03]
+    perts = {pp.name: pp for pp in voltage.perturbations}
+    assert list(perts) == ["apex_height", "roll", "pitch", "fore_aft_speed", "impulse_fore_aft", "impulse_sideways"]
+    data = h.pin_model.createData()
+
+    def momentum(zz):
+        x = _vec(lift, zz, p)
+        q, v = x[: h.nq], x[h.nq:]
+        hg = pin.computeCentroidalMomentum(h.pin_model, data, q, v)
+        return np.concatenate([hg.linear, hg.angular]), v
+    base, v0 = momentum(z)
+    mass = sum(i.mass for i in h.pin_model.inertias)
+    for name, axis in (("impulse_fore_aft", 0), ("impulse_sideways", 1)):
+        P = 0.7   # N s
+        pushed, v1 = momentum(z + P * np.asarray(perts[name].direction))
+        expected = base.copy()
+        expected[axis] += P            # heading 0: the heading frame's axes are the world's
+        np.testing.assert_allclose(pushed, expected, rtol=0, atol=1e-12 * mass)
+        np.testing.assert_allclose(v1[6:], v0[6:], rtol=0, atol=0)
+    assert perts["impulse_fore_aft"].direction[3 + 2 * len(h.legs)] == pytest.approx(1.0 / mass, rel=1e-12)
+    names = voltage.section.coordinate_names
+    for name, coord in (("apex_height", "z"), ("roll", "tilt_x"), ("pitch", "tilt_y"), ("fore_aft_speed", "vx_heading")):
+        d = np.asarray(perts[name].direction)
+        assert d[names.index(coord)] == 1.0 and np.count_nonzero(d) == 1
