@@ -39,6 +39,7 @@ examples:
   tripedal continuation hopper --set kt=2 --set c=11.9 --parameter kt --to 7.5
   tripedal export minitaur --format mjcf --out out/minitaur.xml
   tripedal crosscheck minitaur --gait tripedal-vertical --engine mujoco --hops 20
+  tripedal robustness minitaur --contact pinned --out out/robustness     (largest perturbation survived)
   tripedal cache info               (compiled and built functions: where, how many, which compiler)
   tripedal bench --quick            (rerun the benchmarks, print the ratios)
 """

@@ -402,3 +402,28 @@ def test_a_multiplier_as_json():
     assert Multiplier(complex(0.3, -0.4)).as_dict() == {"re": 0.3, "im": -0.4, "abs": pytest.approx(0.5, rel=1e-15)}
     assert Multiplier(0j, impact_zero=True).as_dict() == {"re": 0.0, "im": 0.0, "abs": 0.0, "impact_zero": True}
     assert Multiplier(complex(-2.0, 0.0)).impact_zero is False and Multiplier(-2.0 + 0j).modulus == 2.0
+
+
+@pytest.mark.parametrize("integrator", ["cvodes", "variational"])
+def test_a_nonlinear_chart_over_three_segments(integrator):
+    """The sensor ball (impact -> sensor -> apex: three segments, so the last event is not also
+    the second) on the chart z = sqrt(h) whose projection sees the velocity: map, FD and
+    saltation product against the closed form dz'/dz = kappa^2 v+ e sqrt(2 g) / (2 g z'),
+    v+ = e sqrt(2 g) z + b, z' = sqrt(H + kappa^2 (v+^2 - 2 g H) / (2 g))."""
+    from toy_systems import kicked_ball_with_sensor
+    system, _ = kicked_ball_with_sensor()
+    section = Section("air", "apex", (Variable("z", "m^0.5"),), lambda z, p: ca.vertcat(z[0] ** 2, 0.0),
+                      lambda x, p: ca.sqrt(x[0]) + 0.3 * x[1], removed=("flow direction (apex)",))
+    e, b, H, kappa, z = 0.6, 2.5, 0.1, 0.9, 0.55
+    p = [G, e, b, H, kappa]
+    traj = first_return(system, section, [z], p)
+    assert [t.guard for t in traj.sequence()] == ["impact", "sensor", "apex"]
+    pmap = poincare_map(system, section, traj.sequence(), integrator)
+    value = pmap.with_jacobian([z], p, traj.durations())
+    v_plus = e * math.sqrt(2 * G) * z + b
+    z_next = math.sqrt(H + kappa**2 * (v_plus**2 - 2 * G * H) / (2 * G))
+    exact = kappa**2 * v_plus * e * math.sqrt(2 * G) / (2 * G * z_next)
+    assert value.z_next[0] == pytest.approx(z_next, rel=1e-12)
+    assert value.jacobian[0, 0] == pytest.approx(exact, rel=1e-10)
+    assert finite_difference_jacobian(pmap, [z], p, value.durations)[0, 0] == pytest.approx(exact, rel=1e-8)
+    assert saltation_jacobian(pmap, [z], p, value.durations)[0, 0] == pytest.approx(exact, rel=1e-10)
