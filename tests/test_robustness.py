@@ -78,7 +78,7 @@ def test_a_basin_that_is_not_star_shaped_is_flagged():
     finally:
         rb.trial = real
     assert 0.48 < ext.largest_surviving <= 0.5 < ext.smallest_failing
-    assert not ext.monotone
+    assert ext.monotone is False
 
 
 def test_the_robustness_command_on_the_hopper(tmp_path, capsys):
@@ -114,3 +114,108 @@ def test_the_robustness_command_on_the_hopper(tmp_path, capsys):
         argv = ["robustness", "hopper", "--set", "kt=5.5", "--set", "c=11.9", "--out", str(out), *bad_args]
         assert main(argv) == 2
         assert message in capsys.readouterr().err
+
+
+def test_a_direction_of_any_length_scales_the_size():
+    """The trial starts at z* + s d: with |d| = 2 the closed-form limit halves (tol / e^N / 2)."""
+    system, section = _sqrt_chart_ball()
+    e, b, returns, tol = 0.5, 1.5, 4, 1e-3
+    p = [G, e, b]
+    z_star = b / math.sqrt(2 * G) / (1 - e)
+    ext = basin_extent(system, section, p, [z_star], [2.0], max_size=0.05, bisections=10, returns=returns,
+                       tol=tol, confirm=0)
+    assert ext.largest_surviving <= tol / e**returns / 2 <= ext.smallest_failing
+
+
+class _Run:
+    """A stand-in for ``section_points`` (monkeypatched into stability.robustness): returns the
+    given section points or raises the given error, and records what it was asked."""
+
+    def __init__(self, zs=None, error=None, status="stopped", reason=""):
+        self.zs, self.error, self.status, self.reason, self.calls = zs, error, status, reason, []
+
+    def __call__(self, system, section, z0, p, count, **kw):
+        self.calls.append((np.array(z0), count, kw))
+        if self.error is not None:
+            raise self.error
+        from types import SimpleNamespace
+        return np.atleast_2d(self.zs), SimpleNamespace(status=self.status, reason=self.reason)
+
+
+def test_how_a_trial_is_judged(monkeypatch):
+    """Each outcome of the simulation, on a stand-in: survived at deviation == tol; not at more; a
+    run that stopped early names its status; a SimulationError counts the returns it reached from
+    the run it carries (Trial.returns) and never survives; the defaults are the issue's (30
+    returns, tol 1e-3)."""
+    import stability.robustness as rb
+    from stability import SimulationError
+    system, section = _sqrt_chart_ball()
+    p = [G, 0.5, 1.5]
+    run = _Run(zs=np.array([[1.0]] * 29 + [[1.0 + 0.9e-3]]))
+    monkeypatch.setattr(rb, "section_points", run)
+    t = trial(system, section, p, [1.0], [1.0], 0.25)                      # the defaults: 30 returns, tol 1e-3
+    assert t.survived and t.reason == "" and t.deviation == pytest.approx(0.9e-3, rel=1e-9)
+    assert run.calls[-1][1] == 30 and run.calls[-1][0][0] == 1.25
+    run.zs = np.array([[1.0]] * 29 + [[1.0 + 1.1e-3]])
+    assert not trial(system, section, p, [1.0], [1.0], 0.25).survived
+    run.zs = np.array([[1.0]] * 2 + [[1.0 + 0.5e-3]])
+    t = trial(system, section, p, [1.0], [1.0], 0.25, returns=3)
+    assert t.survived and t.reason == "" and t.returns == 3
+    run.zs = np.array([[1.0]] * 2 + [[1.0 + 2e-3]])
+    t = trial(system, section, p, [1.0], [1.0], 0.25, returns=3)
+    assert t.survived is False and "still 0.002 from the orbit" in t.reason
+    run.zs = np.array([[1.0]] * 2 + [[1.5]])
+    t = trial(system, section, p, [1.0], [1.0], 0.25, returns=3, tol=0.5)     # exactly at tol: survives
+    assert t.survived is True and t.deviation == 0.5
+    run.zs, run.status = np.array([[1.0]]), "time_limit"
+    t = trial(system, section, p, [1.0], [1.0], 0.25, returns=3)
+    assert t.survived is False and t.returns == 1 and t.reason == "time_limit after 1 of 3 returns"
+    assert t.as_dict() == {"size": 0.25, "survived": False, "returns": 1, "deviation": None,
+                           "reason": "time_limit after 1 of 3 returns"}
+    from types import SimpleNamespace
+    error = SimulationError("integration stalled")
+    error.trajectory = SimpleNamespace(events=[SimpleNamespace(mode="air", guard="impact"),
+                                               SimpleNamespace(mode="air", guard="apex")] * 2)
+    run.error = error
+    t = trial(system, section, p, [1.0], [1.0], 0.25, returns=1)          # one return is allowed
+    assert t.survived is False and t.returns == 2 and t.reason == "SimulationError: integration stalled"
+    assert math.isinf(t.deviation)
+    run.error = SimulationError("no run attached")
+    assert trial(system, section, p, [1.0], [1.0], 0.25).returns == 0
+    with pytest.raises(ValueError, match="tol must be > 0"):
+        trial(system, section, p, [1.0], [1.0], 0.25, tol=0.0)
+
+
+def test_how_the_bisection_spends_its_trials(monkeypatch):
+    """Trials: one at max_size, ``bisections`` more if it fails, ``confirm`` more below a positive
+    answer and none if nothing survived; bisections = 0 is allowed, negative counts are not; an
+    Extent's JSON form."""
+    import stability.robustness as rb
+    sizes = []
+
+    def fake(system, section, p, z_star, d, size, **kw):
+        sizes.append(size)
+        ok = size <= 0.3
+        return rb.Trial(size, ok, 1, 0.0 if ok else np.inf, "" if ok else "fake")
+    monkeypatch.setattr(rb, "trial", fake)
+    system, section = _sqrt_chart_ball()
+    args = (system, section, [G, 0.5, 1.5], [1.0], [1.0])
+    ext = basin_extent(*args, max_size=1.0, bisections=4, confirm=3)
+    assert sizes == [1.0, 0.5, 0.25, 0.375, 0.3125, 0.0625, 0.125, 0.1875]
+    assert (ext.largest_surviving, ext.smallest_failing, ext.monotone) == (0.25, 0.3125, True)
+    sizes.clear()
+    ext = basin_extent(*args, max_size=1.0, bisections=0, confirm=3)
+    assert sizes == [1.0] and (ext.largest_surviving, ext.smallest_failing) == (0.0, 1.0)
+    sizes.clear()
+    ext = basin_extent(*args, max_size=0.2, bisections=3, confirm=1)
+    assert sizes == [0.2, 0.1] and ext.smallest_failing is None
+    d = ext.as_dict()
+    assert d["direction"] == [1.0] and d["largest_surviving"] == 0.2 and d["smallest_failing"] is None
+    assert d["monotone"] is True and [t["size"] for t in d["trials"]] == [0.1, 0.2]
+    sizes.clear()
+    monkeypatch.setattr(rb, "trial", lambda *a, **k: rb.Trial(a[5], False, 0, np.inf, "fake"))
+    ext = basin_extent(*args, max_size=1.0, bisections=2, confirm=2)
+    assert len(ext.trials) == 3 and ext.largest_surviving == 0.0   # no confirmation trials at size 0
+    for bad in ({"bisections": -1}, {"confirm": -1}):
+        with pytest.raises(ValueError, match="bisections and confirm"):
+            basin_extent(*args, max_size=1.0, **bad)
