@@ -201,8 +201,8 @@ class VariationalMap:
         t, t_end = 0.0, abs(duration)
         y = y.copy()
         f0 = np.array(mf.value(y, p)[0])
-        sensitivity = None if theta is None else mf.sensitivity(theta.shape[1], n_par)
         fused = None if theta is None else mf.fused(theta.shape[1], n_par)
+        sensitivity = None if theta is None or fused is not None else mf.sensitivity(theta.shape[1], n_par)
         h = self._initial_step(y, f0, t_end)
         steps = 0
         while t < t_end:
@@ -216,7 +216,7 @@ class VariationalMap:
                 y_new, errs, K, theta_new, errs_theta = fused(y, f0, theta, hs, p, self.rtol, self.atol)
                 err = error_norm(h, float(errs[0]), float(errs[1]), nx)
                 if err <= 1.0:
-                    err = max(err, error_norm(hs, float(errs_theta[0]), float(errs_theta[1]), sensitivity.size))
+                    err = max(err, error_norm(hs, float(errs_theta[0]), float(errs_theta[1]), theta.size))
                     theta_new = theta_new.copy()
                 steps += 1
             else:
