@@ -122,6 +122,24 @@ class _ModeFunctions:
         return self._sensitivities[key]
 
 
+def _unconverged(tr, history, what: str | None = None) -> str:
+    """The message of an event Newton that failed (``what``; default: it did not converge), from
+    its iterates [(t, g, rate)]: where the guard kept its sign while its rate changed sign, it has
+    a local extremum on its near side of zero and no root there (a grazing: the event of this
+    sequence may not exist at this point, e.g. past a continuation's grazing bifurcation), and the
+    message says so."""
+    if what is None:
+        what = f"Newton did not converge in {MAX_EVENT_ITERATIONS} iterations (|g| = {abs(history[-1][1]):.3g})"
+    text = f"event {tr.mode}[{tr.guard}]: {what}"
+    last = [h for h in history[-6:] if math.isfinite(h[1]) and math.isfinite(h[2])]
+    if len(last) >= 2 and len({math.copysign(1.0, h[1]) for h in last}) == 1 and \
+            len({math.copysign(1.0, h[2]) for h in last}) == 2:
+        t_best, g_best, _ = min(last, key=lambda h: abs(h[1]))
+        text += (f"; the guard keeps its sign while its rate changes sign: it grazes zero without crossing near "
+                 f"t = {t_best:.9g} s (closest |g| = {abs(g_best):.3g}), so this event may not exist here")
+    return text
+
+
 def _small_sx(*functions: ca.Function) -> bool:
     return all(f.class_name() == "SXFunction" for f in functions) and \
         sum(f.n_instructions() for f in functions) <= EXPAND_MAX_INSTRUCTIONS
@@ -307,25 +325,26 @@ class VariationalMap:
     def _integrated_segment(self, mf, tf, x, theta, p, Tg, n_par, tr):
         x_g, theta_g = self._integrate(mf, x, theta, p, float(Tg), n_par)
         delta, x_e = 0.0, x_g
+        history = []
         for _ in range(MAX_EVENT_ITERATIONS + 1):
             g, gx, _ = tf.guard(x_e, p)
             g = float(g[0])
             f_e = np.array(mf.value(x_e, p)[0])
             rate = float(np.array(gx).reshape(-1) @ f_e)
+            history.append((Tg + delta, g, rate))
             if not math.isfinite(g) or rate == 0.0 or not math.isfinite(rate):
-                raise MapError(f"event {tr.mode}[{tr.guard}]: guard {g!r} with rate {rate!r} along the "
-                               f"flow at t = {Tg + delta:.6g} s")
+                raise MapError(_unconverged(tr, history, f"guard {g!r} with rate {rate!r} along the flow at "
+                                                         f"t = {Tg + delta:.6g} s"))
             step = -g / rate
             if abs(g) <= EVENT_GUARD_TOL or abs(step) <= EVENT_TIME_STEP:
                 break
             delta += step
             if not math.isfinite(delta) or abs(delta) > 10.0 * max(1.0, Tg):
-                raise MapError(f"event {tr.mode}[{tr.guard}]: Newton left the segment (correction "
-                               f"{delta:.3g} s to the guessed {Tg:.6g} s)")
+                raise MapError(_unconverged(tr, history, f"Newton left the segment (correction {delta:.3g} s to "
+                                                         f"the guessed {Tg:.6g} s)"))
             x_e, _ = self._integrate(mf, x_g, None, p, delta, 0)
         else:
-            raise MapError(f"event {tr.mode}[{tr.guard}]: Newton did not converge in "
-                           f"{MAX_EVENT_ITERATIONS} iterations (|g| = {abs(g):.3g})")
+            raise MapError(_unconverged(tr, history))
         if theta is None:
             return Tg + delta, x_e, None, f_e
         x_e, theta_e = self._integrate(mf, x_g, theta_g, p, delta, n_par)
@@ -335,20 +354,21 @@ class VariationalMap:
 
     def _closed_form_segment(self, mf, tf, x, theta, p, Tg, n_par, tr):
         T = float(Tg)
+        history = []
         for _ in range(MAX_EVENT_ITERATIONS + 1):
             phi, phix, phit, phip = mf.derivatives(x, T, p)
             g, gx, gp = tf.guard(phi, p)
             g = float(g[0])
             rate = float(gx.reshape(-1) @ phit.reshape(-1))
+            history.append((T, g, rate))
             if not math.isfinite(g) or rate == 0.0 or not math.isfinite(rate):
-                raise MapError(f"event {tr.mode}[{tr.guard}]: guard {g!r} with rate {rate!r} at t = {T:.6g} s")
+                raise MapError(_unconverged(tr, history, f"guard {g!r} with rate {rate!r} at t = {T:.6g} s"))
             step = -g / rate
             if abs(g) <= EVENT_GUARD_TOL or abs(step) <= EVENT_TIME_STEP:
                 break
             T += step
         else:
-            raise MapError(f"event {tr.mode}[{tr.guard}]: Newton did not converge in "
-                           f"{MAX_EVENT_ITERATIONS} iterations (|g| = {abs(g):.3g})")
+            raise MapError(_unconverged(tr, history))
         # the last iteration's flow and guard are at the event time T (it stopped before moving T)
         x_e, f_e = phi.reshape(-1).copy(), phit.reshape(-1).copy()
         if theta is None:

@@ -215,3 +215,29 @@ def test_the_fused_step_is_the_trial_step_and_the_sensitivity_step():
     from stability.dop853 import error_norm
     assert error_norm(h, float(errs_theta[0]), float(errs_theta[1]), theta.size) == \
         pytest.approx(err_theta_ref, rel=1e-6)
+
+
+@pytest.mark.parametrize("closed_form", [True, False])
+def test_an_event_that_grazes_without_crossing_is_named(closed_form):
+    """Asked for a sequence whose sensor event does not happen (the sensor ball's apex 1 um below
+    its level, as just past a grazing bifurcation), the event Newton cannot converge; its message
+    says that the guard keeps its sign while its rate changes sign (a grazing), not only that it
+    failed. Closed-form and integrated flight."""
+    import dataclasses
+
+    from stability.variational import VariationalMap
+    from toy_systems import kicked_ball_with_sensor
+    system, section = kicked_ball_with_sensor()
+    if not closed_form:
+        system = dataclasses.replace(system, modes={n: dataclasses.replace(m, flow=None) for n, m in system.modes.items()})
+    G, e, b, h = 9.81, 0.5, 2.0, 0.3
+    s = math.sqrt(2 * G * h)
+    v_plus = e * s + b
+    H = v_plus**2 / (2 * G) + 1e-6
+    p = np.array([G, e, b, H, 0.9])
+    seq = ModeSequence((Transition("air", "impact"), Transition("air", "sensor"), Transition("air", "apex")))
+    vm = VariationalMap(system, section, seq)
+    assert vm._modes["air"].closed_form == closed_form
+    with pytest.raises(MapError, match="grazes zero without crossing") as info:
+        vm(np.array([h]), p, np.array([s / G, 0.9 * v_plus / G, 1e-3]))
+    assert "closest |g| = " in str(info.value) and "air[sensor]" in str(info.value)
