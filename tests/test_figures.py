@@ -156,3 +156,35 @@ def test_redraw_from_data_does_not_recompute(figures, monkeypatch):
     with pytest.raises(AssertionError):
         figures_job.generate(out, only=["subim1"], progress=False, hops=QUICK["hops"] + 1)
     assert len(calls) == 2
+
+
+def test_tripedal_figures_end_to_end_then_resumed(tmp_path, capsys, monkeypatch):
+    """``tripedal figures --out DIR`` at its defaults (the full k_t grid, 150 hops of transient, the
+    shipped robot studies): exit 0, every figure as PNG and PDF (the animation as a GIF) and the
+    report, each file printed. Run again into the same folder with every computation forbidden
+    (the kt1 orbits, the limit cycles, the animation's frames, the robot description): it draws
+    every figure again from its stored data, which it leaves byte for byte unchanged (the resume
+    of a figures run). About 40 s."""
+    from studies.cli import main
+
+    out = tmp_path / "figs"
+    assert main(["figures", "--out", str(out), "--quiet"]) == 0
+    printed = capsys.readouterr().out.split()
+    for name in paper_figures.FIGURES:
+        files = [out / f"{name}.gif"] if name == "animation" else [out / f"{name}.png", out / f"{name}.pdf"]
+        for f in files:
+            assert f.stat().st_size > 0 and str(f) in printed, f
+    assert (out / "report.md").exists() and str(out / "report.md") in printed
+    data = {p.name: p.read_bytes() for p in (out / "data").glob("*.json")}
+    assert set(data) == {"kt1.json", "subim1.json", "subim3.json", "animation.json", "robot_info.json"}
+    for f in out.glob("*.png"):
+        f.unlink()
+
+    def boom(*a, **k):
+        raise AssertionError("a resumed figures run computed again")
+    for fn in ("compute_kt1", "compute_limit_cycle", "animation_frames", "robot_info_data"):
+        monkeypatch.setattr(paper_data, fn, boom)
+    assert main(["figures", "--out", str(out), "--quiet"]) == 0
+    assert "robot info not computed" not in capsys.readouterr().err
+    assert all((out / f"{n}.png").exists() for n in paper_figures.FIGURES if n != "animation")
+    assert {p.name: p.read_bytes() for p in (out / "data").glob("*.json")} == data
