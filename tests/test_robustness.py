@@ -174,8 +174,8 @@ def test_how_a_trial_is_judged(monkeypatch):
                            "reason": "time_limit after 1 of 3 returns"}
     from types import SimpleNamespace
     error = SimulationError("integration stalled")
-    error.trajectory = SimpleNamespace(events=[SimpleNamespace(mode="air", guard="impact"),
-                                               SimpleNamespace(mode="air", guard="apex")] * 2)
+    error.trajectory = SimpleNamespace(events=[SimpleNamespace(mode="air", guard=g)
+                                               for g in ("impact", "apex", "impact", "apex", "impact")])
     run.error = error
     t = trial(system, section, p, [1.0], [1.0], 0.25, returns=1)          # one return is allowed
     assert t.survived is False and t.returns == 2 and t.reason == "SimulationError: integration stalled"
@@ -203,6 +203,9 @@ def test_how_the_bisection_spends_its_trials(monkeypatch):
     ext = basin_extent(*args, max_size=1.0, bisections=4, confirm=3)
     assert sizes == [1.0, 0.5, 0.25, 0.375, 0.3125, 0.0625, 0.125, 0.1875]
     assert (ext.largest_surviving, ext.smallest_failing, ext.monotone) == (0.25, 0.3125, True)
+    sizes.clear()
+    basin_extent(*args, max_size=1.0)                  # the defaults: 8 bisections, 2 confirmations
+    assert len(sizes) == 1 + 8 + 2
     sizes.clear()
     ext = basin_extent(*args, max_size=1.0, bisections=0, confirm=3)
     assert sizes == [1.0] and (ext.largest_surviving, ext.smallest_failing) == (0.0, 1.0)
