@@ -85,9 +85,10 @@ Rules where rigid Coulomb friction is silent (stated, since the law is not uniqu
   keeps the vector field finite should a slip speed pass through zero.
 
 What is not covered: simultaneous slip onsets of two toes after one event (their sticking forces
-are coupled), and impacts or force levels with no consistent outcome or several that the stick
-preference does not decide; they stop the simulation with a named failure (OutcomeUndefined)
-rather than guess.
+are coupled), an onset kick that leaves another slipping toe at or below the capture speed (it
+could never be captured: :func:`_slowed_slides`), and impacts or force levels with no consistent
+outcome or several that the stick preference does not decide; they stop the simulation with a
+named failure (OutcomeUndefined) rather than guess.
 
 Mode names: ``"<contact toes>/<stance legs>"``, a contact toe written ``LEG:stick`` or
 ``LEG:slip`` (``"LF:stick+RB:slip/LF+RB"``), ``air`` / ``swing`` for empty sets and ``flight``
@@ -389,6 +390,26 @@ def _resting_slides(h, x, p, labels, stance):
                  and np.hypot(vel[3 * legs.index(l)], vel[3 * legs.index(l) + 1]) <= STICK_SPEED)
 
 
+def _slowed_slides(h, x, p, labels, stance) -> str | None:
+    """None, or which slipping toes the onset kick has left at or below STICK_SPEED. The kick keeps
+    only the normal row of a slipping toe, so its tangential velocity moves with the kick; one
+    left below the capture speed can never be captured (its guard |u_t|^2 - STICK_SPEED^2 starts
+    on its firing side) and decelerates into the slip direction's regularisation, where the
+    friction is a viscous law of time constant ~ m_eff SLIP_REGULARISATION / (mu lambda_n) ~ 1e-10
+    s: measured (Dec 22 2026, the rigid Coulomb orbit at mu = 3 pushed 0.94 N s backwards) LB's
+    kick left LF at 0.12 mm/s and RB at 0.46 mm/s, and the simulation then stalled (200000 steps
+    of 2e-10 s). Such an outcome is named instead."""
+    slow = _resting_slides(h, x, p, labels, stance)
+    if not slow:
+        return None
+    vel = _terms(h, stance)(x, p)[6].reshape(-1)
+    legs = list(h.legs)
+    speeds = ", ".join(f"{l} at {1e3 * np.hypot(vel[3 * legs.index(l)], vel[3 * legs.index(l) + 1]):.3g} mm/s"
+                       for l in slow)
+    return (f"{' and '.join(slow)} would slide on below the capture speed {1e3 * STICK_SPEED:g} mm/s ({speeds}; "
+            f"a capture could not fire)")
+
+
 def _numeric_reset(h, key, build):
     def make():
         x, p = ca.SX.sym("x", h.nq + h.nv), ca.SX.sym("p", len(h.parameters))
@@ -509,7 +530,7 @@ class _Event:
             # outcome holds only if the kicked state still satisfies its labels (measured: a
             # 2 mm/s kick moved the torques by 0.8 N m and put a sticking toe at 1.05 of its cone)
             kicked = _numeric_reset(h, ("branch", self.mode, name), self.branch(name).reset)(x, p)
-            reason = _inconsistency(h, kicked, p, labels, stance)
+            reason = _inconsistency(h, kicked, p, labels, stance) or _slowed_slides(h, kicked, p, labels, stance)
             if reason is not None:
                 raise OutcomeUndefined(f"after the slip-onset kick of {'+'.join(onsets)}, {reason}: "
                                        f"the onset rule is not consistent here")

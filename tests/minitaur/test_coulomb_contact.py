@@ -275,3 +275,46 @@ def test_coulomb_map_jacobian_matches_finite_differences_and_saltation():
     assert np.abs(value.z_next - z_sim).max() < 1e-7
     assert relative_error(value.jacobian, finite_difference_jacobian(pmap, z, p, T, 1e-6)) < 5e-6
     assert relative_error(value.jacobian, saltation_jacobian(pmap, z, p, T)) < 1e-8
+
+
+def test_an_onset_kick_that_leaves_a_slipping_toe_below_the_capture_speed_is_named(monkeypatch):
+    """A stored state (``data/coulomb_slowed_slides.json``: the mu = 3 orbit pushed 0.94 N s
+    backwards, at RB's touchdown): the impact makes LB slide from rest, and LB's slip-onset kick,
+    which keeps only the normal rows of the slipping toes, leaves LF and RB sliding at 0.12 and
+    0.46 mm/s, below the 1 mm/s capture speed, where their capture guards start on their firing
+    side and can never fire. Before the check the run went on and stalled (200000 steps of 2e-10
+    s in the slip direction's regularisation); now the outcome is named. The speeds in the message
+    are checked against Pinocchio's toe velocities at the kicked state."""
+    import json
+    from pathlib import Path
+
+    from stability.system import OutcomeUndefined
+
+    data = json.loads((Path(__file__).parent / "data" / "coulomb_slowed_slides.json").read_text())
+    model = get_model("minitaur", contact="coulomb")
+    params = model.resolve(data["parameters"])
+    p, x = model.vector(params), np.array(data["x"])
+    h = hybrid_of(model).robot
+    event = next(g for g in model.system.modes[data["mode"]].guards if g.name == data["guard"])
+    seen = []
+    real = coulomb._slowed_slides
+
+    def spy(h_, xk, p_, labels, stance):
+        seen.append(np.array(xk))
+        return real(h_, xk, p_, labels, stance)
+    monkeypatch.setattr(coulomb, "_slowed_slides", spy)
+    with pytest.raises(OutcomeUndefined, match=r"slip-onset kick of LB, LF and RB would slide on below the "
+                                               r"capture speed 1 mm/s \(LF at 0.124 mm/s, RB at 0.462 mm/s"):
+        event.choose(x, p)
+    kicked = seen[-1]
+    data_pin = h.pin_model.createData()
+    q, v = kicked[:h.nq], kicked[h.nq:]
+    pin.forwardKinematics(h.pin_model, data_pin, q, v)
+    pin.updateFramePlacements(h.pin_model, data_pin)
+    speeds = {}
+    for leg in ("LF", "LB", "RB"):
+        u = pin.getFrameVelocity(h.pin_model, data_pin, toe_frame_ids(h.pin_model, [leg])[0], pin.LOCAL_WORLD_ALIGNED).linear
+        speeds[leg] = float(np.hypot(u[0], u[1]))
+        assert abs(u[2]) < 1e-9              # every toe stays on the ground (normal rows kept)
+    assert speeds["LB"] == pytest.approx(coulomb.ONSET_SPEED, rel=1e-9)
+    assert speeds["LF"] == pytest.approx(1.24e-4, rel=1e-2) and speeds["RB"] == pytest.approx(4.62e-4, rel=1e-2)
