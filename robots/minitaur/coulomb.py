@@ -84,11 +84,18 @@ Rules where rigid Coulomb friction is silent (stated, since the law is not uniqu
   Coulomb to (1e-7 / 1e-4)^2 = 1e-6 relative above the onset speed; the regularisation only
   keeps the vector field finite should a slip speed pass through zero.
 
+* **A slipping toe the onset kick leaves at rest.** The kick keeps only the normal row of a
+  slipping toe, so its tangential velocity moves with the kick; one it leaves at or below
+  STICK_SPEED is at rest by the threshold rule above and is captured in the same reset (it then
+  sticks, and the kicked state's check holds it to its cone). Without this it could never be
+  captured (its guard |u_t|^2 - STICK_SPEED^2 would start on its firing side) and would slow into
+  the slip direction's regularisation, a viscous law of time constant ~1e-10 s: measured (Dec 22
+  2026) as stalls of 200000 steps of 2e-10 s at mu = 1.0, 1.5 and on the pushed mu = 3 orbit.
+
 What is not covered: simultaneous slip onsets of two toes after one event (their sticking forces
-are coupled), an onset kick that leaves another slipping toe at or below the capture speed (it
-could never be captured: :func:`_slowed_slides`), and impacts or force levels with no consistent
-outcome or several that the stick preference does not decide; they stop the simulation with a
-named failure (OutcomeUndefined) rather than guess.
+are coupled), and impacts or force levels with no consistent outcome or several that the stick
+preference does not decide; they stop the simulation with a named failure (OutcomeUndefined)
+rather than guess.
 
 Mode names: ``"<contact toes>/<stance legs>"``, a contact toe written ``LEG:stick`` or
 ``LEG:slip`` (``"LF:stick+RB:slip/LF+RB"``), ``air`` / ``swing`` for empty sets and ``flight``
@@ -391,14 +398,13 @@ def _resting_slides(h, x, p, labels, stance):
 
 
 def _slowed_slides(h, x, p, labels, stance) -> str | None:
-    """None, or which slipping toes the onset kick has left at or below STICK_SPEED. The kick keeps
-    only the normal row of a slipping toe, so its tangential velocity moves with the kick; one
-    left below the capture speed can never be captured (its guard |u_t|^2 - STICK_SPEED^2 starts
-    on its firing side) and decelerates into the slip direction's regularisation, where the
-    friction is a viscous law of time constant ~ m_eff SLIP_REGULARISATION / (mu lambda_n) ~ 1e-10
-    s: measured (Dec 22 2026, the rigid Coulomb orbit at mu = 3 pushed 0.94 N s backwards) LB's
-    kick left LF at 0.12 mm/s and RB at 0.46 mm/s, and the simulation then stalled (200000 steps
-    of 2e-10 s). Such an outcome is named instead."""
+    """None, or which slipping toes the onset kick has left at or below STICK_SPEED (``choose``
+    captures such toes in the same reset, so this is the last check of the kicked state). A toe
+    left so could never be captured (its guard |u_t|^2 - STICK_SPEED^2 starts on its firing side)
+    and would decelerate into the slip direction's regularisation, where the friction is a
+    viscous law of time constant ~ m_eff SLIP_REGULARISATION / (mu lambda_n) ~ 1e-10 s: measured
+    (Dec 22 2026, the rigid Coulomb orbit at mu = 3 pushed 0.94 N s backwards) LB's kick left LF
+    at 0.12 mm/s and RB at 0.46 mm/s, and the simulation then stalled (200000 steps of 2e-10 s)."""
     slow = _resting_slides(h, x, p, labels, stance)
     if not slow:
         return None
@@ -521,15 +527,28 @@ class _Event:
         if len(onsets) > 1:
             raise OutcomeUndefined(f"{where}: toes {list(onsets)} start to slide from rest together "
                                    f"(coupled slip onsets are not modelled)")
-        name = self.name + ("" if impact is None else f" [{_impact_code(impact)}]")
-        name += f" -> {mode_name(labels, stance, h.legs)}"
-        name += f" onset {'+'.join(onsets)}" if onsets else ""
-        name += f" {PREFERRED}" if preferred else ""
+        def branch_name(labels):
+            name = self.name + ("" if impact is None else f" [{_impact_code(impact)}]")
+            name += f" -> {mode_name(labels, stance, h.legs)}"
+            name += f" onset {'+'.join(onsets)}" if onsets else ""
+            return name + (f" {PREFERRED}" if preferred else "")
+
+        name = branch_name(labels)
         if onsets:
             # the kick's velocity changes the controller's torques (its damping terms): the
             # outcome holds only if the kicked state still satisfies its labels (measured: a
             # 2 mm/s kick moved the torques by 0.8 N m and put a sticking toe at 1.05 of its cone)
             kicked = _numeric_reset(h, ("branch", self.mode, name), self.branch(name).reset)(x, p)
+            for _ in range(len(labels)):
+                # a slipping toe the kick leaves at rest (at or below STICK_SPEED) is captured in
+                # the same reset (the threshold rule of the module docstring: it then sticks, and
+                # the check below holds it to its cone); else it could never be captured
+                slow = _resting_slides(h, kicked, p, labels, stance)
+                if not slow:
+                    break
+                labels = {l: (STICK if l in slow else lab) for l, lab in labels.items()}
+                name = branch_name(labels)
+                kicked = _numeric_reset(h, ("branch", self.mode, name), self.branch(name).reset)(x, p)
             reason = _inconsistency(h, kicked, p, labels, stance) or _slowed_slides(h, kicked, p, labels, stance)
             if reason is not None:
                 raise OutcomeUndefined(f"after the slip-onset kick of {'+'.join(onsets)}, {reason}: "

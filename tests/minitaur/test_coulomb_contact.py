@@ -277,18 +277,18 @@ def test_coulomb_map_jacobian_matches_finite_differences_and_saltation():
     assert relative_error(value.jacobian, saltation_jacobian(pmap, z, p, T)) < 1e-8
 
 
-def test_an_onset_kick_that_leaves_a_slipping_toe_below_the_capture_speed_is_named(monkeypatch):
+def test_a_slipping_toe_the_onset_kick_leaves_at_rest_is_captured_in_the_same_reset():
     """A stored state (``data/coulomb_slowed_slides.json``: the mu = 3 orbit pushed 0.94 N s
     backwards, at RB's touchdown): the impact makes LB slide from rest, and LB's slip-onset kick,
-    which keeps only the normal rows of the slipping toes, leaves LF and RB sliding at 0.12 and
-    0.46 mm/s, below the 1 mm/s capture speed, where their capture guards start on their firing
-    side and can never fire. Before the check the run went on and stalled (200000 steps of 2e-10
-    s in the slip direction's regularisation); now the outcome is named. The speeds in the message
-    are checked against Pinocchio's toe velocities at the kicked state."""
+    which keeps only the normal rows of the slipping toes, would leave LF and RB sliding at 0.12
+    and 0.46 mm/s, below the 1 mm/s capture speed, where their capture guards start on their
+    firing side and never fire (the run then stalled: 200000 steps of 2e-10 s in the slip
+    direction's regularisation). The rule: such toes are captured in the same reset. Checked
+    against Pinocchio's toe velocities at the reset state: LF and RB at rest, LB sliding at the
+    onset speed, every toe on the ground; and against the forces of the outcome's mode: no toe
+    pulled, LF and RB inside their cones. Without the capture, ``_slowed_slides`` names the toes."""
     import json
     from pathlib import Path
-
-    from stability.system import OutcomeUndefined
 
     data = json.loads((Path(__file__).parent / "data" / "coulomb_slowed_slides.json").read_text())
     model = get_model("minitaur", contact="coulomb")
@@ -296,25 +296,25 @@ def test_an_onset_kick_that_leaves_a_slipping_toe_below_the_capture_speed_is_nam
     p, x = model.vector(params), np.array(data["x"])
     h = hybrid_of(model).robot
     event = next(g for g in model.system.modes[data["mode"]].guards if g.name == data["guard"])
-    seen = []
-    real = coulomb._slowed_slides
-
-    def spy(h_, xk, p_, labels, stance):
-        seen.append(np.array(xk))
-        return real(h_, xk, p_, labels, stance)
-    monkeypatch.setattr(coulomb, "_slowed_slides", spy)
-    with pytest.raises(OutcomeUndefined, match=r"slip-onset kick of LB, LF and RB would slide on below the "
-                                               r"capture speed 1 mm/s \(LF at 0.124 mm/s, RB at 0.462 mm/s"):
-        event.choose(x, p)
-    kicked = seen[-1]
+    name = event.choose(x, p)
+    assert name == "touchdown_RB [LF=slide,LB=slide0,RB=slide] -> LF:stick+LB:slip+RB:stick/LF+RB onset LB"
+    impl = event.choose.__self__
+    reset = coulomb._numeric_reset(h, ("branch", impl.mode, name), impl.branch(name).reset)
+    after = reset(x, p)
     data_pin = h.pin_model.createData()
-    q, v = kicked[:h.nq], kicked[h.nq:]
+    q, v = after[:h.nq], after[h.nq:]
     pin.forwardKinematics(h.pin_model, data_pin, q, v)
     pin.updateFramePlacements(h.pin_model, data_pin)
-    speeds = {}
-    for leg in ("LF", "LB", "RB"):
-        u = pin.getFrameVelocity(h.pin_model, data_pin, toe_frame_ids(h.pin_model, [leg])[0], pin.LOCAL_WORLD_ALIGNED).linear
-        speeds[leg] = float(np.hypot(u[0], u[1]))
-        assert abs(u[2]) < 1e-9              # every toe stays on the ground (normal rows kept)
-    assert speeds["LB"] == pytest.approx(coulomb.ONSET_SPEED, rel=1e-9)
-    assert speeds["LF"] == pytest.approx(1.24e-4, rel=1e-2) and speeds["RB"] == pytest.approx(4.62e-4, rel=1e-2)
+    u = {leg: pin.getFrameVelocity(h.pin_model, data_pin, toe_frame_ids(h.pin_model, [leg])[0],
+                                   pin.LOCAL_WORLD_ALIGNED).linear for leg in ("LF", "LB", "RB")}
+    assert np.abs(u["LF"]).max() < 1e-9 and np.abs(u["RB"]).max() < 1e-9 and abs(u["LB"][2]) < 1e-9
+    assert np.hypot(*u["LB"][:2]) == pytest.approx(coulomb.ONSET_SPEED, rel=1e-9)
+    labels, stance = coulomb.mode_labels(name.split(" -> ")[1].split(" onset")[0])
+    assert coulomb._inconsistency(h, after, p, labels, stance) is None
+    # the same kick without the capture: LF and RB left sliding below the capture speed, named
+    slipping = {"LF": coulomb.SLIP, "LB": coulomb.SLIP, "RB": coulomb.SLIP}
+    uncaptured = "touchdown_RB [LF=slide,LB=slide0,RB=slide] -> LF:slip+LB:slip+RB:slip/LF+RB onset LB"
+    kicked = coulomb._numeric_reset(h, ("branch", impl.mode, uncaptured), impl.branch(uncaptured).reset)(x, p)
+    assert coulomb._slowed_slides(h, kicked, p, slipping, stance) == (
+        "LF and RB would slide on below the capture speed 1 mm/s (LF at 0.124 mm/s, RB at 0.462 mm/s; "
+        "a capture could not fire)")
