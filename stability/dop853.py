@@ -52,13 +52,18 @@ def _combination(coefficients, terms):
 EXPAND_MAX_INSTRUCTIONS = 2000
 
 
+def small_sx(*functions: ca.Function) -> bool:
+    """Every function an SX function, at most EXPAND_MAX_INSTRUCTIONS instructions in all."""
+    return all(g.class_name() == "SXFunction" for g in functions) and \
+        sum(g.n_instructions() for g in functions) <= EXPAND_MAX_INSTRUCTIONS
+
+
 def _expanded(fn: ca.Function, *inner: ca.Function, compile: str | None = "never") -> ca.Function:
     """``fn`` as one SX function if every function it calls (``inner``) is a small SX function,
     then compiled under the policy ``compile`` (:mod:`stability.compiled`; "auto" compiles it
     from AUTO_MIN_INSTRUCTIONS on: the SLIP's fused step, 5659 instructions, 32 -> 1.8 us a call);
     else unchanged (an MX graph around its functions, compiled or not, as they are)."""
-    if all(g.class_name() == "SXFunction" for g in inner) and \
-            sum(g.n_instructions() for g in inner) <= EXPAND_MAX_INSTRUCTIONS:
+    if small_sx(*inner):
         return compile_function(fn.expand(), policy=compile)
     return fn
 

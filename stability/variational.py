@@ -38,7 +38,7 @@ import numpy as np
 from .compiled import compile_function, compile_functions
 from .function_cache import system_function, system_identity
 from .dop853 import (ERROR_EXPONENT as _ORDER_EXPONENT, MAX_FACTOR as _MAX_FACTOR, MIN_FACTOR as _MIN_FACTOR,
-                     EXPAND_MAX_INSTRUCTIONS, N_STAGES, SAFETY as _SAFETY, DOP853Functions, SensitivityStep, error_norm)
+                     N_STAGES, SAFETY as _SAFETY, DOP853Functions, SensitivityStep, error_norm, small_sx)
 from .map_value import EVENT_TIME_STEP, MapError, MapValue, check_sequence
 from .system import Buffered, HybridSystem, ModeSequence, Section, _identifier, as_vector, identity_reset
 
@@ -107,7 +107,7 @@ class _ModeFunctions:
         key = ("fused", columns, n_par)
         if key not in self._sensitivities:
             fn = None
-            if self.closed_form is False and _small_sx(self.value.fn, self.derivatives.fn):
+            if self.closed_form is False and small_sx(self.value.fn, self.derivatives.fn):
                 step = DOP853Functions(self.value.fn, dense=False).step.fn           # expanded, in the VM
                 sens = SensitivityStep(self.derivatives.fn, columns, n_par).fn.fn
                 nx, npar = step.size1_in(0), step.size1_in(3)
@@ -138,11 +138,6 @@ def _unconverged(tr, history, what: str | None = None) -> str:
         text += (f"; the guard keeps its sign while its rate changes sign: it grazes zero without crossing near "
                  f"t = {t_best:.9g} s (closest |g| = {abs(g_best):.3g}), so this event may not exist here")
     return text
-
-
-def _small_sx(*functions: ca.Function) -> bool:
-    return all(f.class_name() == "SXFunction" for f in functions) and \
-        sum(f.n_instructions() for f in functions) <= EXPAND_MAX_INSTRUCTIONS
 
 
 class _TransitionFunctions:

@@ -295,7 +295,7 @@ def cmd_simulate(args) -> int:
 
 
 def cmd_robustness(args) -> int:
-    from studies.jobs.robustness import format_robustness, pick_perturbations, run_robustness
+    from studies.jobs.robustness import check_options, format_robustness, run_robustness
 
     model = _model(args)
     params = model.resolve(parse_sets(args.set))
@@ -308,15 +308,10 @@ def cmd_robustness(args) -> int:
             max_sizes[name.strip()] = float(value)
         except ValueError:
             raise UsageError(f"--max {item!r}: SIZE must be a number") from None
-    try:   # bad names and sizes: exit 2 before any orbit
-        pick_perturbations(model, args.perturb, max_sizes)
+    try:   # bad names, sizes or counts: exit 2 before any orbit
+        check_options(model, args.perturb, max_sizes, args.returns, args.tol, args.bisections)
     except ValueError as exc:
         raise UsageError(str(exc)) from None
-    for flag, value, ok in (("--returns", args.returns, args.returns >= 1), ("--tol", args.tol, args.tol > 0),
-                            ("--bisections", args.bisections, args.bisections >= 0)):
-        if not ok:
-            raise UsageError(f"{flag} must be {'> 0' if flag == '--tol' else '>= 1' if flag == '--returns' else '>= 0'}, "
-                             f"got {value}")
     print(f"tripedal: {model.name}: the orbit ({model.solve.description}), then per perturbation and sign a "
           f"bisection of {args.returns}-return simulations", file=sys.stderr)
     result, files = run_robustness(model, params, args.out, names=args.perturb, max_sizes=max_sizes,

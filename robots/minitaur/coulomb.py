@@ -539,6 +539,7 @@ class _Event:
             # outcome holds only if the kicked state still satisfies its labels (measured: a
             # 2 mm/s kick moved the torques by 0.8 N m and put a sticking toe at 1.05 of its cone)
             kicked = _numeric_reset(h, ("branch", self.mode, name), self.branch(name).reset)(x, p)
+            slowed = None
             for _ in range(len(labels)):
                 # a slipping toe the kick leaves at rest (at or below STICK_SPEED) is captured in
                 # the same reset (the threshold rule of the module docstring: it then sticks, and
@@ -549,7 +550,9 @@ class _Event:
                 labels = {l: (STICK if l in slow else lab) for l, lab in labels.items()}
                 name = branch_name(labels)
                 kicked = _numeric_reset(h, ("branch", self.mode, name), self.branch(name).reset)(x, p)
-            reason = _inconsistency(h, kicked, p, labels, stance) or _slowed_slides(h, kicked, p, labels, stance)
+            else:   # still toes left slow after capturing every toe once: name them
+                slowed = _slowed_slides(h, kicked, p, labels, stance)
+            reason = _inconsistency(h, kicked, p, labels, stance) or slowed
             if reason is not None:
                 raise OutcomeUndefined(f"after the slip-onset kick of {'+'.join(onsets)}, {reason}: "
                                        f"the onset rule is not consistent here")

@@ -50,19 +50,25 @@ def pick_perturbations(model: Model, names: Sequence[str] | None = None,
     return out
 
 
-def robustness_study(model: Model, params: Mapping[str, float], *, names: Sequence[str] | None = None,
-                     max_sizes: Mapping[str, float] | None = None, returns: int = DEFAULT_RETURNS,
-                     tol: float = DEFAULT_TOL, bisections: int = DEFAULT_BISECTIONS, confirm: int = 1,
-                     orbit=None, progress: bool = False) -> dict:
-    """The study's result (see the module docstring). ``orbit``: a FixedPoint at ``params`` to
-    use instead of solving for one. Raises NoFixedPoint / SimulationError when there is no orbit."""
+def check_options(model: Model, names=None, max_sizes=None, returns: int = DEFAULT_RETURNS,
+                  tol: float = DEFAULT_TOL, bisections: int = DEFAULT_BISECTIONS) -> list[Perturbation]:
+    """The chosen perturbations, after checking every option (ValueError naming the bad one)."""
     if returns < 1:
         raise ValueError(f"--returns must be >= 1, got {returns}")
     if not tol > 0:
         raise ValueError(f"--tol must be > 0, got {tol}")
     if bisections < 0:
         raise ValueError(f"--bisections must be >= 0, got {bisections}")
-    chosen = pick_perturbations(model, names, max_sizes)
+    return pick_perturbations(model, names, max_sizes)
+
+
+def robustness_study(model: Model, params: Mapping[str, float], *, names: Sequence[str] | None = None,
+                     max_sizes: Mapping[str, float] | None = None, returns: int = DEFAULT_RETURNS,
+                     tol: float = DEFAULT_TOL, bisections: int = DEFAULT_BISECTIONS, confirm: int = 1,
+                     orbit=None, progress: bool = False) -> dict:
+    """The study's result (see the module docstring). ``orbit``: a FixedPoint at ``params`` to
+    use instead of solving for one. Raises NoFixedPoint / SimulationError when there is no orbit."""
+    chosen = check_options(model, names, max_sizes, returns, tol, bisections)
     fp = orbit if orbit is not None else find_orbit(model, params, check=False)
     p = model.vector(params)
     result = {
