@@ -51,13 +51,15 @@ Rules where rigid Coulomb friction is silent (stated, since the law is not uniqu
   along its sticking force, s = -lambda_t,stick / |lambda_t,stick| (at the cone boundary the
   friction saturates in the direction it was pushing). The reset gives the toe that slip
   velocity, ONSET_SPEED s (2 mm/s, above the capture speed so that a toe which then slows down
-  is captured, never passes through zero speed), by the smallest impulse that keeps every other
-  contact toe's constraint (energy change ~ 1/2 m_eff ONSET_SPEED^2 ~ 1e-7 J). From there the friction
+  is captured, never passes through zero speed), by the smallest impulse that leaves every
+  other contact toe's velocity as it was: sticking toes at rest, sliding toes at their slip
+  velocity (energy change ~ 1/2 m_eff ONSET_SPEED^2 ~ 1e-7 J). From there the friction
   is mu lambda_n against the actual slip velocity. The onset is admissible only if the toe
   then accelerates along s (force.py checks it before the kick), and the kicked state is
   checked again: the kick's velocity moves the controller's torques through its damping terms
-  (0.8 N m for a 2 mm/s kick, measured), so if a contact toe is then pulled or a sticking one
-  is outside its cone, the outcome is undefined and the run stops naming it.
+  (0.8 N m for a 2 mm/s kick, measured), so a sticking toe near its cone may be pushed outside
+  it (it then starts to slide too: the coupled onsets below), and if a contact toe is pulled
+  the outcome is undefined and the run stops naming it.
 * **Return to stick (slip -> stick).** The slip speed reaching zero is two conditions in 3-D
   and the direction is undefined there. The rule: the toe is captured when its slip speed falls
   to STICK_SPEED (1 mm/s), by a plastic tangential impulse that stops it while every other toe
@@ -84,18 +86,29 @@ Rules where rigid Coulomb friction is silent (stated, since the law is not uniqu
   Coulomb to (1e-7 / 1e-4)^2 = 1e-6 relative above the onset speed; the regularisation only
   keeps the vector field finite should a slip speed pass through zero.
 
-* **A slipping toe the onset kick leaves at rest.** The kick keeps only the normal row of a
-  slipping toe, so its tangential velocity moves with the kick; one it leaves at or below
+* **A slipping toe a reset leaves at rest.** Stopping a sticking toe that was at rest but not
+  exactly (slower than STICK_SPEED), in the reset of an outcome, keeps only the normal row of a
+  slipping toe, so its tangential velocity moves with that impulse; one it leaves at or below
   STICK_SPEED is at rest by the threshold rule above and is captured in the same reset (it then
-  sticks, and the kicked state's check holds it to its cone). Without this it could never be
+  sticks, and the reset state's check holds it to its cone). Without this it could never be
   captured (its guard |u_t|^2 - STICK_SPEED^2 would start on its firing side) and would slow into
   the slip direction's regularisation, a viscous law of time constant ~1e-10 s: measured (Dec 22
-  2026) as stalls of 200000 steps of 2e-10 s at mu = 1.0, 1.5 and on the pushed mu = 3 orbit.
+  2026) as stalls of 200000 steps of 2e-10 s at mu = 1.0, 1.5 and on the pushed mu = 3 orbit,
+  where the onset kick then kept only the slipping toes' normal rows too (it keeps their whole
+  velocity now), and at mu = 0.8 after stopping RB at 0.3 mm/s left LF sliding at 0.73 mm/s.
 
-What is not covered: simultaneous slip onsets of two toes after one event (their sticking forces
-are coupled), and impacts or force levels with no consistent outcome or several that the stick
-preference does not decide; they stop the simulation with a named failure (OutcomeUndefined)
-rather than guess.
+* **Coupled slip onsets.** Several toes may start to slide from rest at one event: the force
+  level finds them together (robots.contact.force: each slides along its sticking force with
+  every onset toe sticking), and the kick gives each its onset velocity in one reset. The kick
+  itself can also put a sticking toe outside its cone (through the controller's damping terms,
+  above); that toe, which was at its cone to within a few per cent, then starts to slide in the
+  same reset, by the same coupled rule from the state before the kick. ``choose`` repeats the
+  two settlements (capture of toes left at rest, onset of toes pushed outside their cones) until
+  the kicked state satisfies its labels; each pass moves one toe one way, so it ends.
+
+What is not covered: impacts or force levels with no consistent outcome or several that the
+stick preference does not decide, and kicked states in which a toe would be pulled; they stop the
+simulation with a named failure (OutcomeUndefined) rather than guess.
 
 Mode names: ``"<contact toes>/<stance legs>"``, a contact toe written ``LEG:stick`` or
 ``LEG:slip`` (``"LF:stick+RB:slip/LF+RB"``), ``air`` / ``swing`` for empty sets and ``flight``
@@ -122,7 +135,11 @@ STICK_SPEED = 1.0e-3          #: m/s, a slipping toe this slow is captured; slow
 ONSET_SPEED = 2.0e-3          #: m/s, the slip speed a toe is given at slip onset (> STICK_SPEED)
 SLIP_REGULARISATION = 1.0e-7  #: m/s, eta of the slip direction u_t / sqrt(|u_t|^2 + eta^2)
 IMPACT_REST_SPEED = 1.0e-5    #: m/s, a toe sliding into an impact slower than this: outcome undefined
-GRAZING_SPEED = 1e-8          #: m/s, a toe at the ground leaving slower than this is a force-level candidate
+#: m/s, a toe at the ground leaving slower than this is a force-level candidate, and one this slow
+#: at the ground lands with the toe that touches down (measured: 1e-8 let two sliding toes at
+#: z = 0 rising at 0.3 and 0.6 um/s, their free acceleration downwards, re-fire their touchdowns
+#: in turn, 800 identity events at t = 1.0963 s, mu = 1.0)
+GRAZING_SPEED = 1e-5
 TOGETHER_GAP = 1e-9           #: m, an air toe this close to the ground lands with the one that touches down
 SOLVE_TOL = 1e-9              #: relative tolerance of the impact and force-level consistency checks
 #: Marks a branch whose outcome the stick preference chose among several consistent ones.
@@ -284,13 +301,15 @@ def _impact_solve(h, x, p, stick, slide, slide0=(), fixed=None, post=None):
 
 def _targeted_velocity(h, x, rows_target, stick_for_rank):
     """x with v changed by the least-kinetic-energy impulse through the given toe rows so that
-    each listed toe row velocity takes its target: [(leg, axes, target 3-vector)]."""
+    each listed toe row velocity takes its target: [(leg, axes, target 3-vector, or None: the
+    toe's velocity at x, kept)]."""
     q, v = h.split(x)
     tree = cd.joint_tree(h.pin_model)
     kin = cd.point_kinematics_sx(tree, cd._point_frames(h.pin_model, toe_frame_ids(h.pin_model, list(h.legs))), q, v)
     rows, targets = [], []
     for leg, axes, target in rows_target:
-        jac = kin[h.legs.index(leg)][2]
+        _, vel, jac, _ = kin[h.legs.index(leg)]
+        target = vel if target is None else target
         for k in axes:
             rows.append(jac[k, :]); targets.append(target[k])
     A = ca.vertcat(*rows)
@@ -303,7 +322,10 @@ def _targeted_velocity(h, x, rows_target, stick_for_rank):
 def _onset_kick(h, x, p, labels, stance, onsets):
     """The slip-onset reset: each toe of ``onsets`` (sticking in ``labels``) is given the slip
     velocity ONSET_SPEED s, s = -lambda_t,stick / |lambda_t,stick| (its sticking force in
-    ``labels``); every other contact toe keeps its constraint (stick: 3 rows, slip: normal)."""
+    ``labels``); every other contact toe keeps its velocity (sticking: at rest; slipping: its
+    slip velocity, so no other toe is slowed to the capture speed or sped up by the kick;
+    measured: keeping only their normal rows, two simultaneous kicks of LB and RB at mu = 1.0
+    slowed each other's toe in turn, 800 events at one instant)."""
     _, lam, _ = dynamics(h, x, p, labels, stance)
     contact = _contact_legs(h, labels)
     rows = []
@@ -316,9 +338,8 @@ def _onset_kick(h, x, p, labels, stance, onsets):
         elif labels[leg] == STICK:
             rows.append((leg, (0, 1, 2), ca.DM.zeros(3)))
         else:
-            rows.append((leg, (2,), ca.DM.zeros(3)))
-    stick = tuple(l for l in contact if labels[l] == STICK and l not in onsets)
-    return _targeted_velocity(h, x, rows, stick)
+            rows.append((leg, (0, 1, 2), None))
+    return _targeted_velocity(h, x, rows, tuple(contact))
 
 
 def _capture(h, x, p, labels, leg):
@@ -424,23 +445,45 @@ def _numeric_reset(h, key, build):
     return lambda x, p: np.asarray(fn(x, p), dtype=float).reshape(-1)
 
 
-def _inconsistency(h, x, p, labels, stance) -> str | None:
-    """None if at state x the forces of the mode (``labels``, ``stance``) satisfy its labels (no
-    contact toe pulled, every sticking toe inside the cone, to SOLVE_TOL of the weight);
-    otherwise what fails."""
+def _numeric_forces(h, labels, stance):
+    """Numeric (x, p) -> the contact forces [N] of the mode (``labels``, ``stance``), one row
+    (x, y, z; world; on the robot) per contact toe in model leg order."""
     def make():
         xs, ps = ca.SX.sym("x", h.nq + h.nv), ca.SX.sym("p", len(h.parameters))
         return ca.Function("coulomb_forces", [xs, ps], [dynamics(h, xs, ps, labels, stance)[1]])
-    lam = np.asarray(h._cached(("coulomb_forces", mode_name(labels, stance, h.legs)), make)(x, p),
-                     dtype=float).reshape(-1, 3)
+    fn = h._cached(("coulomb_forces", mode_name(labels, stance, h.legs)), make)
+    return lambda x, p: np.asarray(fn(x, p), dtype=float).reshape(-1, 3)
+
+
+def _violations(h, x, p, labels, stance) -> list[tuple[str, str, float]]:
+    """(leg, "pulled" | "outside", value) of each contact toe whose force in the mode (``labels``,
+    ``stance``) at state x breaks its label, to SOLVE_TOL of the weight: a normal force [N] below
+    zero, or a sticking toe outside its cone (value |F_t| / (mu F_n)); model leg order."""
+    lam = _numeric_forces(h, labels, stance)(x, p)
     mu = float(h.parameter(p, "friction"))
     tol = SOLVE_TOL * h.params.total_mass_kg * h.params.gravity_m_s2
+    out = []
     for j, leg in enumerate(_contact_legs(h, labels)):
         if lam[j, 2] < -tol:
-            return f"{leg} would be pulled (normal force {lam[j, 2]:.3g} N)"
-        if labels[leg] == STICK and np.hypot(lam[j, 0], lam[j, 1]) > mu * lam[j, 2] + tol:
-            return (f"{leg} would stick outside the cone (|F_t| / (mu F_n) = "
-                    f"{np.hypot(lam[j, 0], lam[j, 1]) / (mu * lam[j, 2]):.4g})")
+            out.append((leg, "pulled", float(lam[j, 2])))
+        elif labels[leg] == STICK and np.hypot(lam[j, 0], lam[j, 1]) > mu * lam[j, 2] + tol:
+            out.append((leg, "outside", float(np.hypot(lam[j, 0], lam[j, 1]) / (mu * lam[j, 2]))))
+    return out
+
+
+def _outside_cone(h, x, p, labels, stance) -> tuple[str, ...]:
+    """The sticking toes whose sticking force at state x lies outside the friction cone."""
+    return tuple(leg for leg, kind, _ in _violations(h, x, p, labels, stance) if kind == "outside")
+
+
+def _inconsistency(h, x, p, labels, stance) -> str | None:
+    """None if at state x the forces of the mode (``labels``, ``stance``) satisfy its labels (no
+    contact toe pulled, every sticking toe inside the cone, to SOLVE_TOL of the weight);
+    otherwise what fails (the first such toe)."""
+    for leg, kind, value in _violations(h, x, p, labels, stance):
+        if kind == "pulled":
+            return f"{leg} would be pulled (normal force {value:.3g} N)"
+        return f"{leg} would stick outside the cone (|F_t| / (mu F_n) = {value:.4g})"
     return None
 
 
@@ -523,39 +566,62 @@ class _Event:
         stance = self.next_stance()
         labels, preferred = force_level(h, x1, p, candidates, stance, where)
         preferred = preferred or impact_preferred
+        # toes that start to slide from rest (one or several: force.py's onset rule couples them,
+        # each sliding along its sticking force with every onset toe sticking, as _onset_kick does)
         onsets = _resting_slides(h, x1, p, labels, stance)
-        if len(onsets) > 1:
-            raise OutcomeUndefined(f"{where}: toes {list(onsets)} start to slide from rest together "
-                                   f"(coupled slip onsets are not modelled)")
-        def branch_name(labels):
+        def branch_name(labels, onsets):
             name = self.name + ("" if impact is None else f" [{_impact_code(impact)}]")
             name += f" -> {mode_name(labels, stance, h.legs)}"
             name += f" onset {'+'.join(onsets)}" if onsets else ""
             return name + (f" {PREFERRED}" if preferred else "")
 
-        name = branch_name(labels)
-        if onsets:
-            # the kick's velocity changes the controller's torques (its damping terms): the
-            # outcome holds only if the kicked state still satisfies its labels (measured: a
-            # 2 mm/s kick moved the torques by 0.8 N m and put a sticking toe at 1.05 of its cone)
-            kicked = _numeric_reset(h, ("branch", self.mode, name), self.branch(name).reset)(x, p)
-            slowed = None
-            for _ in range(len(labels)):
-                # a slipping toe the kick leaves at rest (at or below STICK_SPEED) is captured in
-                # the same reset (the threshold rule of the module docstring: it then sticks, and
-                # the check below holds it to its cone); else it could never be captured
-                slow = _resting_slides(h, kicked, p, labels, stance)
-                if not slow:
-                    break
+        name = branch_name(labels, onsets)
+        if labels:
+            name = self._settle(x, p, labels, onsets, stance, branch_name)
+        return name
+
+    def _settle(self, x, p, labels, onsets, stance, branch_name):
+        """The branch name whose reset state satisfies its labels. The reset stops the toes that
+        stick (exactly, a plastic impulse: zero for toes already at rest) and kicks the onset
+        toes; both impulses move the tangential velocity of every slipping toe (only its normal
+        row is kept) and the controller's torques through its damping terms (measured: a 2 mm/s
+        kick moved them by 0.8 N m and put a sticking toe at 1.035 of its cone; stopping RB at
+        0.3 mm/s after an impact left LF sliding at 0.73 mm/s). The reset state can break the
+        labels two ways, each settled in the same reset by the module's rules:
+
+        * a slipping toe left at rest (at or below STICK_SPEED) is captured (the threshold rule:
+          it then sticks); else it could never be captured and would slow into the slip
+          direction's regularisation (a stall);
+        * a sticking toe pushed outside its cone starts to slide with the onset toes (a coupled
+          onset: every onset toe slides along its sticking force with all of them sticking, the
+          rule of robots.contact.force).
+
+        Each pass moves one or more toes slip -> stick or stick -> onset, and onset toes leave
+        the kick at ONSET_SPEED, so the passes end; what is still inconsistent is named."""
+        h = self.h
+        reset = lambda name: _numeric_reset(h, ("branch", self.mode, name), self.branch(name).reset)(x, p)
+        name = branch_name(labels, onsets)
+        after = reset(name)
+        slowed = None
+        for _ in range(2 * len(labels)):
+            slow = _resting_slides(h, after, p, labels, stance)
+            if slow:
                 labels = {l: (STICK if l in slow else lab) for l, lab in labels.items()}
-                name = branch_name(labels)
-                kicked = _numeric_reset(h, ("branch", self.mode, name), self.branch(name).reset)(x, p)
-            else:   # still toes left slow after capturing every toe once: name them
-                slowed = _slowed_slides(h, kicked, p, labels, stance)
-            reason = _inconsistency(h, kicked, p, labels, stance) or slowed
-            if reason is not None:
-                raise OutcomeUndefined(f"after the slip-onset kick of {'+'.join(onsets)}, {reason}: "
-                                       f"the onset rule is not consistent here")
+            else:
+                outside = _outside_cone(h, after, p, labels, stance)
+                if not outside:
+                    break
+                onsets = tuple(l for l in h.legs if l in onsets or l in outside)
+                labels = {l: (SLIP if l in outside else lab) for l, lab in labels.items()}
+            name = branch_name(labels, onsets)
+            after = reset(name)
+        else:   # still not settled after moving every toe twice: name what is left
+            slowed = _slowed_slides(h, after, p, labels, stance)
+        reason = _inconsistency(h, after, p, labels, stance) or slowed
+        if reason is not None:
+            what = f"the slip-onset kick of {'+'.join(onsets)}" if onsets else "the reset's sticking impulse"
+            raise OutcomeUndefined(f"{self.mode}.{self.name}: after {what}, {reason}: the outcome "
+                                   f"{name!r} is not consistent here")
         return name
 
     def _solve_impact(self, x, p):
@@ -566,7 +632,7 @@ class _Event:
         # toes landing at the same instant (coplanar toes dropped together) impact together:
         # a frictional impact of a set is not the composition of its toes' impacts
         cand = [l for i, l in enumerate(legs) if l in self.labels or l == self.leg
-                or (abs(z[i]) <= TOGETHER_GAP and vz[i] <= 0.0)]
+                or (abs(z[i]) <= TOGETHER_GAP and vz[i] <= GRAZING_SPEED)]
         v = np.asarray(x[h.nq:], dtype=float)
         res = touchdown_impact(M, _rows(J, legs, cand, 2), _tangential(J, legs, cand), v,
                                float(h.parameter(p, "friction")), slip_speed_tol=IMPACT_REST_SPEED,

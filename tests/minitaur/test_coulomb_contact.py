@@ -198,14 +198,17 @@ def test_several_consistent_outcomes_the_stick_preference_and_the_kick_check():
     rest in both). Both are checked against Coulomb's law here, independently of the solver's own
     checks; the stick preference takes the one with LB sticking. That outcome needs RB's slip
     onset kick, and at the kicked state LB's sticking force is outside its cone (the kick moves
-    the controller's damping torques), so the event's outcome is undefined: a named stop, where
-    the run went on with LB sticking beyond its cone before the check existed."""
+    the controller's damping torques): LB then starts to slide in the same reset, a coupled onset
+    (each toe along its sticking force with both sticking, the rule of robots.contact.force).
+    Checked against Pinocchio's toe velocities after the reset (LF at rest, LB and RB sliding at
+    the onset speed along those directions, every toe on the ground) and against the forces of
+    the outcome's mode (no toe pulled, LF inside its cone). Before the coupled onset the event
+    was a named stop; before the kicked-state check the run went on with LB beyond its cone."""
     import json
     from pathlib import Path
 
     from robots.contact._core import stick_preferred
     from robots.contact.force import contact_forces
-    from stability.system import OutcomeUndefined
 
     data = json.loads((Path(__file__).parent / "data" / "coulomb_nonunique_capture.json").read_text())
     model = get_model("minitaur", contact="coulomb")
@@ -240,8 +243,28 @@ def test_several_consistent_outcomes_the_stick_preference_and_the_kick_check():
                 assert np.hypot(*s.lam_t[i]) == pytest.approx(mu * s.lam_n[i], rel=1e-9)
                 assert float(s.lam_t[i] @ acc[i, :2]) <= 1e-9
     assert res.solutions[stick_preferred(res.solutions)].labels == ("stick", "stick", "slide")
-    with pytest.raises(OutcomeUndefined, match=r"slip-onset kick of RB, LB would stick outside the cone"):
-        event.choose(x, p)
+    name = event.choose(x, p)
+    assert name == "stick_RB -> LF:stick+LB:slip+RB:slip/LF onset LB+RB stick-preferred"
+    reset = lambda n: coulomb._numeric_reset(h, ("branch", impl.mode, n), impl.branch(n).reset)(x, p)
+    held = reset("stick_RB -> LF:stick+LB:stick+RB:stick/LF")    # the state the onsets start from
+    lam_stick = coulomb._numeric_forces(h, {l: coulomb.STICK for l in legs}, stance)(held, p)
+    after = reset(name)
+    data_pin = h.pin_model.createData()
+    pin.forwardKinematics(h.pin_model, data_pin, after[:h.nq], after[h.nq:])
+    pin.updateFramePlacements(h.pin_model, data_pin)
+    u = np.array([pin.getFrameVelocity(h.pin_model, data_pin, toe_frame_ids(h.pin_model, [leg])[0],
+                                       pin.LOCAL_WORLD_ALIGNED).linear for leg in legs])
+    assert np.abs(u[0]).max() < 1e-9 and np.abs(u[:, 2]).max() < 1e-9
+    for i in (1, 2):        # LB, RB: the onset speed, along minus their sticking force
+        assert np.hypot(*u[i, :2]) == pytest.approx(coulomb.ONSET_SPEED, rel=1e-9)
+        s_i = -lam_stick[i, :2] / np.hypot(*lam_stick[i, :2])
+        assert u[i, :2] / np.hypot(*u[i, :2]) == pytest.approx(s_i, abs=1e-9)
+    labels, stance_after = coulomb.mode_labels(name.split(" -> ")[1].split(" ")[0])
+    assert coulomb._violations(h, after, p, labels, stance_after) == []
+    # the kick of RB alone leaves LB sticking outside its cone (what the coupled onset settles)
+    alone = reset("stick_RB -> LF:stick+LB:stick+RB:slip/LF onset RB stick-preferred")
+    assert [(leg, kind) for leg, kind, _ in coulomb._violations(
+        h, alone, p, {"LF": coulomb.STICK, "LB": coulomb.STICK, "RB": coulomb.SLIP}, stance_after)] == [("LB", "outside")]
 
 
 @pytest.mark.slow
@@ -277,16 +300,17 @@ def test_coulomb_map_jacobian_matches_finite_differences_and_saltation():
     assert relative_error(value.jacobian, saltation_jacobian(pmap, z, p, T)) < 1e-8
 
 
-def test_a_slipping_toe_the_onset_kick_leaves_at_rest_is_captured_in_the_same_reset():
+def test_the_onset_kick_changes_no_other_toe_velocity():
     """A stored state (``data/coulomb_slowed_slides.json``: the mu = 3 orbit pushed 0.94 N s
-    backwards, at RB's touchdown): the impact makes LB slide from rest, and LB's slip-onset kick,
-    which keeps only the normal rows of the slipping toes, would leave LF and RB sliding at 0.12
-    and 0.46 mm/s, below the 1 mm/s capture speed, where their capture guards start on their
-    firing side and never fire (the run then stalled: 200000 steps of 2e-10 s in the slip
-    direction's regularisation). The rule: such toes are captured in the same reset. Checked
-    against Pinocchio's toe velocities at the reset state: LF and RB at rest, LB sliding at the
-    onset speed, every toe on the ground; and against the forces of the outcome's mode: no toe
-    pulled, LF and RB inside their cones. Without the capture, ``_slowed_slides`` names the toes."""
+    backwards, at RB's touchdown): the impact makes LB slide from rest while LF and RB slide on.
+    LB's slip-onset kick gives LB the onset speed along minus its sticking force and leaves every
+    other toe's velocity as it was (sticking toes at rest, sliding toes at their slip velocity).
+    An earlier kick kept only the normal rows of the sliding toes: here it left LF and RB at 0.12
+    and 0.46 mm/s, below the 1 mm/s capture speed, where their capture guards started on their
+    firing side and never fired (the run then stalled: 200000 steps of 2e-10 s in the slip
+    direction's regularisation). Checked against Pinocchio's toe velocities before and after the
+    kick, and against the forces of the outcome's mode (no toe pulled). ``_slowed_slides`` names
+    a sliding toe below the capture speed (LB before its kick)."""
     import json
     from pathlib import Path
 
@@ -297,24 +321,27 @@ def test_a_slipping_toe_the_onset_kick_leaves_at_rest_is_captured_in_the_same_re
     h = hybrid_of(model).robot
     event = next(g for g in model.system.modes[data["mode"]].guards if g.name == data["guard"])
     name = event.choose(x, p)
-    assert name == "touchdown_RB [LF=slide,LB=slide0,RB=slide] -> LF:stick+LB:slip+RB:stick/LF+RB onset LB"
+    assert name == "touchdown_RB [LF=slide,LB=slide0,RB=slide] -> LF:slip+LB:slip+RB:slip/LF+RB onset LB"
     impl = event.choose.__self__
-    reset = coulomb._numeric_reset(h, ("branch", impl.mode, name), impl.branch(name).reset)
-    after = reset(x, p)
-    data_pin = h.pin_model.createData()
-    q, v = after[:h.nq], after[h.nq:]
-    pin.forwardKinematics(h.pin_model, data_pin, q, v)
-    pin.updateFramePlacements(h.pin_model, data_pin)
-    u = {leg: pin.getFrameVelocity(h.pin_model, data_pin, toe_frame_ids(h.pin_model, [leg])[0],
-                                   pin.LOCAL_WORLD_ALIGNED).linear for leg in ("LF", "LB", "RB")}
-    assert np.abs(u["LF"]).max() < 1e-9 and np.abs(u["RB"]).max() < 1e-9 and abs(u["LB"][2]) < 1e-9
+    reset = lambda n: coulomb._numeric_reset(h, ("branch", impl.mode, n), impl.branch(n).reset)(x, p)
+
+    def toe_velocities(state):
+        data_pin = h.pin_model.createData()
+        pin.forwardKinematics(h.pin_model, data_pin, state[:h.nq], state[h.nq:])
+        pin.updateFramePlacements(h.pin_model, data_pin)
+        return {leg: pin.getFrameVelocity(h.pin_model, data_pin, toe_frame_ids(h.pin_model, [leg])[0],
+                                          pin.LOCAL_WORLD_ALIGNED).linear for leg in ("LF", "LB", "RB")}
+    before = reset("touchdown_RB [LF=slide,LB=slide0,RB=slide] -> LF:slip+LB:stick+RB:slip/LF+RB")
+    after = reset(name)
+    u0, u = toe_velocities(before), toe_velocities(after)
+    assert np.abs(u0["LB"]).max() < 1e-9                                 # LB at rest before its kick
+    for leg in ("LF", "RB"):                                             # sliding on, untouched
+        assert np.hypot(*u0[leg][:2]) > coulomb.STICK_SPEED
+        assert np.abs(u[leg] - u0[leg]).max() < 1e-9
+    assert abs(u["LB"][2]) < 1e-9 and abs(u["LF"][2]) < 1e-9 and abs(u["RB"][2]) < 1e-9
     assert np.hypot(*u["LB"][:2]) == pytest.approx(coulomb.ONSET_SPEED, rel=1e-9)
     labels, stance = coulomb.mode_labels(name.split(" -> ")[1].split(" onset")[0])
-    assert coulomb._inconsistency(h, after, p, labels, stance) is None
-    # the same kick without the capture: LF and RB left sliding below the capture speed, named
-    slipping = {"LF": coulomb.SLIP, "LB": coulomb.SLIP, "RB": coulomb.SLIP}
-    uncaptured = "touchdown_RB [LF=slide,LB=slide0,RB=slide] -> LF:slip+LB:slip+RB:slip/LF+RB onset LB"
-    kicked = coulomb._numeric_reset(h, ("branch", impl.mode, uncaptured), impl.branch(uncaptured).reset)(x, p)
-    assert coulomb._slowed_slides(h, kicked, p, slipping, stance) == (
-        "LF and RB would slide on below the capture speed 1 mm/s (LF at 0.124 mm/s, RB at 0.462 mm/s; "
-        "a capture could not fire)")
+    assert coulomb._violations(h, after, p, labels, stance) == []
+    assert re.fullmatch(r"LB would slide on below the capture speed 1 mm/s \(LB at [0-9.e-]+ mm/s; "
+                        r"a capture could not fire\)", coulomb._slowed_slides(h, before, p, labels, stance))
+    assert coulomb._slowed_slides(h, after, p, labels, stance) is None
