@@ -140,6 +140,13 @@ class PoincareMap:
         self._jac = ca.Function("dP", [z, p, Tg], [z_next, T, ca.jacobian(z_next, z)])
         self._pjac = ca.Function("dPdp", [z, p, Tg], [z_next, T, ca.jacobian(z_next, z), ca.jacobian(z_next, p)])
 
+    @property
+    def symbolic(self) -> ca.Function:
+        """The map as a CasADi Function (z, p, T_guess) -> (z_next, T, x_events), to compose into
+        larger graphs (``stability.optimize``): CasADi differentiates it to any order, through
+        CVODES' sensitivities and the rootfinders' implicit derivatives."""
+        return self._map
+
     # -- evaluation ---------------------------------------------------------
     def _call(self, fn, z, p, durations):
         z = as_vector(z, self.section.nz, "section coordinates")

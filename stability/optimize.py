@@ -1,0 +1,496 @@
+"""Gait optimisation: the best orbit, over its section state and some parameters, whose Poincaré
+map has spectral radius <= rho_max.
+
+The decision variables are y = (z, p_f): the orbit's section coordinates z and the free
+parameters p_f (every other parameter held at its starting value). The nonlinear program, solved
+by IPOPT through CasADi's ``nlpsol``:
+
+    minimise    objective(z, p)
+    subject to  P(z, p) - z = 0                  z is a fixed point of the map (a periodic orbit)
+                S_k(J(z, p) / rho_max) >= 0      Jury's conditions: spectral radius of J <= rho_max
+                T_i(z, p) >= 0                   no segment of the mode sequence shrinks away
+                s_i dg_i/dt (x_i^-) >= 0         no event grazes its guard
+                lo <= p_f <= hi
+
+**The spectral-radius constraint** (J = dP/dz, the exact map Jacobian). The eigenvalues' moduli
+are not smooth where two multipliers meet (a real pair becoming complex), so the constraint is
+put on the coefficients of J's characteristic polynomial instead, by Jury's (Schur-Cohn)
+conditions, which are polynomials in the entries of J. With t = tr J / rho_max and
+d = det J / rho_max^2:
+
+* nz = 1: 1 - (J / rho_max)^2 >= 0;
+* nz = 2: 1 - d >= 0, 1 - t + d >= 0, 1 + t + d >= 0 (the stability triangle).
+
+Each set is *exactly* {J : spectral radius <= rho_max} (an iff, boundary included: the closed
+triangle is where both roots of z^2 - t z + d lie in the closed unit disk), so the optimum is not
+made conservative, and the condition that binds names what reaches the circle: a real multiplier
+at +rho_max or -rho_max, or (nz = 2, 1 - d) a complex pair. Section dimensions above 2 are not
+covered yet (ValueError): Jury's conditions grow quickly with the degree, and the robot's
+20-coordinate map would want a Stein formulation (X > 0 with (J/rho)^T X (J/rho) - X < 0).
+Whatever the formulation, :func:`verify_optimum` recomputes the multipliers the ordinary way.
+
+**Derivatives.** The map is the CVODES route of :mod:`stability.poincare`, a CasADi graph through
+CVODES and the event rootfinders, so J is its exact Jacobian; the gradient of S_k needs dJ/d(z, p),
+the map's second derivatives, and CasADi differentiates the graph once more (the sensitivities'
+own sensitivities, the rootfinders' implicit derivatives again): exact, not finite differences.
+:func:`constraint_gradient_check` compares them with central differences of the exact
+Jacobians of the *other* route (the variational equations, :mod:`stability.variational`). IPOPT
+uses its limited-memory (L-BFGS) approximation of the Lagrangian's Hessian, so no third
+derivatives are needed.
+
+**The mode sequence is held** at the starting orbit's: the map is evaluated along it, and the
+duration and transversality constraints keep it what the flow does; when one of them binds, the
+optimum sits where the sequence would change and the result names that constraint. A guard
+*outside* the sequence firing first is not a constraint here; :func:`verify_optimum` finds it by
+simulating from the optimum.
+
+**Scaling.** IPOPT sees y in units of each variable's starting magnitude: z = z0 + s_z u,
+p_f = p0_f + s_p v, s = |start value| (1 in the variable's own unit where the start is 0); the
+fixed-point residual is scaled by s_z, the durations and guard rates by their starting values.
+
+The objective is any scalar CasADi expression of (z, p) (:class:`Objective`); this module
+offers :func:`distance_objective`, the nearest orbit to the start in the scaled norm above.
+Nothing here knows what a parameter means; the study names them (``studies.jobs.optimize``).
+"""
+from __future__ import annotations
+
+import math
+import os
+import statistics
+import sys
+import time
+from collections.abc import Callable, Sequence
+from contextlib import contextmanager
+from dataclasses import dataclass, field
+
+import casadi as ca
+import numpy as np
+
+from .checks import decay_rate
+from .fixed_points import fixed_point
+from .floquet import floquet_multipliers, max_modulus
+from .orbit import NoFixedPoint, section_points
+from .poincare import poincare_map, quiet_casadi
+from .simulate import SimulationError
+from .system import HybridSystem, ModeSequence, Section, as_vector
+
+__all__ = ["Objective", "Optimum", "OrbitNLP", "constraint_gradient_check", "distance_objective",
+           "jury_conditions", "optimize_orbit", "variable_scale", "verify_optimum"]
+
+#: A scaled inequality below this counts as active at the optimum (or, negative, as violated).
+ACTIVE_TOL = 1e-6
+#: The largest scaled fixed-point residual |P(z) - z| / s_z of a feasible optimum.
+FEASIBILITY_TOL = 1e-8
+
+
+@dataclass(frozen=True)
+class Objective:
+    """What the optimiser minimises: ``expression(z, p)``, a scalar CasADi expression of the
+    section coordinates z and the *full* parameter vector p (both MX), differentiable by CasADi
+    (it may call the map: ``OrbitNLP`` passes the same z and p the constraints use)."""
+
+    name: str
+    description: str
+    expression: Callable[[ca.MX, ca.MX], ca.MX]
+
+
+def variable_scale(values) -> np.ndarray:
+    """|v| per entry, 1 (in the entry's own unit) where v = 0: the unit of a relative change."""
+    v = np.abs(np.asarray(values, dtype=float).reshape(-1))
+    return np.where(v > 0, v, 1.0)
+
+
+def distance_objective(z0, p0, free: Sequence[int], *, state_weight: float = 1.0) -> Objective:
+    """Half the squared scaled distance to the start: 0.5 * (sum_k ((p_k - p0_k) / s_k)^2 over the
+    free parameters + state_weight * sum_j ((z_j - z0_j) / s_j)^2), s = |start value| (1 where it
+    is 0): relative changes, so parameters of different units are compared fairly."""
+    if not (math.isfinite(state_weight) and state_weight >= 0):
+        raise ValueError(f"state_weight must be a finite number >= 0, got {state_weight!r}")
+    z0 = np.asarray(z0, dtype=float).reshape(-1)
+    p0 = np.asarray(p0, dtype=float).reshape(-1)
+    free = list(free)
+    sz, sp = variable_scale(z0), variable_scale(p0[free])
+
+    def expression(z, p):
+        dp = (ca.vertcat(*[p[i] for i in free]) - p0[free]) / sp
+        dz = (z - z0) / sz
+        return 0.5 * (ca.sumsqr(dp) + state_weight * ca.sumsqr(dz))
+
+    return Objective("distance", f"0.5 * (sum over the free parameters of ((p - p_start) / |p_start|)^2 + "
+                                 f"{state_weight:g} * sum over the section coordinates of ((z - z_start) / "
+                                 f"|z_start|)^2) (relative changes; a start value of 0 is scaled by 1 in its "
+                                 f"unit)", expression)
+
+
+def jury_conditions(J, rho_max: float):
+    """Jury's conditions on J / rho_max (module docstring): all >= 0 iff the spectral radius of
+    J is <= rho_max. ``J`` a NumPy array (returns a list of floats) or a CasADi matrix (returns
+    a column); nz = 1 or 2."""
+    n = J.shape[0]
+    if n == 1:
+        lam = J[0, 0] / rho_max
+        out = [1 - lam * lam]
+    elif n == 2:
+        t = (J[0, 0] + J[1, 1]) / rho_max
+        d = (J[0, 0] * J[1, 1] - J[0, 1] * J[1, 0]) / rho_max**2
+        out = [1 - d, 1 - t + d, 1 + t + d]
+    else:
+        raise ValueError(f"the spectral-radius constraint covers section dimensions 1 and 2 (Jury's "
+                         f"conditions); this section has {n} coordinates")
+    return ca.vertcat(*out) if isinstance(J, (ca.MX, ca.SX, ca.DM)) else [float(v) for v in out]
+
+
+def jury_names(nz: int) -> list[str]:
+    """What each of :func:`jury_conditions` says when it binds."""
+    if nz == 1:
+        return ["spectral_radius[the multiplier at +-rho_max]"]
+    return ["spectral_radius[a complex pair (or the product of the multipliers) at |lambda| = rho_max]",
+            "spectral_radius[a real multiplier at +rho_max]",
+            "spectral_radius[a real multiplier at -rho_max]"]
+
+
+def spectral_radius_from_jury(values, rho_max: float) -> float:
+    """The spectral radius whose Jury values (:func:`jury_conditions`) are ``values``."""
+    v = np.asarray(values, dtype=float).reshape(-1)
+    if v.size == 1:
+        return rho_max * math.sqrt(max(0.0, 1.0 - v[0]))
+    d, t = 1.0 - v[0], 0.5 * (v[2] - v[1])
+    return rho_max * float(np.abs(np.roots([1.0, -t, d])).max())
+
+
+def _guard_rate(system: HybridSystem, mode: str, guard: str) -> ca.Function:
+    """dg/dt = grad g(x) . f(x, p) just before the event, for one transition."""
+    x, p = system.symbols()
+    g = system.modes[mode].guard(guard).function(x, p)
+    f = system.modes[mode].vector_field(x, p)
+    return ca.Function("guard_rate", [x, p], [ca.jtimes(g, x, f)])
+
+
+class OrbitNLP:
+    """The nonlinear program of the module docstring, built once: CasADi functions of the scaled
+    variables y (``decode`` turns y into (z, p)), with every constraint named."""
+
+    def __init__(self, system: HybridSystem, section: Section, sequence: ModeSequence, p0, z0, durations0,
+                 free: Sequence[int], *, rho_max: float, objective: Objective,
+                 bounds: Sequence[tuple[float, float]] | None = None, integrator_options: dict | None = None):
+        if not (isinstance(rho_max, (int, float)) and math.isfinite(rho_max) and rho_max > 0):
+            raise ValueError(f"rho_max must be a finite number > 0, got {rho_max!r}")
+        self.system, self.section, self.sequence = system, section, sequence
+        self.p0 = as_vector(p0, system.np, "parameters").copy()
+        self.z0 = as_vector(z0, section.nz, "starting section point").copy()
+        self.durations0 = as_vector(durations0, len(sequence), "starting durations").copy()
+        self.free = [int(i) for i in free]
+        if not self.free or len(set(self.free)) != len(self.free) or not all(0 <= i < system.np for i in self.free):
+            raise ValueError(f"free parameter indices must be distinct and in 0..{system.np - 1}, got {self.free}")
+        self.rho_max, self.objective = float(rho_max), objective
+        nz, nf = section.nz, len(self.free)
+        jury_conditions(np.zeros((nz, nz)), 1.0)       # nz > 2: ValueError before anything is built
+        self.bounds = self._check_bounds(bounds)
+        self.z_scale, self.p_scale = variable_scale(self.z0), variable_scale(self.p0[self.free])
+        self.pmap = poincare_map(system, section, sequence, "cvodes", integrator_options)
+
+        zs, ps = ca.MX.sym("z", nz), ca.MX.sym("p", system.np)
+        z_next, T, X = self.pmap.symbolic(zs, ps, self.durations0)
+        self.map_jacobian = ca.Function("orbit_map", [zs, ps], [z_next, T, X, ca.jacobian(z_next, zs)],
+                                        ["z", "p"], ["z_next", "T", "x_events", "J"])
+        y = ca.MX.sym("y", nz + nf)
+        z, p = self._decode_symbolic(y)
+        z_next, T, X, J = self.map_jacobian(z, p)
+        rates = ca.vertcat(*[_guard_rate(system, tr.mode, tr.guard)(X[:, i], p)
+                             for i, tr in enumerate(sequence)])
+        raw = ca.Function("raw", [y], [T, rates])
+        T0, rate0 = (np.array(v).reshape(-1) for v in raw(np.zeros(nz + nf)))
+        self.duration_scale = np.where(T0 > 0, T0, 1.0)
+        self.rate_scale = np.where(rate0 != 0, rate0, 1.0)   # signed: each scaled rate starts at +1
+        jury = jury_conditions(J, self.rho_max)
+        g = ca.vertcat((z_next - z) / self.z_scale, jury, T / self.duration_scale, rates / self.rate_scale)
+        self.nlp = {"x": y, "f": objective.expression(z, p), "g": g}
+        self.n_fixed, self.n_jury = nz, jury.shape[0]
+        self.constraint_names = ([f"fixed_point[{n}]" for n in section.coordinate_names] + jury_names(nz)
+                                 + [f"positive_duration[{tr}]" for tr in sequence.transitions]
+                                 + [f"transversal[{tr}]" for tr in sequence.transitions])
+        self.lbg = np.zeros(g.shape[0])
+        self.ubg = np.concatenate([np.zeros(nz), np.full(g.shape[0] - nz, np.inf)])
+        self.jury_function = ca.Function("jury", [y], [jury, ca.jacobian(jury, y)])
+        self.evaluate = ca.Function("evaluate", [y], [z, p, z_next, T, J, g, self.nlp["f"]])
+
+    def _check_bounds(self, bounds):
+        names = [self.system.parameter_names[i] for i in self.free]
+        if bounds is None:
+            bounds = [(-np.inf, np.inf)] * len(self.free)
+        if len(bounds) != len(self.free):
+            raise ValueError(f"bounds: expected {len(self.free)} (lo, hi) pairs, got {len(bounds)}")
+        out = []
+        for name, i, (lo, hi) in zip(names, self.free, bounds):
+            lo, hi = float(lo), float(hi)
+            if math.isnan(lo) or math.isnan(hi) or lo > hi:
+                raise ValueError(f"bounds of {name}: expected lo <= hi, got ({lo}, {hi})")
+            if not lo <= self.p0[i] <= hi:
+                raise ValueError(f"bounds of {name}: the start value {self.p0[i]:g} is outside [{lo:g}, {hi:g}]")
+            out.append((lo, hi))
+        return out
+
+    def _decode_symbolic(self, y):
+        nz = self.section.nz
+        z = self.z0 + self.z_scale * y[:nz]
+        entries = [ca.MX(float(v)) for v in self.p0]
+        for k, i in enumerate(self.free):
+            entries[i] = self.p0[i] + self.p_scale[k] * y[nz + k]
+        return z, ca.vertcat(*entries)
+
+    def decode(self, y) -> tuple[np.ndarray, np.ndarray]:
+        """(z, full p) of the scaled variables ``y``."""
+        y = np.asarray(y, dtype=float).reshape(-1)
+        nz = self.section.nz
+        p = self.p0.copy()
+        p[self.free] = self.p0[self.free] + self.p_scale * y[nz:]
+        return self.z0 + self.z_scale * y[:nz], p
+
+    def encode(self, z, p_free) -> np.ndarray:
+        return np.concatenate([(np.asarray(z, float) - self.z0) / self.z_scale,
+                               (np.asarray(p_free, float) - self.p0[self.free]) / self.p_scale])
+
+    def y_bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        nz = self.section.nz
+        lo = np.concatenate([np.full(nz, -np.inf), [(b[0] - self.p0[i]) / s for b, i, s in
+                                                    zip(self.bounds, self.free, self.p_scale)]])
+        hi = np.concatenate([np.full(nz, np.inf), [(b[1] - self.p0[i]) / s for b, i, s in
+                                                   zip(self.bounds, self.free, self.p_scale)]])
+        return lo, hi
+
+
+@dataclass
+class Optimum:
+    """What :func:`optimize_orbit` found (``feasible`` False: the best IPOPT reached, and
+    ``binding`` names the constraints it could not satisfy)."""
+
+    status: str                     #: IPOPT's return status
+    feasible: bool
+    z: np.ndarray                   #: section coordinates at the optimum
+    parameters: np.ndarray          #: the full parameter vector at the optimum
+    free: list[int]
+    durations: np.ndarray           #: s, per segment of the held sequence
+    jacobian: np.ndarray
+    spectral_radius: float
+    residual: float                 #: max |P(z) - z|, section units
+    objective: float
+    objective_start: float
+    spectral_radius_start: float
+    constraints: list[dict]         #: name, kind, value, multiplier, active / violated
+    bounds: list[dict]              #: per free parameter: lo, hi, active ("lower", "upper", "")
+    binding: list[str]              #: the active (feasible) or violated (infeasible) constraints
+    iterations: list[dict] = field(default_factory=list)
+    cost: dict = field(default_factory=dict)
+
+    @property
+    def multipliers(self):
+        return floquet_multipliers(self.jacobian)
+
+    def as_dict(self) -> dict:
+        return {"status": self.status, "feasible": self.feasible, "z": self.z, "parameters": self.parameters,
+                "durations_s": self.durations, "spectral_radius": self.spectral_radius,
+                "spectral_radius_start": self.spectral_radius_start, "residual": self.residual,
+                "objective": self.objective, "objective_start": self.objective_start,
+                "multipliers": [m.as_dict() for m in self.multipliers], "constraints": self.constraints,
+                "bounds": self.bounds, "binding": self.binding, "iterations": self.iterations, "cost": self.cost}
+
+
+class _IterationLog(ca.Callback):
+    """IPOPT's per-iteration hook (CasADi's ``iteration_callback``): calls ``on_iteration`` with
+    the iterate's x, f and g."""
+
+    def __init__(self, nx: int, ng: int, on_iteration):
+        ca.Callback.__init__(self)
+        self.nx, self.ng, self.on_iteration = nx, ng, on_iteration
+        self.construct("iteration_log", {})
+
+    def get_n_in(self):
+        return ca.nlpsol_n_out()
+
+    def get_n_out(self):
+        return 1
+
+    def get_name_in(self, i):
+        return ca.nlpsol_out(i)
+
+    def get_name_out(self, i):
+        return "ret"
+
+    def get_sparsity_in(self, i):
+        name = ca.nlpsol_out(i)
+        if name == "f":
+            return ca.Sparsity.dense(1)
+        if name in ("x", "lam_x"):
+            return ca.Sparsity.dense(self.nx)
+        if name in ("g", "lam_g"):
+            return ca.Sparsity.dense(self.ng)
+        return ca.Sparsity(0, 0)
+
+    def eval(self, arg):
+        out = dict(zip([ca.nlpsol_out(i) for i in range(ca.nlpsol_n_out())], arg))
+        self.on_iteration(np.array(out["x"]).reshape(-1), float(out["f"]), np.array(out["g"]).reshape(-1))
+        return [0]
+
+
+@contextmanager
+def _quiet_casadi_but(log):
+    """CasADi's C++ dumps of the trial points IPOPT steps back from (a rootfinder that finds no
+    event there) are silenced (:func:`stability.poincare.quiet_casadi`), while ``log`` still
+    writes to the process's stderr: yields ``log`` so wrapped (None stays None)."""
+    try:
+        saved = os.dup(sys.stderr.fileno())
+    except (AttributeError, ValueError, OSError):     # no file descriptor (a captured stream)
+        yield log
+        return
+    writer = os.fdopen(saved, "w")
+
+    def speak(line):
+        real, sys.stderr = sys.stderr, writer
+        try:
+            log(line)
+        finally:
+            sys.stderr = real
+            writer.flush()
+
+    try:
+        with quiet_casadi():
+            yield None if log is None else speak
+    finally:
+        writer.close()
+
+
+def _map_seconds(nlp: OrbitNLP, repeat: int = 5) -> float:
+    """Median wall time [s] of one map value at the start (the unit of map-evaluation equivalents)."""
+    times = []
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        nlp.pmap(nlp.z0, nlp.p0, nlp.durations0)
+        times.append(time.perf_counter() - t0)
+    return statistics.median(times)
+
+
+def optimize_orbit(nlp: OrbitNLP, *, max_iter: int = 200, tol: float = 1e-10,
+                   log: Callable[[str], None] | None = None) -> Optimum:
+    """Solve ``nlp`` with IPOPT from the start (y = 0); ``log`` receives one line per iteration
+    (objective, fixed-point residual, spectral radius, free parameters)."""
+    nz, names = nlp.section.nz, [nlp.system.parameter_names[i] for i in nlp.free]
+    history: list[dict] = []
+    jury = slice(nz, nz + nlp.n_jury)
+
+    def on_iteration(y, f, g):
+        z, p = nlp.decode(y)
+        rec = {"iteration": len(history), "objective": f,
+               "fixed_point_residual": float(np.abs(g[:nz] * nlp.z_scale).max()),
+               "spectral_radius": spectral_radius_from_jury(g[jury], nlp.rho_max),
+               "z": z.tolist(), "free": dict(zip(names, p[nlp.free].tolist()))}
+        history.append(rec)
+        if on_iteration.log is not None:
+            on_iteration.log(f"iter {rec['iteration']:3d}  objective {f:.6e}  |P(z)-z| {rec['fixed_point_residual']:.2e}  "
+                f"rho {rec['spectral_radius']:.6f} (<= {nlp.rho_max:g})  "
+                + "  ".join(f"{n} = {v:.8g}" for n, v in rec["free"].items()))
+
+    on_iteration.log = log
+    callback = _IterationLog(nz + len(nlp.free), nlp.lbg.size, on_iteration)
+    opts = {"ipopt.hessian_approximation": "limited-memory", "ipopt.print_level": 0, "ipopt.sb": "yes",
+            "ipopt.tol": tol, "ipopt.constr_viol_tol": FEASIBILITY_TOL / 10, "ipopt.max_iter": int(max_iter),
+            "print_time": False, "error_on_fail": False, "iteration_callback": callback}
+    solver = ca.nlpsol("orbit_nlp", "ipopt", nlp.nlp, opts)
+    lbx, ubx = nlp.y_bounds()
+    map_seconds = _map_seconds(nlp)
+    t0 = time.perf_counter()
+    with _quiet_casadi_but(log) as speak:
+        on_iteration.log = speak
+        sol = solver(x0=np.zeros(lbx.size), lbx=lbx, ubx=ubx, lbg=nlp.lbg, ubg=nlp.ubg)
+    wall = time.perf_counter() - t0
+    stats = solver.stats()
+    y = np.array(sol["x"]).reshape(-1)
+    lam_g, lam_x = np.array(sol["lam_g"]).reshape(-1), np.array(sol["lam_x"]).reshape(-1)
+    z, p, z_next, T, g = (np.array(v).reshape(-1) for v in nlp.evaluate(y)[:4] + nlp.evaluate(y)[5:6])
+    J, f = np.array(nlp.evaluate(y)[4]), float(nlp.evaluate(y)[6])
+    f_start = float(nlp.evaluate(np.zeros(lbx.size))[6])
+    J0 = np.array(nlp.map_jacobian(nlp.z0, nlp.p0)[3])
+    constraints, violated, active = [], [], []
+    for k, name in enumerate(nlp.constraint_names):
+        equality = k < nz
+        bad = abs(g[k]) > FEASIBILITY_TOL if equality else g[k] < -ACTIVE_TOL
+        on = (not equality) and not bad and g[k] <= ACTIVE_TOL
+        constraints.append({"name": name, "kind": "equality" if equality else "inequality >= 0",
+                            "value": float(g[k]), "multiplier": float(-lam_g[k]), "active": bool(on),
+                            "violated": bool(bad)})
+        (violated if bad else active if on else []).append(name)
+    bound_records = []
+    for k, (name, i, (lo, hi)) in enumerate(zip(names, nlp.free, nlp.bounds)):
+        v = float(p[i])
+        side = ("lower" if math.isfinite(lo) and v - lo <= ACTIVE_TOL * nlp.p_scale[k] else
+                "upper" if math.isfinite(hi) and hi - v <= ACTIVE_TOL * nlp.p_scale[k] else "")
+        bound_records.append({"name": name, "lo": lo, "hi": hi, "value": v, "active": side,
+                              "multiplier": float(lam_x[nz + k])})
+        if side:
+            active.append(f"bound[{name} {'>=' if side == 'lower' else '<='} {lo if side == 'lower' else hi:g}]")
+    feasible = not violated
+    cost = {"wall_s": wall, "map_seconds": map_seconds, "map_evaluation_equivalents": wall / map_seconds,
+            "iterations": int(stats.get("iter_count", len(history))),
+            "evaluations": {k[len("n_call_"):]: int(v) for k, v in stats.items() if k.startswith("n_call_nlp")}}
+    return Optimum(str(stats.get("return_status", "")), feasible, z, p, list(nlp.free),
+                   T, J.reshape(nz, nz), max_modulus(floquet_multipliers(J.reshape(nz, nz))),
+                   float(np.abs(z_next - z).max()), f, f_start,
+                   max_modulus(floquet_multipliers(J0)), constraints, bound_records,
+                   active if feasible else violated + [b for b in active if b.startswith("bound[")],
+                   history, cost)
+
+
+def constraint_gradient_check(nlp: OrbitNLP, y, *, step: float = 1e-5, integrator: str = "variational",
+                              integrator_options: dict | None = None) -> dict:
+    """The exact gradient of Jury's conditions (CasADi's second derivatives of the CVODES map)
+    against central differences, step ``step`` in the scaled variables, of Jury's conditions of
+    the exact Jacobians of another route (``integrator``): max |exact - FD| / max(1, max |FD|)."""
+    y = np.asarray(y, dtype=float).reshape(-1)
+    exact = np.array(nlp.jury_function(y)[1])
+    other = poincare_map(nlp.system, nlp.section, nlp.sequence, integrator, integrator_options)
+    durations = np.array(nlp.evaluate(y)[3]).reshape(-1)
+
+    def jury_at(yy):
+        z, p = nlp.decode(yy)
+        return np.array(jury_conditions(other.with_jacobian(z, p, durations).jacobian, nlp.rho_max))
+
+    fd = np.empty_like(exact)
+    for j in range(y.size):
+        e = np.zeros(y.size)
+        e[j] = step
+        fd[:, j] = (jury_at(y + e) - jury_at(y - e)) / (2 * step)
+    return {"step": step, "route": integrator, "exact": exact, "finite_difference": fd,
+            "max_rel_err": float(np.abs(exact - fd).max() / max(1.0, np.abs(fd).max()))}
+
+
+def verify_optimum(system: HybridSystem, section: Section, optimum: Optimum, sequence: ModeSequence, z_start, *,
+                   rho_max: float, returns: int = 60, converge_tol: float = 1e-6, t_max: float = 10.0,
+                   integrator: str = "variational", integrator_options: dict | None = None,
+                   events_per_return: int = 20) -> dict:
+    """The optimum checked without the NLP: the orbit found again by Newton at the optimum's
+    parameters along the model's own route (``integrator``) with the engine's cross-checks, its
+    multipliers by :func:`stability.floquet.floquet_multipliers` against rho_max and the NLP's,
+    and ``returns`` returns simulated from ``z_start`` at those parameters: does the flow
+    converge to the orbit (last deviation <= ``converge_tol``, section units)?"""
+    out: dict = {"route": integrator}
+    try:
+        fp = fixed_point(system, section, optimum.parameters, optimum.z, t_max=t_max, integrator=integrator,
+                         integrator_options=integrator_options, check=True)
+    except (NoFixedPoint, SimulationError) as exc:
+        out.update(newton_ok=False, reason=f"{type(exc).__name__}: {exc}", verified=False)
+        return out
+    rho = fp.max_abs_multiplier
+    out.update(newton_ok=True, z=fp.z, z_vs_nlp_max_abs=float(np.abs(fp.z - optimum.z).max()),
+               residual=fp.residual, multipliers=[m.as_dict() for m in fp.multipliers], spectral_radius=rho,
+               spectral_radius_vs_nlp_abs=abs(rho - optimum.spectral_radius),
+               within_rho_max=bool(rho <= rho_max * (1 + 1e-7)), sequence_held=fp.sequence == sequence,
+               sequence=str(fp.sequence), checks=fp.checks)
+    zs, traj = section_points(system, section, z_start, optimum.parameters, returns, t_max_per_return=t_max,
+                              events_per_return=events_per_return)
+    deviation = np.abs(zs - fp.z).max(axis=1) if len(zs) else np.array([np.inf])
+    converged = bool(len(zs) == returns and deviation[-1] <= converge_tol)
+    out["simulation"] = {"from": np.asarray(z_start, float), "returns": returns, "reached": len(zs),
+                         "stopped": traj.reason if len(zs) < returns else "", "first_deviation": float(deviation[0]),
+                         "last_deviation": float(deviation[-1]), "converge_tol": converge_tol, "converged": converged,
+                         "fitted_rate_per_return": decay_rate(deviation, skip=max(3, returns // 2))}
+    out["verified"] = bool(out["within_rho_max"] and out["sequence_held"] and converged)
+    return out
