@@ -157,6 +157,10 @@ class Model:
     #: the robustness study's named perturbations (an apex height, a pitch, an impulse); empty:
     #: one per section coordinate (:meth:`perturbations_or_coordinates`)
     perturbations: tuple[Perturbation, ...] = ()
+    #: ``tripedal optimize``'s objectives beyond the generic ones (``distance``): name ->
+    #: (model, params, start FixedPoint, free parameter indices) -> :class:`stability.optimize.Objective`,
+    #: a CasADi expression of (z, p). Where the robot's cost of transport, heat or speed will go; none yet
+    objectives: Mapping[str, Callable[..., object]] = field(default_factory=dict)
 
     def perturbations_or_coordinates(self) -> tuple[Perturbation, ...]:
         """The model's perturbations, or one per section coordinate (size in its unit, tried up to

@@ -16,6 +16,7 @@ from .checks import cross_checks, decay_check, match_multipliers
 from .fixed_points import fixed_point, fixed_points
 from .sweep import Grid, PointResult, iter_sweep, sweep
 from .robustness import Extent, Trial, basin_extent
+from .optimize import Objective, Optimum, OrbitNLP, distance_objective, optimize_orbit, verify_optimum
 from .continuation import (Branch, BranchPoint, HomotopyFailed, HomotopyStep, PiecewiseBranch, SequenceSwitch,
                            continuation, continuation_across, homotopy)
 

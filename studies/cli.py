@@ -40,6 +40,7 @@ examples:
   tripedal export minitaur --format mjcf --out out/minitaur.xml
   tripedal crosscheck minitaur --gait tripedal-vertical --engine mujoco --hops 20
   tripedal robustness minitaur --contact pinned --out out/robustness     (largest perturbation survived)
+  tripedal optimize hopper --set kt=5 --set c=11.9 --free kt --max-spectral-radius 0.75 --out out/opt
   tripedal cache info               (compiled and built functions: where, how many, which compiler)
   tripedal bench --quick            (rerun the benchmarks, print the ratios)
 """
@@ -327,6 +328,38 @@ def cmd_robustness(args) -> int:
     return 0
 
 
+def cmd_optimize(args) -> int:
+    from studies.jobs import optimize as job
+
+    model = _model(args)
+    params = model.resolve(parse_sets(args.set))
+    try:   # bad names, values or counts: exit 2 before any orbit
+        bounds = job.parse_bounds(args.bound)
+        job.check_options(model, params, args.free, args.max_spectral_radius, args.objective, bounds,
+                      args.state_weight, args.returns, args.max_iter)
+    except ValueError as exc:
+        if isinstance(exc, ParameterError):
+            raise
+        raise UsageError(str(exc)) from None
+    print(f"tripedal: {model.name}: the start orbit ({model.solve.description}), then IPOPT over the section state "
+          f"and {', '.join(args.free)} (one line per iteration), then the checks", file=sys.stderr)
+    log = None if args.quiet else (lambda line: print(f"tripedal: optimize: {line}", file=sys.stderr, flush=True))
+    result, files = job.run_optimize(model, params, args.out, command=" ".join(["tripedal", *sys.argv[1:]]),
+                                 free=args.free, rho_max=args.max_spectral_radius, objective=args.objective,
+                                 bounds=bounds, state_weight=args.state_weight, returns=args.returns,
+                                 max_iter=args.max_iter, log=log)
+    if args.json:
+        _print_json(result)
+    else:
+        print(job.format_optimize(result))
+    print(f"tripedal: optimize: {', '.join(str(f) for f in files)}", file=sys.stderr)
+    ok, line = job.outcome(result)
+    if not ok:
+        print(f"tripedal: optimize: {line}", file=sys.stderr)
+        return EXIT_NO_ORBIT
+    return 0
+
+
 def cmd_crosscheck(args) -> int:
     from studies.jobs.crosscheck import ENGINES, CrosscheckError, format_crosscheck, run_crosscheck
 
@@ -582,6 +615,26 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true", help="print the whole result as JSON on stdout")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=cmd_robustness)
+
+    p = model_command("optimize", "the nearest gait (section state and --free parameters) whose Poincaré map has "
+                                  "spectral radius <= --max-spectral-radius, by IPOPT")
+    p.add_argument("--free", nargs="+", required=True, metavar="NAME", help="the parameters to optimise")
+    p.add_argument("--objective", default="distance",
+                   help="distance (default: the nearest gait in relative changes of the free parameters and the "
+                        "section state), or one the model offers")
+    p.add_argument("--max-spectral-radius", type=float, default=0.8, metavar="RHO",
+                   help="the largest allowed |multiplier| (default 0.8)")
+    p.add_argument("--bound", action="append", metavar="NAME=LO:HI",
+                   help="bounds of a free parameter, within what the model allows (repeatable; LO or HI may be empty)")
+    p.add_argument("--state-weight", type=float, default=1.0,
+                   help="distance: the weight of the section state's relative change (default 1)")
+    p.add_argument("--returns", type=int, default=60,
+                   help="returns simulated from the start's section point at the optimum (default 60)")
+    p.add_argument("--max-iter", type=int, default=100, help="IPOPT iterations at most (default 100)")
+    p.add_argument("--out", default="optimize", metavar="DIR", help="report.md and result.json (default ./optimize)")
+    p.add_argument("--json", action="store_true", help="print the whole result as JSON on stdout")
+    p.add_argument("--quiet", action="store_true", help="no progress lines")
+    p.set_defaults(func=cmd_optimize)
 
     p = model_command("crosscheck", "hop the robot in tripedal and in an independent engine (MuJoCo), compare "
                                     "hop by hop", "minitaur")

@@ -1,0 +1,308 @@
+"""The optimisation study (``tripedal optimize``): the best gait near a model's orbit whose
+Poincaré map has spectral radius <= rho_max, over the orbit's section state and the parameters
+named ``--free``.
+
+The start is the model's orbit at the given parameters, found as ``fixed-point`` finds it (with
+its cross-checks). The NLP is :class:`stability.optimize.OrbitNLP` (P(z, p) = z, Jury's
+conditions on the exact Jacobian, the start's mode sequence held), solved by IPOPT with one
+progress line per iteration. The free parameters are bounded by what the model declares
+(nonnegative, positive: >= 0; minimum, maximum) and by ``--bound NAME=LO:HI``.
+
+Objectives: ``distance`` (generic, :func:`stability.optimize.distance_objective`: the nearest
+gait in relative changes of the free parameters and of the section state) and whatever the
+model offers in :attr:`robots.model.Model.objectives`. The robot's cost of transport, heat and
+speed (issue 13) are not offered yet.
+
+The optimum is then checked without the NLP (:func:`stability.optimize.verify_optimum`): Newton
+along the model's own route at the optimum's parameters with the engine's cross-checks, the
+ordinary multipliers against rho_max, ``returns`` returns simulated from the start's section
+point; and the constraint's exact gradient against central differences of the other route's
+exact Jacobians (:func:`stability.optimize.constraint_gradient_check`).
+
+Writes ``DIR/result.json`` and ``DIR/report.md``.
+"""
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Mapping, Sequence
+from pathlib import Path
+
+import numpy as np
+
+from robots.model import Model, ParameterError
+from stability.map_value import MapError
+from stability.optimize import (
+    OrbitNLP,
+    constraint_gradient_check,
+    distance_objective,
+    optimize_orbit,
+    verify_optimum,
+)
+from studies.jobs.orbit import find_orbit
+from studies.store import write_json, write_text
+
+DEFAULT_RHO_MAX = 0.8
+DEFAULT_RETURNS = 60
+DEFAULT_MAX_ITER = 100
+#: issue 13's robot objectives, named in the error when asked for and not offered by the model
+NOT_YET = ("cot", "heat", "speed")
+
+
+def _distance(model: Model, params, fp, free, state_weight: float = 1.0):
+    return distance_objective(fp.z, model.vector(params), free, state_weight=state_weight)
+
+
+#: the generic objectives: name -> builder (model, params, start orbit, free indices, **options)
+GENERIC_OBJECTIVES: dict[str, Callable] = {"distance": _distance}
+
+
+def objectives_of(model: Model) -> dict[str, Callable]:
+    return {**GENERIC_OBJECTIVES, **dict(model.objectives)}
+
+
+def parse_bounds(items: Sequence[str] | None) -> dict[str, tuple[float, float]]:
+    """``NAME=LO:HI`` items (LO or HI may be empty: unbounded) -> {name: (lo, hi)}; ValueError naming a bad one."""
+    out = {}
+    for item in items or []:
+        name, sep, rng = item.partition("=")
+        lo, sep2, hi = rng.partition(":")
+        if not sep or not sep2 or not name.strip():
+            raise ValueError(f"--bound expects NAME=LO:HI, got {item!r}")
+        try:
+            lo_v = float(lo) if lo.strip() else -math.inf
+            hi_v = float(hi) if hi.strip() else math.inf
+        except ValueError:
+            raise ValueError(f"--bound {item!r}: LO and HI must be numbers") from None
+        if math.isnan(lo_v) or math.isnan(hi_v) or not lo_v < hi_v:
+            raise ValueError(f"--bound {item!r}: expected LO < HI, got {lo_v} and {hi_v}")
+        out[name.strip()] = (lo_v, hi_v)
+    return out
+
+
+def check_options(model: Model, params: Mapping[str, float], free: Sequence[str], rho_max: float,
+                  objective: str = "distance", bounds: Mapping[str, tuple[float, float]] | None = None,
+                  state_weight: float = 1.0, returns: int = DEFAULT_RETURNS,
+                  max_iter: int = DEFAULT_MAX_ITER) -> tuple[list[int], list[tuple[float, float]]]:
+    """(free parameter indices, their bounds) after checking every option: a ValueError (or the
+    model's ParameterError) naming the bad one and its value."""
+    if not (isinstance(rho_max, (int, float)) and math.isfinite(rho_max) and rho_max > 0):
+        raise ValueError(f"--max-spectral-radius must be a finite number > 0, got {rho_max}")
+    known = objectives_of(model)
+    if objective not in known:
+        later = f" ({', '.join(NOT_YET)} are robot objectives not offered yet)" if objective in NOT_YET else ""
+        raise ValueError(f"--objective {objective!r}: unknown for {model.name}; known: {', '.join(known)}{later}")
+    if not (math.isfinite(state_weight) and state_weight >= 0):
+        raise ValueError(f"--state-weight must be a finite number >= 0, got {state_weight}")
+    if returns < 1:
+        raise ValueError(f"--returns must be >= 1, got {returns}")
+    if max_iter < 1:
+        raise ValueError(f"--max-iter must be >= 1, got {max_iter}")
+    if not free:
+        raise ValueError("--free: name at least one parameter to optimise")
+    if model.section.nz > 2:
+        raise ValueError(f"{model.name}: its section has {model.section.nz} coordinates; the spectral-radius "
+                         f"constraint covers 1 and 2 so far (Jury's conditions)")
+    names = model.system.parameter_names
+    indices, out_bounds = [], []
+    for name in free:
+        try:
+            p = model.parameter(name)
+        except ParameterError as exc:
+            raise ValueError(f"--free {name}: {exc}") from None
+        if name not in names:
+            raise ValueError(f"--free {name}: not a parameter of {model.name}'s equations")
+        if p.boolean:
+            raise ValueError(f"--free {name}: a switch (true/false), not a continuous parameter")
+        if names.index(name) in indices:
+            raise ValueError(f"--free {name}: given twice")
+        indices.append(names.index(name))
+        lo = 0.0 if (p.positive or p.nonnegative) else -math.inf
+        lo = max(lo, p.minimum) if p.minimum is not None else lo
+        hi = p.maximum if p.maximum is not None else math.inf
+        user = (bounds or {}).get(name)
+        if user is not None:
+            lo, hi = max(lo, user[0]), min(hi, user[1])
+            if not lo < hi:
+                raise ValueError(f"--bound {name}={user[0]}:{user[1]}: outside what {name} may take")
+            if not lo <= params[name] <= hi:
+                raise ValueError(f"--bound {name}={user[0]}:{user[1]}: the start value {name} = {params[name]:g} "
+                                 f"is outside it")
+        out_bounds.append((lo, hi))
+    for name in bounds or {}:
+        if name not in free:
+            raise ValueError(f"--bound {name}: not a --free parameter")
+    return indices, out_bounds
+
+
+def optimize_study(model: Model, params: Mapping[str, float], *, free: Sequence[str], rho_max: float = DEFAULT_RHO_MAX,
+                   objective: str = "distance", bounds: Mapping[str, tuple[float, float]] | None = None,
+                   state_weight: float = 1.0, returns: int = DEFAULT_RETURNS, max_iter: int = DEFAULT_MAX_ITER,
+                   orbit=None, log: Callable[[str], None] | None = None) -> dict:
+    """The study's result (module docstring). ``orbit``: the start's FixedPoint at ``params``
+    instead of solving for one. Raises NoFixedPoint / SimulationError when there is no start orbit."""
+    indices, box = check_options(model, params, free, rho_max, objective, bounds, state_weight, returns, max_iter)
+    fp = orbit if orbit is not None else find_orbit(model, params)
+    p0 = model.vector(params)
+    options = {"state_weight": state_weight} if objective == "distance" else {}
+    goal = objectives_of(model)[objective](model, params, fp, indices, **options)
+    nlp = OrbitNLP(model.system, model.section, fp.sequence, p0, fp.z, fp.durations, indices, rho_max=rho_max,
+                   objective=goal, bounds=box)
+    opt = optimize_orbit(nlp, max_iter=max_iter, log=log)
+    route = {"integrator": model.solve.integrator,
+                 "integrator_options": None if model.solve.integrator_options is None
+                 else dict(model.solve.integrator_options)}
+    try:
+        gradient = constraint_gradient_check(nlp, nlp.encode(opt.z, opt.parameters[indices]),
+                                             integrator_options=route["integrator_options"])
+    except MapError as exc:    # IPOPT stopped where the other route's map fails (an infeasible end)
+        gradient = {"step": None, "route": "variational", "max_rel_err": None, "error": str(exc)}
+    check = (verify_optimum(model.system, model.section, opt, fp.sequence, fp.z, rho_max=rho_max, returns=returns,
+                            t_max=model.max_period, events_per_return=model.solve.max_events_per_return, **route)
+             if opt.feasible else None)
+    coords = model.section.coordinate_names
+    result = {
+        "model": model.name, "options": {k: str(v) for k, v in model.options.items()},
+        "objective": {"name": goal.name, "description": goal.description, "start": opt.objective_start,
+                      "optimum": opt.objective},
+        "max_spectral_radius": rho_max, "status": opt.status, "feasible": opt.feasible, "binding": opt.binding,
+        "mode_sequence": str(fp.sequence),
+        "parameters_start": dict(params),
+        "parameters_optimum": {**dict(params), **{n: float(opt.parameters[i]) for n, i in zip(free, indices)}},
+        "free": [{"name": n, "unit": model.parameter(n).unit, "start": float(p0[i]), "optimum": float(opt.parameters[i]),
+                  "change": float(opt.parameters[i] - p0[i]),
+                  "relative_change": float((opt.parameters[i] - p0[i]) / p0[i]) if p0[i] else None,
+                  "bounds": list(b), "bound_active": rec["active"]}
+                 for n, i, b, rec in zip(free, indices, box, opt.bounds)],
+        "section_start": dict(zip(coords, map(float, fp.z))),
+        "section_optimum": dict(zip(coords, map(float, opt.z))),
+        "spectral_radius_start": fp.max_abs_multiplier, "spectral_radius_optimum": opt.spectral_radius,
+        "multipliers_start": [m.as_dict() for m in fp.multipliers],
+        "multipliers_optimum": [m.as_dict() for m in opt.multipliers],
+        "fixed_point_residual": opt.residual, "period_optimum_s": float(np.sum(opt.durations)),
+        "start_checks": fp.checks, "constraints": opt.constraints, "iterations": opt.iterations, "cost": opt.cost,
+        "constraint_gradient_check": {k: gradient[k] for k in ("step", "route", "max_rel_err", "error") if k in gradient},
+        "verification": check,
+        "not_covered": ["section dimensions above 2 (the robot's map)", "the robot's objectives cot, heat, speed",
+                        "the robot's contact and hardware constraints (friction cone, torque, current)",
+                        "a guard outside the held mode sequence firing first is found by the check, not constrained"],
+    }
+    return result
+
+
+def outcome(result: dict) -> tuple[bool, str]:
+    """(success, one line): feasible and verified, or what binds / what failed."""
+    if not result["feasible"]:
+        return False, (f"infeasible: no orbit along {result['mode_sequence']} with spectral radius <= "
+                       f"{result['max_spectral_radius']:g} within the bounds; binding: {', '.join(result['binding'])} "
+                       f"(IPOPT: {result['status']}; its last point has rho = {result['spectral_radius_optimum']:.6g})")
+    v = result["verification"]
+    if not v["verified"]:
+        why = (v.get("reason") or ("the ordinary multipliers exceed rho_max" if not v["within_rho_max"] else
+               f"the flow takes another mode sequence there: {v['sequence']}" if not v["sequence_held"] else
+               f"the simulation from the start does not converge to the orbit "
+               f"(last deviation {v['simulation']['last_deviation']:.3g})"))
+        return False, f"the optimum does not verify: {why}"
+    return True, f"optimum: {_changes(result)}; rho {result['spectral_radius_start']:.6g} -> {result['spectral_radius_optimum']:.6g}"
+
+
+def _number(v) -> str:
+    return "n/a" if v is None else f"{v:.3g}"
+
+
+def _changes(result: dict) -> str:
+    return ", ".join(f"{f['name']} {f['start']:.8g} -> {f['optimum']:.8g} {f['unit']}" for f in result["free"])
+
+
+def format_optimize(result: dict) -> str:
+    _ok, line = outcome(result)
+    lines = [(f"{result['model']}: {result['objective']['name']} with spectral radius <= {result['max_spectral_radius']:g} "
+             f"along {result['mode_sequence']} (IPOPT: {result['status']})"), f"  {line}"]
+    for f in result["free"]:
+        rel = "" if f["relative_change"] is None else f" ({100 * f['relative_change']:+.4g} %)"
+        lines.append(f"  {f['name']:<14} {f['start']:.10g} -> {f['optimum']:.10g} {f['unit']}{rel}"
+                     + (f"  [at its {f['bound_active']} bound]" if f["bound_active"] else ""))
+    for name in result["section_start"]:
+        lines.append(f"  {name:<14} {result['section_start'][name]:.10g} -> {result['section_optimum'][name]:.10g} (section)")
+    lines.append(f"  spectral radius {result['spectral_radius_start']:.8g} -> {result['spectral_radius_optimum']:.8g}; "
+                 f"fixed-point residual {result['fixed_point_residual']:.3g}; binding: {', '.join(result['binding']) or 'none'}")
+    v = result["verification"]
+    if v is not None and v.get("newton_ok"):
+        s = v["simulation"]
+        lines.append(f"  check: Newton ({v['route']}) rho {v['spectral_radius']:.8g} (vs NLP {v['spectral_radius_vs_nlp_abs']:.2g}), "
+                     f"Jacobian vs FD {v['checks']['jacobian_fd_max_rel_err']:.2g}, {s['reached']} returns from the start: "
+                     f"last deviation {s['last_deviation']:.3g} ({'converged' if s['converged'] else 'NOT converged'}), "
+                     f"rate {s['fitted_rate_per_return']:.6g}")
+    c = result["cost"]
+    lines.append(f"  cost: {c['iterations']} iterations, {c['wall_s']:.3g} s = {c['map_evaluation_equivalents']:.0f} map "
+                 f"evaluations; constraint gradient vs FD {_number(result['constraint_gradient_check']['max_rel_err'])}")
+    return "\n".join(lines)
+
+
+def report_markdown(result: dict, command: str | None = None) -> str:
+    ok, line = outcome(result)
+    md = [f"# tripedal optimize: {result['model']}", ""]
+    if command:
+        md += ["```", command, "```", ""]
+    md += [f"**{'Verified optimum' if ok else 'No verified optimum'}**: {line}.", "",
+           (f"Objective `{result['objective']['name']}`: {result['objective']['description']}; "
+           f"{result['objective']['start']:.6g} at the start, {result['objective']['optimum']:.6g} at the optimum."),
+           (f"Constraint: spectral radius of the exact Poincaré-map Jacobian <= {result['max_spectral_radius']:g} "
+           f"(Jury's conditions), the orbit a fixed point, the mode sequence {result['mode_sequence']} held."), "",
+           "| | start | optimum | change |", "|---|---|---|---|"]
+    for f in result["free"]:
+        rel = "" if f["relative_change"] is None else f" ({100 * f['relative_change']:+.4g} %)"
+        md.append(f"| {f['name']} ({f['unit']}) | {f['start']:.10g} | {f['optimum']:.10g} | {f['change']:+.6g}{rel} |")
+    for name in result["section_start"]:
+        a, b = result["section_start"][name], result["section_optimum"][name]
+        md.append(f"| section {name} | {a:.10g} | {b:.10g} | {b - a:+.6g} |")
+    md.append(f"| spectral radius | {result['spectral_radius_start']:.8g} | {result['spectral_radius_optimum']:.8g} | |")
+    md += ["", (f"Fixed-point residual at the optimum (NLP): {result['fixed_point_residual']:.3g}. "
+               f"Binding: {', '.join(result['binding']) or 'none'}."), "", "## Constraints at the optimum", "",
+           "| constraint | kind | value | multiplier | active | violated |", "|---|---|---|---|---|---|"]
+    for c in result["constraints"]:
+        md.append(f"| {c['name']} | {c['kind']} | {c['value']:.3g} | {c['multiplier']:.3g} | {c['active']} | {c['violated']} |")
+    v = result["verification"]
+    md += ["", "## Checks", ""]
+    g = result["constraint_gradient_check"]
+    md.append(f"- Gradient of the spectral-radius constraint (CasADi's exact second derivatives of the CVODES map) "
+              f"vs central differences (step {g['step']:g}, scaled variables) of the {g['route']} route's exact "
+              f"Jacobians: max rel. error {_number(g['max_rel_err'])}" + (f" ({g['error']})" if g.get("error") else "") + ".")
+    if v is None:
+        md.append("- The optimum is infeasible: no verification.")
+    elif not v.get("newton_ok"):
+        md.append(f"- Newton at the optimum's parameters failed: {v['reason']}")
+    else:
+        s = v["simulation"]
+        ch = v["checks"]
+        md += [(f"- Newton along the model's route ({v['route']}) from the optimum: |z - z_NLP| = {v['z_vs_nlp_max_abs']:.3g}, "
+               f"residual {v['residual']:.3g}, mode sequence {v['sequence']} ({'held' if v['sequence_held'] else 'CHANGED'})."),
+               (f"- Ordinary multipliers (eigenvalues of that Jacobian): spectral radius {v['spectral_radius']:.10g} "
+               f"({'<=' if v['within_rho_max'] else '>'} {result['max_spectral_radius']:g}; vs the NLP's "
+               f"{v['spectral_radius_vs_nlp_abs']:.3g})."),
+               (f"- Jacobian vs central differences {ch['jacobian_fd_max_rel_err']:.3g}, vs the saltation product "
+               f"{ch['jacobian_saltation_max_rel_err']:.3g}; map vs simulation {ch['map_vs_simulation_max_abs_err']:.3g}."),
+               (f"- {s['returns']} returns simulated from the start's section point {np.round(s['from'], 10).tolist()} at "
+               f"the optimum's parameters: deviation {s['first_deviation']:.3g} after the first, {s['last_deviation']:.3g} "
+               f"after the last ({'converged' if s['converged'] else 'NOT converged'} to within {s['converge_tol']:g}); "
+               f"fitted rate per return {s['fitted_rate_per_return']:.6g}.")]
+    c = result["cost"]
+    md += ["", "## Cost", "", (f"{c['iterations']} IPOPT iterations, {c['wall_s']:.3g} s wall = "
+           f"{c['map_evaluation_equivalents']:.0f} map-evaluation equivalents (one map value: {1e3 * c['map_seconds']:.3g} ms); "
+           f"evaluations: {', '.join(f'{k} {v}' for k, v in c['evaluations'].items())}."), "",
+           "## Iterations", "", "| iteration | objective | residual | spectral radius | free parameters |",
+           "|---|---|---|---|---|"]
+    for it in result["iterations"]:
+        md.append(f"| {it['iteration']} | {it['objective']:.6e} | {it['fixed_point_residual']:.2e} | "
+                  f"{it['spectral_radius']:.8f} | {', '.join(f'{k} = {v:.8g}' for k, v in it['free'].items())} |")
+    md += ["", "## Not covered yet", ""] + [f"- {n}" for n in result["not_covered"]]
+    return "\n".join(md) + "\n"
+
+
+def run_optimize(model: Model, params: Mapping[str, float], out_dir, *, command: str | None = None,
+                 **options) -> tuple[dict, list[Path]]:
+    """The study, written to ``out_dir/result.json`` and ``out_dir/report.md``."""
+    result = optimize_study(model, params, **options)
+    out = Path(out_dir)
+    files = [write_json(out / "result.json", {**result, "command": command}),
+             write_text(out / "report.md", report_markdown(result, command))]
+    return result, files
