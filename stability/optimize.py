@@ -46,7 +46,8 @@ simulating from the optimum.
 
 **Scaling.** IPOPT sees y in units of each variable's starting magnitude: z = z0 + s_z u,
 p_f = p0_f + s_p v, s = |start value| (1 in the variable's own unit where the start is 0); the
-fixed-point residual is scaled by s_z, the durations and guard rates by their starting values.
+fixed-point residual is scaled by s_z, the durations and guard rates by their starting values,
+the objective by its starting gradient's largest entry in y (1 where that is 0).
 
 The objective is any scalar CasADi expression of (z, p) (:class:`Objective`); this module
 offers :func:`distance_objective`, the nearest orbit to the start in the scaled norm above.
@@ -204,7 +205,13 @@ class OrbitNLP:
         self.rate_scale = np.where(rate0 != 0, rate0, 1.0)   # signed: each scaled rate starts at +1
         jury = jury_conditions(J, self.rho_max)
         g = ca.vertcat((z_next - z) / self.z_scale, jury, T / self.duration_scale, rates / self.rate_scale)
-        self.nlp = {"x": y, "f": objective.expression(z, p), "g": g}
+        f = objective.expression(z, p)
+        grad0 = np.abs(np.array(ca.Function("grad_f", [y], [ca.gradient(f, y)])(np.zeros(nz + nf)))).max()
+        #: IPOPT minimises objective / objective_scale: the starting gradient's largest entry in the scaled
+        #: variables (1 where it is 0, as for the distance at its own start), so a slope of 0.02 m per unit
+        #: of a variable does not make every step tiny against the constraints
+        self.objective_scale = float(grad0) if grad0 > 1e-8 else 1.0
+        self.nlp = {"x": y, "f": f / self.objective_scale, "g": g}
         self.n_fixed, self.n_jury = nz, jury.shape[0]
         self.constraint_names = ([f"fixed_point[{n}]" for n in section.coordinate_names] + jury_names(nz)
                                  + [f"positive_duration[{tr}]" for tr in sequence.transitions]
@@ -212,7 +219,7 @@ class OrbitNLP:
         self.lbg = np.zeros(g.shape[0])
         self.ubg = np.concatenate([np.zeros(nz), np.full(g.shape[0] - nz, np.inf)])
         self.jury_function = ca.Function("jury", [y], [jury, ca.jacobian(jury, y)])
-        self.evaluate = ca.Function("evaluate", [y], [z, p, z_next, T, J, g, self.nlp["f"]])
+        self.evaluate = ca.Function("evaluate", [y], [z, p, z_next, T, J, g, f])
 
     def _check_bounds(self, bounds):
         names = [self.system.parameter_names[i] for i in self.free]
@@ -379,6 +386,7 @@ def optimize_orbit(nlp: OrbitNLP, *, max_iter: int = 200, tol: float = 1e-10,
 
     def on_iteration(y, f, g):
         z, p = nlp.decode(y)
+        f *= nlp.objective_scale
         rec = {"iteration": len(history), "objective": f,
                "fixed_point_residual": float(np.abs(g[:nz] * nlp.z_scale).max()),
                "spectral_radius": spectral_radius_from_jury(g[jury], nlp.rho_max),

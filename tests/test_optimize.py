@@ -1,0 +1,204 @@
+"""stability.optimize and ``tripedal optimize``: the nearest gait with spectral radius <= rho_max.
+
+The independent route: the hopper's multiplier is a smooth increasing function of its gain kt
+along the orbit family (c = 11.9), so the one-parameter problem's nearest stable gain is the root
+of |lambda(kt)| = rho_max, found by brentq on the multiplier of the ordinary fixed point (Newton
+on the variational route, no NLP). IPOPT must land on it."""
+import dataclasses
+import json
+
+import casadi as ca
+import numpy as np
+import pytest
+from scipy.optimize import brentq
+
+from robots.registry import get_model
+from stability import fixed_point
+from stability.optimize import (
+    Objective,
+    OrbitNLP,
+    constraint_gradient_check,
+    distance_objective,
+    jury_conditions,
+    optimize_orbit,
+    spectral_radius_from_jury,
+    verify_optimum,
+)
+from studies.cli import main
+from studies.jobs.optimize import optimize_study
+from studies.jobs.orbit import find_orbit
+
+RHO_MAX = 0.75
+START = {"kt": 5.0, "c": 11.9}
+
+
+def test_jury_conditions_hold_exactly_when_the_spectral_radius_is_within_rho_max():
+    rng = np.random.default_rng(1)
+    for n in (1, 2):
+        for _ in range(4000):
+            J = rng.normal(scale=0.8, size=(n, n))
+            rho = float(np.abs(np.linalg.eigvals(J)).max())
+            rho_max = float(rng.uniform(0.3, 1.5))
+            if abs(rho - rho_max) < 1e-9:
+                continue
+            values = jury_conditions(J, rho_max)
+            assert (min(values) >= 0) == (rho <= rho_max), (J, rho_max)
+            assert spectral_radius_from_jury(values, rho_max) == pytest.approx(rho, rel=1e-9, abs=1e-12)
+            symbolic = np.array(ca.DM(jury_conditions(ca.DM(J), rho_max))).reshape(-1)
+            np.testing.assert_allclose(symbolic, values, rtol=1e-14, atol=1e-14)
+    # on the boundary each condition says what is there: a real multiplier at +rho, at -rho, a complex pair
+    assert jury_conditions(np.diag([0.5, 0.2]), 0.5)[1] == pytest.approx(0.0, abs=1e-15)
+    assert jury_conditions(np.diag([-0.5, 0.2]), 0.5)[2] == pytest.approx(0.0, abs=1e-15)
+    assert jury_conditions(0.5 * np.array([[0.0, -1.0], [1.0, 0.0]]), 0.5)[0] == pytest.approx(0.0, abs=1e-15)
+    with pytest.raises(ValueError, match="3 coordinates"):
+        jury_conditions(np.eye(3), 1.0)
+
+
+@pytest.fixture(scope="module")
+def hopper_problem():
+    model = get_model("hopper")
+    params = model.resolve(START)
+    fp = find_orbit(model, params, check=False)
+    p0 = model.vector(params)
+    free = [model.system.parameter_names.index("kt")]
+    nlp = OrbitNLP(model.system, model.section, fp.sequence, p0, fp.z, fp.durations, free, rho_max=RHO_MAX,
+                   objective=distance_objective(fp.z, p0, free), bounds=[(0.0, np.inf)])
+    lines = []
+    opt = optimize_orbit(nlp, log=lines.append)
+    return model, params, fp, nlp, opt, lines
+
+
+def _multiplier_minus_rho(model, params, fp, kt):
+    p = model.vector({**params, "kt": kt})
+    orbit = fixed_point(model.system, model.section, p, fp.z, integrator=model.solve.integrator,
+                        integrator_options=dict(model.solve.integrator_options), check=False)
+    return orbit.max_abs_multiplier - RHO_MAX
+
+
+def test_the_nearest_stable_gain_is_the_root_of_the_multiplier(hopper_problem):
+    model, params, fp, _, opt, lines = hopper_problem
+    assert fp.max_abs_multiplier > RHO_MAX                      # the start violates the constraint
+    kt_root = brentq(lambda kt: _multiplier_minus_rho(model, params, fp, kt), 2.0, 5.0, xtol=1e-12)
+    kt_opt = opt.parameters[model.system.parameter_names.index("kt")]
+    assert opt.feasible and opt.status == "Solve_Succeeded"
+    assert kt_opt == pytest.approx(kt_root, rel=1e-7)           # measured: 4e-9 apart
+    assert opt.residual < 1e-10
+    assert opt.spectral_radius == pytest.approx(RHO_MAX, abs=1e-8)
+    # one progress line per iteration, the last at the optimum
+    assert len(lines) == len(opt.iterations) >= 2 and "rho 0.750000" in lines[-1]
+
+
+def test_the_spectral_radius_constraint_is_the_one_that_binds(hopper_problem):
+    _, _, _, _, opt, _ = hopper_problem
+    assert opt.binding == ["spectral_radius[the multiplier at +-rho_max]"]
+    by_name = {c["name"]: c for c in opt.constraints}
+    jury = by_name["spectral_radius[the multiplier at +-rho_max]"]
+    assert jury["active"] and jury["multiplier"] > 1e-3 and abs(jury["value"]) < 1e-8
+    # the held sequence's own constraints are slack: no segment vanishes, no event grazes
+    assert all(not c["active"] and c["value"] > 0.1 for c in opt.constraints
+               if c["name"].startswith(("positive_duration", "transversal")))
+    assert not any(b["active"] for b in opt.bounds)
+
+
+def test_the_optimum_verifies_by_the_ordinary_multipliers_and_by_simulation(hopper_problem):
+    model, _, fp, _, opt, _ = hopper_problem
+    check = verify_optimum(model.system, model.section, opt, fp.sequence, fp.z, rho_max=RHO_MAX,
+                           integrator=model.solve.integrator, integrator_options=dict(model.solve.integrator_options))
+    assert check["verified"] and check["sequence_held"]
+    assert check["spectral_radius"] <= RHO_MAX * (1 + 1e-7)
+    assert check["spectral_radius"] == pytest.approx(RHO_MAX, abs=1e-8)       # on the boundary, not inside
+    assert check["z_vs_nlp_max_abs"] < 1e-10
+    assert check["checks"]["jacobian_fd_max_rel_err"] < 1e-6
+    sim = check["simulation"]
+    assert sim["converged"] and sim["first_deviation"] > 0.1           # from the start's apex, 0.2 m away
+    assert sim["fitted_rate_per_return"] == pytest.approx(RHO_MAX, abs=1e-3)
+
+
+def test_the_exact_second_derivatives_agree_with_differences_of_the_other_routes_jacobians(hopper_problem):
+    model, _, _, nlp, opt, _ = hopper_problem
+    y = nlp.encode(opt.z, opt.parameters[nlp.free])
+    opts = dict(model.solve.integrator_options)
+    coarse = constraint_gradient_check(nlp, y, step=1e-4, integrator_options=opts)
+    fine = constraint_gradient_check(nlp, y, step=1e-5, integrator_options=opts)
+    assert fine["max_rel_err"] < 1e-7 and coarse["max_rel_err"] < 1e-6
+    assert np.abs(fine["exact"]).min() > 1e-2           # nonzero entries, so the comparison says something
+    np.testing.assert_allclose(coarse["exact"], fine["exact"])
+
+
+def test_a_model_objective_plugs_in_and_reaches_the_same_boundary_from_the_stable_side(hopper_problem):
+    """Maximising the apex height (an objective of z alone) from kt = 2 (stable): the apex grows
+    with kt, so the optimum is the largest kt with |lambda| <= rho_max, the same root."""
+    model, params, _, _, opt_near, _ = hopper_problem
+    apex = dataclasses.replace(model, objectives={
+        "apex": lambda m, pr, fp, free: Objective("apex", "minus the apex deflection chi (m)", lambda z, p: -z[0])})
+    result = optimize_study(apex, {**params, "kt": 2.0}, free=["kt"], rho_max=RHO_MAX, objective="apex")
+    assert result["spectral_radius_start"] < RHO_MAX and result["feasible"]
+    kt_near = opt_near.parameters[model.system.parameter_names.index("kt")]
+    assert result["free"][0]["optimum"] == pytest.approx(kt_near, rel=1e-7)
+    assert result["verification"]["verified"]
+
+
+def test_a_start_that_already_satisfies_the_constraint_stays_put():
+    model = get_model("hopper")
+    result = optimize_study(model, model.resolve({"kt": 2.0, "c": 11.9}), free=["kt", "c"], rho_max=0.8, returns=10)
+    assert result["feasible"] and result["binding"] == []
+    for f in result["free"]:
+        assert f["optimum"] == pytest.approx(f["start"], rel=1e-7)
+    assert result["objective"]["optimum"] < 1e-12
+
+
+def run(capsys, *argv):
+    code = main(list(argv))
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+@pytest.mark.parametrize("extra, needle", [
+    (["--free", "zz"], "zz"),
+    (["--free", "kt", "--max-spectral-radius", "nan"], "--max-spectral-radius"),
+    (["--free", "kt", "--max-spectral-radius", "0"], "--max-spectral-radius"),
+    (["--free", "kt", "--max-spectral-radius", "-0.5"], "--max-spectral-radius"),
+    (["--free", "kt", "--objective", "cot"], "'cot'"),
+    (["--free", "kt", "--objective", "nosuch"], "'nosuch'"),
+    (["--free", "stance_gravity"], "stance_gravity"),
+    (["--free", "kt", "kt"], "kt"),
+    (["--free", "kt", "--bound", "kt=6:7"], "kt"),
+    (["--free", "kt", "--bound", "c=1:2"], "c"),
+    (["--free", "kt", "--bound", "kt=3"], "NAME=LO:HI"),
+    (["--free", "kt", "--returns", "0"], "--returns"),
+])
+def test_bad_input_exits_2_with_one_line_naming_it(capsys, tmp_path, extra, needle):
+    code, out, err = run(capsys, "optimize", "hopper", "--set", "kt=5", "--set", "c=11.9", *extra,
+                         "--out", str(tmp_path))
+    assert code == 2 and out == ""
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and needle in lines[0] and "Traceback" not in err
+    assert not (tmp_path / "result.json").exists()
+
+
+def test_an_infeasible_problem_exits_3_naming_the_constraint_that_binds(capsys, tmp_path):
+    """With kt >= 4 the smallest multiplier reachable is |lambda(4)| = 0.776 > 0.75."""
+    code, _, err = run(capsys, "optimize", "hopper", "--set", "kt=5", "--set", "c=11.9", "--free", "kt",
+                       "--bound", "kt=4:", "--max-spectral-radius", str(RHO_MAX), "--quiet", "--out", str(tmp_path))
+    assert code == 3
+    last = err.strip().splitlines()[-1]
+    assert "infeasible" in last and "spectral_radius[the multiplier at +-rho_max]" in last and "bound[kt >= 4]" in last
+    result = json.loads((tmp_path / "result.json").read_text())
+    assert not result["feasible"] and result["verification"] is None
+    assert result["free"][0]["optimum"] == pytest.approx(4.0, abs=1e-6) and result["free"][0]["bound_active"] == "lower"
+    assert result["spectral_radius_optimum"] == pytest.approx(0.7760154, abs=1e-6)   # the multiplier at kt = 4
+    assert "No verified optimum" in (tmp_path / "report.md").read_text()
+
+
+def test_the_command_writes_report_and_json(capsys, tmp_path):
+    code, out, err = run(capsys, "optimize", "hopper", "--set", "kt=5", "--set", "c=11.9", "--free", "kt",
+                         "--max-spectral-radius", str(RHO_MAX), "--json", "--out", str(tmp_path))
+    assert code == 0
+    result = json.loads(out)
+    stored = json.loads((tmp_path / "result.json").read_text())
+    assert stored["free"] == result["free"] and stored["command"].startswith("tripedal") and result["feasible"]
+    assert result["spectral_radius_start"] > RHO_MAX >= result["verification"]["spectral_radius"] - 1e-9
+    assert result["free"][0]["name"] == "kt" and result["free"][0]["change"] < 0
+    assert sum("tripedal: optimize: iter" in line for line in err.splitlines()) == len(result["iterations"])
+    report = (tmp_path / "report.md").read_text()
+    assert "Verified optimum" in report and "| kt (m/s^2) | 5 |" in report
