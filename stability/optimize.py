@@ -80,6 +80,10 @@ __all__ = ["Objective", "Optimum", "OrbitNLP", "constraint_gradient_check", "dis
 
 #: A scaled inequality below this counts as active at the optimum (or, negative, as violated).
 ACTIVE_TOL = 1e-6
+#: A scaled inequality below this (but not active) is reported as near its limit: where the held
+#: sequence is about to change, IPOPT stalls short of the grazing point (the event time's
+#: derivative grows without bound there), so "near" is what names that constraint.
+NEAR_TOL = 0.05
 #: The largest scaled fixed-point residual |P(z) - z| / s_z of a feasible optimum.
 FEASIBILITY_TOL = 1e-8
 
@@ -214,8 +218,8 @@ class OrbitNLP:
         self.nlp = {"x": y, "f": f / self.objective_scale, "g": g}
         self.n_fixed, self.n_jury = nz, jury.shape[0]
         self.constraint_names = ([f"fixed_point[{n}]" for n in section.coordinate_names] + jury_names(nz)
-                                 + [f"positive_duration[{tr}]" for tr in sequence.transitions]
-                                 + [f"transversal[{tr}]" for tr in sequence.transitions])
+                                 + [f"positive_duration[{tr.mode}[{tr.guard}]]" for tr in sequence.transitions]
+                                 + [f"transversal[{tr.mode}[{tr.guard}]]" for tr in sequence.transitions])
         self.lbg = np.zeros(g.shape[0])
         self.ubg = np.concatenate([np.zeros(nz), np.full(g.shape[0] - nz, np.inf)])
         self.jury_function = ca.Function("jury", [y], [jury, ca.jacobian(jury, y)])
@@ -286,6 +290,7 @@ class Optimum:
     constraints: list[dict]         #: name, kind, value, multiplier, active / violated
     bounds: list[dict]              #: per free parameter: lo, hi, active ("lower", "upper", "")
     binding: list[str]              #: the active (feasible) or violated (infeasible) constraints
+    near_active: list[str] = field(default_factory=list)   #: inequalities within NEAR_TOL of their limit
     iterations: list[dict] = field(default_factory=list)
     cost: dict = field(default_factory=dict)
 
@@ -299,7 +304,7 @@ class Optimum:
                 "spectral_radius_start": self.spectral_radius_start, "residual": self.residual,
                 "objective": self.objective, "objective_start": self.objective_start,
                 "multipliers": [m.as_dict() for m in self.multipliers], "constraints": self.constraints,
-                "bounds": self.bounds, "binding": self.binding, "iterations": self.iterations, "cost": self.cost}
+                "bounds": self.bounds, "binding": self.binding, "near_active": self.near_active, "iterations": self.iterations, "cost": self.cost}
 
 
 class _IterationLog(ca.Callback):
@@ -417,15 +422,16 @@ def optimize_orbit(nlp: OrbitNLP, *, max_iter: int = 200, tol: float = 1e-10,
     J, f = np.array(nlp.evaluate(y)[4]), float(nlp.evaluate(y)[6])
     f_start = float(nlp.evaluate(np.zeros(lbx.size))[6])
     J0 = np.array(nlp.map_jacobian(nlp.z0, nlp.p0)[3])
-    constraints, violated, active = [], [], []
+    constraints, violated, active, near = [], [], [], []
     for k, name in enumerate(nlp.constraint_names):
         equality = k < nz
         bad = abs(g[k]) > FEASIBILITY_TOL if equality else g[k] < -ACTIVE_TOL
         on = (not equality) and not bad and g[k] <= ACTIVE_TOL
+        close = (not equality) and not bad and not on and g[k] <= NEAR_TOL
         constraints.append({"name": name, "kind": "equality" if equality else "inequality >= 0",
                             "value": float(g[k]), "multiplier": float(-lam_g[k]), "active": bool(on),
-                            "violated": bool(bad)})
-        (violated if bad else active if on else []).append(name)
+                            "violated": bool(bad), "near": bool(close)})
+        (violated if bad else active if on else near if close else []).append(name)
     bound_records = []
     for k, (name, i, (lo, hi)) in enumerate(zip(names, nlp.free, nlp.bounds)):
         v = float(p[i])
@@ -444,7 +450,7 @@ def optimize_orbit(nlp: OrbitNLP, *, max_iter: int = 200, tol: float = 1e-10,
                    float(np.abs(z_next - z).max()), f, f_start,
                    max_modulus(floquet_multipliers(J0)), constraints, bound_records,
                    active if feasible else violated + [b for b in active if b.startswith("bound[")],
-                   history, cost)
+                   near, history, cost)
 
 
 def constraint_gradient_check(nlp: OrbitNLP, y, *, step: float = 1e-5, integrator: str = "variational",

@@ -202,3 +202,55 @@ def test_the_command_writes_report_and_json(capsys, tmp_path):
     assert sum("tripedal: optimize: iter" in line for line in err.splitlines()) == len(result["iterations"])
     report = (tmp_path / "report.md").read_text()
     assert "Verified optimum" in report and "| kt (m/s^2) | 5 |" in report
+
+
+# -- the held mode sequence: the kicked ball with a sensor (tests/toy_systems.py) -----------------
+G, E, H, KAPPA = 9.81, 0.5, 0.5, 0.8
+
+
+def _sensor_branch(b):
+    """Closed form on impact -> sensor -> apex (tests/test_continuation.py): apex h, multiplier."""
+    A, B, C = 1 - KAPPA**2 * E**2, -2 * KAPPA**2 * E * b, -(KAPPA**2 * b**2 + 2 * G * H * (1 - KAPPA**2))
+    s = (-B + np.sqrt(B * B - 4 * A * C)) / (2 * A)
+    return s**2 / (2 * G), KAPPA**2 * E * (E * s + b) / s
+
+
+@pytest.fixture(scope="module")
+def sensor_ball():
+    from toy_systems import kicked_ball_with_sensor
+
+    system, section = kicked_ball_with_sensor()
+    p = np.array([G, E, 2.0, H, KAPPA])
+    fp = fixed_point(system, section, p, [0.8], t_max=5.0, check=False)
+    assert "sensor" in str(fp.sequence)
+    return system, section, p, fp
+
+
+def _solve_sensor(sensor_ball, rho_max):
+    system, section, p, fp = sensor_ball
+    nlp = OrbitNLP(system, section, fp.sequence, p, fp.z, fp.durations, [2], rho_max=rho_max,
+                   objective=distance_objective(fp.z, p, [2]))
+    return optimize_orbit(nlp, max_iter=60)
+
+
+def test_on_the_sensor_branch_the_nearest_kick_is_the_closed_forms_root(sensor_ball):
+    """The multiplier on the sensor branch, kappa^2 e (e s + b) / s, grows with the kick b (0.3397
+    at b = 2): the nearest b with rho <= 0.33 is the closed form's root."""
+    opt = _solve_sensor(sensor_ball, 0.33)
+    b_root = brentq(lambda b: _sensor_branch(b)[1] - 0.33, 1.6, 2.0, xtol=1e-13)
+    assert opt.feasible and opt.parameters[2] == pytest.approx(b_root, rel=1e-8)
+    assert opt.z[0] == pytest.approx(_sensor_branch(b_root)[0], rel=1e-8)
+    assert opt.binding == ["spectral_radius[the multiplier at +-rho_max]"] and opt.near_active == []
+
+
+def test_a_solve_that_would_change_the_sequence_names_the_sequence_constraints(sensor_ball):
+    """rho <= 0.3 is below the branch's infimum kappa^2 e = 0.32, reached where the apex grazes
+    the sensor (b_c = (1 - e) sqrt(2 g H)): past it the sequence would lose its sensor event. IPOPT
+    ends there infeasible, and the sensor's transversality and the last segment's duration are
+    the constraints named near their limits."""
+    opt = _solve_sensor(sensor_ball, 0.3)
+    b_c = (1 - E) * np.sqrt(2 * G * H)
+    assert not opt.feasible and "spectral_radius[the multiplier at +-rho_max]" in opt.binding
+    assert opt.parameters[2] == pytest.approx(b_c, abs=1e-2)
+    assert set(opt.near_active) == {"transversal[air[sensor]]", "positive_duration[air[apex]]"}
+    assert opt.spectral_radius > 0.3

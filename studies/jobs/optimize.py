@@ -165,6 +165,7 @@ def optimize_study(model: Model, params: Mapping[str, float], *, free: Sequence[
         "objective": {"name": goal.name, "description": goal.description, "start": opt.objective_start,
                       "optimum": opt.objective},
         "max_spectral_radius": rho_max, "status": opt.status, "feasible": opt.feasible, "binding": opt.binding,
+        "near_active": opt.near_active,
         "mode_sequence": str(fp.sequence),
         "parameters_start": dict(params),
         "parameters_optimum": {**dict(params), **{n: float(opt.parameters[i]) for n, i in zip(free, indices)}},
@@ -194,7 +195,8 @@ def outcome(result: dict) -> tuple[bool, str]:
     if not result["feasible"]:
         return False, (f"infeasible: no orbit along {result['mode_sequence']} with spectral radius <= "
                        f"{result['max_spectral_radius']:g} within the bounds; binding: {', '.join(result['binding'])} "
-                       f"(IPOPT: {result['status']}; its last point has rho = {result['spectral_radius_optimum']:.6g})")
+                       f"(IPOPT: {result['status']}; its last point has rho = {result['spectral_radius_optimum']:.6g})"
+                       + _near(result))
     v = result["verification"]
     if not v["verified"]:
         why = (v.get("reason") or ("the ordinary multipliers exceed rho_max" if not v["within_rho_max"] else
@@ -203,6 +205,17 @@ def outcome(result: dict) -> tuple[bool, str]:
                f"(last deviation {v['simulation']['last_deviation']:.3g})"))
         return False, f"the optimum does not verify: {why}"
     return True, f"optimum: {_changes(result)}; rho {result['spectral_radius_start']:.6g} -> {result['spectral_radius_optimum']:.6g}"
+
+
+def _near(result: dict) -> str:
+    """Where the held mode sequence is about to change at IPOPT's last point, said so."""
+    near = [c for c in result["constraints"] if c.get("near")]
+    if not near:
+        return ""
+    return ("; near their limits there (fractions of their start values): "
+            + ", ".join(f"{c['name']} at {c['value']:.3g}" for c in near)
+            + (" - the held mode sequence is about to change" if any(
+                c["name"].startswith(("positive_duration", "transversal")) for c in near) else ""))
 
 
 def _number(v) -> str:
@@ -258,9 +271,10 @@ def report_markdown(result: dict, command: str | None = None) -> str:
     md.append(f"| spectral radius | {result['spectral_radius_start']:.8g} | {result['spectral_radius_optimum']:.8g} | |")
     md += ["", (f"Fixed-point residual at the optimum (NLP): {result['fixed_point_residual']:.3g}. "
                f"Binding: {', '.join(result['binding']) or 'none'}."), "", "## Constraints at the optimum", "",
-           "| constraint | kind | value | multiplier | active | violated |", "|---|---|---|---|---|---|"]
+           "| constraint | kind | value | multiplier | active | near | violated |", "|---|---|---|---|---|---|---|"]
     for c in result["constraints"]:
-        md.append(f"| {c['name']} | {c['kind']} | {c['value']:.3g} | {c['multiplier']:.3g} | {c['active']} | {c['violated']} |")
+        md.append(f"| {c['name']} | {c['kind']} | {c['value']:.3g} | {c['multiplier']:.3g} | {c['active']} | "
+                  f"{c['near']} | {c['violated']} |")
     v = result["verification"]
     md += ["", "## Checks", ""]
     g = result["constraint_gradient_check"]
