@@ -148,7 +148,7 @@ def jury_conditions(J, rho_max: float):
 def jury_names(nz: int) -> list[str]:
     """What each of :func:`jury_conditions` says when it binds."""
     if nz == 1:
-        return ["spectral_radius[the multiplier at +-rho_max]"]
+        return ["spectral_radius[the multiplier at +-rho_max]"]   # the sign is the optimum's (optimize_orbit)
     return ["spectral_radius[a complex pair (or the product of the multipliers) at |lambda| = rho_max]",
             "spectral_radius[a real multiplier at +rho_max]",
             "spectral_radius[a real multiplier at -rho_max]"]
@@ -422,8 +422,11 @@ def optimize_orbit(nlp: OrbitNLP, *, max_iter: int = 200, tol: float = 1e-10,
     J, f = np.array(nlp.evaluate(y)[4]), float(nlp.evaluate(y)[6])
     f_start = float(nlp.evaluate(np.zeros(lbx.size))[6])
     J0 = np.array(nlp.map_jacobian(nlp.z0, nlp.p0)[3])
+    names_g = list(nlp.constraint_names)
+    if nz == 1:   # one multiplier: say which side of the circle it is on
+        names_g[nz] = f"spectral_radius[the multiplier at {'+' if J.reshape(-1)[0] >= 0 else '-'}rho_max]"
     constraints, violated, active, near = [], [], [], []
-    for k, name in enumerate(nlp.constraint_names):
+    for k, name in enumerate(names_g):
         equality = k < nz
         bad = abs(g[k]) > FEASIBILITY_TOL if equality else g[k] < -ACTIVE_TOL
         on = (not equality) and not bad and g[k] <= ACTIVE_TOL
@@ -483,8 +486,10 @@ def verify_optimum(system: HybridSystem, section: Section, optimum: Optimum, seq
     """The optimum checked without the NLP: the orbit found again by Newton at the optimum's
     parameters along the model's own route (``integrator``) with the engine's cross-checks, its
     multipliers by :func:`stability.floquet.floquet_multipliers` against rho_max and the NLP's,
-    and ``returns`` returns simulated from ``z_start`` at those parameters: does the flow
-    converge to the orbit (last deviation <= ``converge_tol``, section units)?"""
+    and returns simulated from ``z_start`` at those parameters: does the flow converge to the
+    orbit (last deviation <= ``converge_tol``, section units)? At least ``returns`` of them, more
+    where the start's deviation d0 needs them at the orbit's own rate (d0 rho^N <= converge_tol,
+    plus 10), at most 10 x ``returns``."""
     out: dict = {"route": integrator}
     try:
         fp = fixed_point(system, section, optimum.parameters, optimum.z, t_max=t_max, integrator=integrator,
@@ -498,6 +503,9 @@ def verify_optimum(system: HybridSystem, section: Section, optimum: Optimum, seq
                spectral_radius_vs_nlp_abs=abs(rho - optimum.spectral_radius),
                within_rho_max=bool(rho <= rho_max * (1 + 1e-7)), sequence_held=fp.sequence == sequence,
                sequence=str(fp.sequence), checks=fp.checks)
+    d0 = float(np.abs(np.asarray(z_start, float) - fp.z).max())
+    if 0 < rho < 1 and d0 > converge_tol:   # enough returns for d0 rho^N to reach converge_tol, and 10 more
+        returns = min(max(returns, math.ceil(math.log(converge_tol / d0) / math.log(rho)) + 10), 10 * returns)
     zs, traj = section_points(system, section, z_start, optimum.parameters, returns, t_max_per_return=t_max,
                               events_per_return=events_per_return)
     deviation = np.abs(zs - fp.z).max(axis=1) if len(zs) else np.array([np.inf])

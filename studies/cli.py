@@ -629,7 +629,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--state-weight", type=float, default=1.0,
                    help="distance: the weight of the section state's relative change (default 1)")
     p.add_argument("--returns", type=int, default=60,
-                   help="returns simulated from the start's section point at the optimum (default 60)")
+                   help="returns simulated from the start's section point at the optimum: at least this many, more "
+                        "where the orbit's rate needs them to reach 1e-6 (default 60)")
     p.add_argument("--max-iter", type=int, default=100, help="IPOPT iterations at most (default 100)")
     p.add_argument("--out", default="optimize", metavar="DIR", help="report.md and result.json (default ./optimize)")
     p.add_argument("--json", action="store_true", help="print the whole result as JSON on stdout")

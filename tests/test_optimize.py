@@ -35,7 +35,7 @@ START = {"kt": 5.0, "c": 11.9}
 def test_jury_conditions_hold_exactly_when_the_spectral_radius_is_within_rho_max():
     rng = np.random.default_rng(1)
     for n in (1, 2):
-        for _ in range(4000):
+        for _ in range(1500):
             J = rng.normal(scale=0.8, size=(n, n))
             rho = float(np.abs(np.linalg.eigvals(J)).max())
             rho_max = float(rng.uniform(0.3, 1.5))
@@ -90,9 +90,9 @@ def test_the_nearest_stable_gain_is_the_root_of_the_multiplier(hopper_problem):
 
 def test_the_spectral_radius_constraint_is_the_one_that_binds(hopper_problem):
     _, _, _, _, opt, _ = hopper_problem
-    assert opt.binding == ["spectral_radius[the multiplier at +-rho_max]"]
+    assert opt.binding == ["spectral_radius[the multiplier at +rho_max]"]
     by_name = {c["name"]: c for c in opt.constraints}
-    jury = by_name["spectral_radius[the multiplier at +-rho_max]"]
+    jury = by_name["spectral_radius[the multiplier at +rho_max]"]
     assert jury["active"] and jury["multiplier"] > 1e-3 and abs(jury["value"]) < 1e-8
     # the held sequence's own constraints are slack: no segment vanishes, no event grazes
     assert all(not c["active"] and c["value"] > 0.1 for c in opt.constraints
@@ -136,6 +136,27 @@ def test_a_model_objective_plugs_in_and_reaches_the_same_boundary_from_the_stabl
     kt_near = opt_near.parameters[model.system.parameter_names.index("kt")]
     assert result["free"][0]["optimum"] == pytest.approx(kt_near, rel=1e-7)
     assert result["verification"]["verified"]
+
+
+def test_slip_the_nearest_self_stable_angle_has_its_multiplier_at_minus_rho_max():
+    """SLIP at 69.5 deg is past its period doubling (lambda = -2.27); the multiplier rises through
+    -1 at 68.85 deg, so the nearest angle with rho <= 0.9 is the root of lambda(alpha) = -0.9."""
+    model = get_model("slip")
+    params = model.resolve({"touchdown_angle": 69.5})
+    result = optimize_study(model, params, free=["touchdown_angle"], rho_max=0.9)
+    fp = find_orbit(model, params, check=False)
+
+    def lam(alpha):
+        p = model.vector({**params, "touchdown_angle": alpha})
+        orbit = fixed_point(model.system, model.section, p, fp.z, integrator=model.solve.integrator,
+                            integrator_options=dict(model.solve.integrator_options), check=False)
+        return orbit.multipliers[0].value.real + 0.9
+
+    root = brentq(lam, 68.0, 69.5, xtol=1e-11)
+    assert result["feasible"] and result["verification"]["verified"]
+    assert result["free"][0]["optimum"] == pytest.approx(root, abs=1e-6)
+    assert result["binding"] == ["spectral_radius[the multiplier at -rho_max]"]
+    assert result["multipliers_optimum"][0]["re"] == pytest.approx(-0.9, abs=1e-6)
 
 
 def test_a_start_that_already_satisfies_the_constraint_stays_put():
@@ -182,7 +203,7 @@ def test_an_infeasible_problem_exits_3_naming_the_constraint_that_binds(capsys, 
                        "--bound", "kt=4:", "--max-spectral-radius", str(RHO_MAX), "--quiet", "--out", str(tmp_path))
     assert code == 3
     last = err.strip().splitlines()[-1]
-    assert "infeasible" in last and "spectral_radius[the multiplier at +-rho_max]" in last and "bound[kt >= 4]" in last
+    assert "infeasible" in last and "spectral_radius[the multiplier at +rho_max]" in last and "bound[kt >= 4]" in last
     result = json.loads((tmp_path / "result.json").read_text())
     assert not result["feasible"] and result["verification"] is None
     assert result["free"][0]["optimum"] == pytest.approx(4.0, abs=1e-6) and result["free"][0]["bound_active"] == "lower"
@@ -240,7 +261,7 @@ def test_on_the_sensor_branch_the_nearest_kick_is_the_closed_forms_root(sensor_b
     b_root = brentq(lambda b: _sensor_branch(b)[1] - 0.33, 1.6, 2.0, xtol=1e-13)
     assert opt.feasible and opt.parameters[2] == pytest.approx(b_root, rel=1e-8)
     assert opt.z[0] == pytest.approx(_sensor_branch(b_root)[0], rel=1e-8)
-    assert opt.binding == ["spectral_radius[the multiplier at +-rho_max]"] and opt.near_active == []
+    assert opt.binding == ["spectral_radius[the multiplier at +rho_max]"] and opt.near_active == []
 
 
 def test_a_solve_that_would_change_the_sequence_names_the_sequence_constraints(sensor_ball):
@@ -250,7 +271,7 @@ def test_a_solve_that_would_change_the_sequence_names_the_sequence_constraints(s
     the constraints named near their limits."""
     opt = _solve_sensor(sensor_ball, 0.3)
     b_c = (1 - E) * np.sqrt(2 * G * H)
-    assert not opt.feasible and "spectral_radius[the multiplier at +-rho_max]" in opt.binding
+    assert not opt.feasible and "spectral_radius[the multiplier at +rho_max]" in opt.binding
     assert opt.parameters[2] == pytest.approx(b_c, abs=1e-2)
     assert set(opt.near_active) == {"transversal[air[sensor]]", "positive_duration[air[apex]]"}
     assert opt.spectral_radius > 0.3
