@@ -514,5 +514,7 @@ def verify_optimum(system: HybridSystem, section: Section, optimum: Optimum, seq
                          "stopped": traj.reason if len(zs) < returns else "", "first_deviation": float(deviation[0]),
                          "last_deviation": float(deviation[-1]), "converge_tol": converge_tol, "converged": converged,
                          "fitted_rate_per_return": decay_rate(deviation, skip=max(3, returns // 2))}
-    out["verified"] = bool(out["within_rho_max"] and out["sequence_held"] and converged)
+    # an orbit with rho >= 1 (a rho_max >= 1 asked for) repels: its simulation is reported, not required to converge
+    out["simulation"]["convergence_expected"] = bool(rho < 1)
+    out["verified"] = bool(out["within_rho_max"] and out["sequence_held"] and (converged or rho >= 1))
     return out

@@ -159,6 +159,26 @@ def test_slip_the_nearest_self_stable_angle_has_its_multiplier_at_minus_rho_max(
     assert result["multipliers_optimum"][0]["re"] == pytest.approx(-0.9, abs=1e-6)
 
 
+def test_two_section_coordinates_the_monopod_reaches_its_real_multiplier_at_rho_max():
+    """The 2-D route (Jury's stability triangle): the monopod's fore-aft orbit is unstable (27.7 at
+    touchdown_angle 0.1 rad, falling with the angle); the nearest angle with rho <= 20 is where
+    its largest multiplier is 20 (brentq on Newton's multiplier; IPOPT's z only seeds Newton)."""
+    model = get_model("monopod")
+    params = model.resolve({"kt": 3.0, "c": 11.9})
+    result = optimize_study(model, params, free=["touchdown_angle"], rho_max=20.0)
+    z_opt = list(result["section_optimum"].values())
+
+    def lam(theta):
+        p = model.vector({**params, "touchdown_angle": theta})
+        return fixed_point(model.system, model.section, p, z_opt, check=False).max_abs_multiplier - 20.0
+
+    root = brentq(lam, 0.38, 0.42, xtol=1e-12)
+    assert result["feasible"] and result["verification"]["verified"]
+    assert result["free"][0]["optimum"] == pytest.approx(root, abs=1e-8)        # measured: 6e-10
+    assert result["binding"] == ["spectral_radius[a real multiplier at +rho_max]"]
+    assert not result["verification"]["simulation"]["convergence_expected"]      # rho 20 repels
+
+
 def test_a_start_that_already_satisfies_the_constraint_stays_put():
     model = get_model("hopper")
     result = optimize_study(model, model.resolve({"kt": 2.0, "c": 11.9}), free=["kt", "c"], rho_max=0.8, returns=10)

@@ -207,15 +207,25 @@ def outcome(result: dict) -> tuple[bool, str]:
     return True, f"optimum: {_changes(result)}; rho {result['spectral_radius_start']:.6g} -> {result['spectral_radius_optimum']:.6g}"
 
 
+SEQUENCE_CONSTRAINTS = ("positive_duration", "transversal")
+
+
 def _near(result: dict) -> str:
-    """Where the held mode sequence is about to change at IPOPT's last point, said so."""
+    """The constraints near their limits at IPOPT's last point, and whether the held mode
+    sequence is what stops it (one of its constraints violated or near its limit)."""
     near = [c for c in result["constraints"] if c.get("near")]
-    if not near:
-        return ""
-    return ("; near their limits there (fractions of their start values): "
-            + ", ".join(f"{c['name']} at {c['value']:.3g}" for c in near)
-            + (" - the held mode sequence is about to change" if any(
-                c["name"].startswith(("positive_duration", "transversal")) for c in near) else ""))
+    text = "" if not near else ("; near their limits there (fractions of their start values): "
+                                + ", ".join(f"{c['name']} at {c['value']:.3g}" for c in near))
+    names = result["binding"] + [c["name"] for c in near]
+    if any(n.startswith(SEQUENCE_CONSTRAINTS) for n in names):
+        text += " - the held mode sequence would change there"
+    return text
+
+
+def _converged(sim: dict) -> str:
+    if sim["converged"]:
+        return "converged"
+    return "NOT converged" if sim["convergence_expected"] else "not converged, as an orbit with rho >= 1 does not attract"
 
 
 def _number(v) -> str:
@@ -243,7 +253,7 @@ def format_optimize(result: dict) -> str:
         s = v["simulation"]
         lines.append(f"  check: Newton ({v['route']}) rho {v['spectral_radius']:.8g} (vs NLP {v['spectral_radius_vs_nlp_abs']:.2g}), "
                      f"Jacobian vs FD {v['checks']['jacobian_fd_max_rel_err']:.2g}, {s['reached']} returns from the start: "
-                     f"last deviation {s['last_deviation']:.3g} ({'converged' if s['converged'] else 'NOT converged'}), "
+                     f"last deviation {s['last_deviation']:.3g} ({_converged(s)}), "
                      f"rate {s['fitted_rate_per_return']:.6g}")
     c = result["cost"]
     lines.append(f"  cost: {c['iterations']} iterations, {c['wall_s']:.3g} s = {c['map_evaluation_equivalents']:.0f} map "
@@ -279,7 +289,7 @@ def report_markdown(result: dict, command: str | None = None) -> str:
     md += ["", "## Checks", ""]
     g = result["constraint_gradient_check"]
     md.append(f"- Gradient of the spectral-radius constraint (CasADi's exact second derivatives of the CVODES map) "
-              f"vs central differences (step {g['step']:g}, scaled variables) of the {g['route']} route's exact "
+              f"vs central differences (step {_number(g['step'])}, scaled variables) of the {g['route']} route's exact "
               f"Jacobians: max rel. error {_number(g['max_rel_err'])}" + (f" ({g['error']})" if g.get("error") else "") + ".")
     if v is None:
         md.append("- The optimum is infeasible: no verification.")
@@ -297,7 +307,7 @@ def report_markdown(result: dict, command: str | None = None) -> str:
                f"{ch['jacobian_saltation_max_rel_err']:.3g}; map vs simulation {ch['map_vs_simulation_max_abs_err']:.3g}."),
                (f"- {s['returns']} returns simulated from the start's section point {np.round(s['from'], 10).tolist()} at "
                f"the optimum's parameters: deviation {s['first_deviation']:.3g} after the first, {s['last_deviation']:.3g} "
-               f"after the last ({'converged' if s['converged'] else 'NOT converged'} to within {s['converge_tol']:g}); "
+               f"after the last ({_converged(s)}; tolerance {s['converge_tol']:g}); "
                f"fitted rate per return {s['fitted_rate_per_return']:.6g}.")]
     c = result["cost"]
     md += ["", "## Cost", "", (f"{c['iterations']} IPOPT iterations, {c['wall_s']:.3g} s wall = "
