@@ -84,6 +84,9 @@ ACTIVE_TOL = 1e-6
 #: sequence is about to change, IPOPT stalls short of the grazing point (the event time's
 #: derivative grows without bound there), so "near" is what names that constraint.
 NEAR_TOL = 0.05
+#: Relative excess of the verified spectral radius over rho_max still accepted: IPOPT meets its
+#: constraints to its tolerance (about 1e-9 in Jury's scaled conditions), not exactly.
+RHO_SLACK = 1e-7
 #: The largest scaled fixed-point residual |P(z) - z| / s_z of a feasible optimum.
 FEASIBILITY_TOL = 1e-8
 
@@ -287,7 +290,9 @@ class Optimum:
     objective: float
     objective_start: float
     spectral_radius_start: float
-    constraints: list[dict]         #: name, kind, value, multiplier, active / violated
+    #: name, kind, value (scaled), multiplier (d objective / d scaled constraint, in the objective's
+    #: units: > 0 where relaxing the constraint would lower the objective), active / near / violated
+    constraints: list[dict]
     bounds: list[dict]              #: per free parameter: lo, hi, active ("lower", "upper", "")
     binding: list[str]              #: the active (feasible) or violated (infeasible) constraints
     near_active: list[str] = field(default_factory=list)   #: inequalities within NEAR_TOL of their limit
@@ -432,7 +437,7 @@ def optimize_orbit(nlp: OrbitNLP, *, max_iter: int = 200, tol: float = 1e-10,
         on = (not equality) and not bad and g[k] <= ACTIVE_TOL
         close = (not equality) and not bad and not on and g[k] <= NEAR_TOL
         constraints.append({"name": name, "kind": "equality" if equality else "inequality >= 0",
-                            "value": float(g[k]), "multiplier": float(-lam_g[k]), "active": bool(on),
+                            "value": float(g[k]), "multiplier": float(-lam_g[k] * nlp.objective_scale), "active": bool(on),
                             "violated": bool(bad), "near": bool(close)})
         (violated if bad else active if on else near if close else []).append(name)
     bound_records = []
@@ -441,7 +446,7 @@ def optimize_orbit(nlp: OrbitNLP, *, max_iter: int = 200, tol: float = 1e-10,
         side = ("lower" if math.isfinite(lo) and v - lo <= ACTIVE_TOL * nlp.p_scale[k] else
                 "upper" if math.isfinite(hi) and hi - v <= ACTIVE_TOL * nlp.p_scale[k] else "")
         bound_records.append({"name": name, "lo": lo, "hi": hi, "value": v, "active": side,
-                              "multiplier": float(lam_x[nz + k])})
+                              "multiplier": float(abs(lam_x[nz + k]) * nlp.objective_scale)})
         if side:
             active.append(f"bound[{name} {'>=' if side == 'lower' else '<='} {lo if side == 'lower' else hi:g}]")
     feasible = not violated
@@ -501,7 +506,7 @@ def verify_optimum(system: HybridSystem, section: Section, optimum: Optimum, seq
     out.update(newton_ok=True, z=fp.z, z_vs_nlp_max_abs=float(np.abs(fp.z - optimum.z).max()),
                residual=fp.residual, multipliers=[m.as_dict() for m in fp.multipliers], spectral_radius=rho,
                spectral_radius_vs_nlp_abs=abs(rho - optimum.spectral_radius),
-               within_rho_max=bool(rho <= rho_max * (1 + 1e-7)), sequence_held=fp.sequence == sequence,
+               within_rho_max=bool(rho <= rho_max * (1 + RHO_SLACK)), sequence_held=fp.sequence == sequence,
                sequence=str(fp.sequence), checks=fp.checks)
     d0 = float(np.abs(np.asarray(z_start, float) - fp.z).max())
     if 0 < rho < 1 and d0 > converge_tol:   # enough returns for d0 rho^N to reach converge_tol, and 10 more

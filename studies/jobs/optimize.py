@@ -32,6 +32,7 @@ import numpy as np
 from robots.model import Model, ParameterError
 from stability.map_value import MapError
 from stability.optimize import (
+    RHO_SLACK,
     OrbitNLP,
     constraint_gradient_check,
     distance_objective,
@@ -300,9 +301,10 @@ def report_markdown(result: dict, command: str | None = None) -> str:
         ch = v["checks"]
         md += [(f"- Newton along the model's route ({v['route']}) from the optimum: |z - z_NLP| = {v['z_vs_nlp_max_abs']:.3g}, "
                f"residual {v['residual']:.3g}, mode sequence {v['sequence']} ({'held' if v['sequence_held'] else 'CHANGED'})."),
-               (f"- Ordinary multipliers (eigenvalues of that Jacobian): spectral radius {v['spectral_radius']:.10g} "
-               f"({'<=' if v['within_rho_max'] else '>'} {result['max_spectral_radius']:g}; vs the NLP's "
-               f"{v['spectral_radius_vs_nlp_abs']:.3g})."),
+               (f"- Ordinary multipliers (eigenvalues of that Jacobian): spectral radius {v['spectral_radius']:.10g}, "
+               f"rho - rho_max = {v['spectral_radius'] - result['max_spectral_radius']:+.2g} "
+               f"({'within' if v['within_rho_max'] else 'NOT within'} the accepted {RHO_SLACK:g} relative, IPOPT's "
+               f"constraint tolerance); vs the NLP's {v['spectral_radius_vs_nlp_abs']:.3g}."),
                (f"- Jacobian vs central differences {ch['jacobian_fd_max_rel_err']:.3g}, vs the saltation product "
                f"{ch['jacobian_saltation_max_rel_err']:.3g}; map vs simulation {ch['map_vs_simulation_max_abs_err']:.3g}."),
                (f"- {s['returns']} returns simulated from the start's section point {np.round(s['from'], 10).tolist()} at "
