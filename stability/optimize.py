@@ -78,7 +78,8 @@ from .system import HybridSystem, ModeSequence, Section, as_vector
 __all__ = ["Objective", "Optimum", "OrbitNLP", "constraint_gradient_check", "distance_objective",
            "jury_conditions", "optimize_orbit", "variable_scale", "verify_optimum"]
 
-#: A scaled inequality below this counts as active at the optimum (or, negative, as violated).
+#: A scaled inequality below this counts as active at the optimum (or, negative, as violated); so
+#: does one whose multiplier exceeds its value (optimize_orbit).
 ACTIVE_TOL = 1e-6
 #: A scaled inequality below this (but not active) is reported as near its limit: where the held
 #: sequence is about to change, IPOPT stalls short of the grazing point (the event time's
@@ -294,7 +295,7 @@ class Optimum:
     #: units: > 0 where relaxing the constraint would lower the objective), active / near / violated
     constraints: list[dict]
     bounds: list[dict]              #: per free parameter: lo, hi, active ("lower", "upper", "")
-    binding: list[str]              #: the active (feasible) or violated (infeasible) constraints
+    binding: list[str]              #: the active constraints and bounds, after the violated ones if infeasible
     near_active: list[str] = field(default_factory=list)   #: inequalities within NEAR_TOL of their limit
     iterations: list[dict] = field(default_factory=list)
     cost: dict = field(default_factory=dict)
@@ -423,18 +424,23 @@ def optimize_orbit(nlp: OrbitNLP, *, max_iter: int = 200, tol: float = 1e-10,
     stats = solver.stats()
     y = np.array(sol["x"]).reshape(-1)
     lam_g, lam_x = np.array(sol["lam_g"]).reshape(-1), np.array(sol["lam_x"]).reshape(-1)
-    z, p, z_next, T, g = (np.array(v).reshape(-1) for v in nlp.evaluate(y)[:4] + nlp.evaluate(y)[5:6])
-    J, f = np.array(nlp.evaluate(y)[4]), float(nlp.evaluate(y)[6])
+    values = nlp.evaluate(y)
+    z, p, z_next, T, g = (np.array(values[i]).reshape(-1) for i in (0, 1, 2, 3, 5))
+    J, f = np.array(values[4]), float(values[6])
     f_start = float(nlp.evaluate(np.zeros(lbx.size))[6])
     J0 = np.array(nlp.map_jacobian(nlp.z0, nlp.p0)[3])
     names_g = list(nlp.constraint_names)
     if nz == 1:   # one multiplier: say which side of the circle it is on
         names_g[nz] = f"spectral_radius[the multiplier at {'+' if J.reshape(-1)[0] >= 0 else '-'}rho_max]"
     constraints, violated, active, near = [], [], [], []
+    kkt = bool(stats.get("success", False))   # multipliers mean something only at IPOPT's solution
     for k, name in enumerate(names_g):
         equality = k < nz
         bad = abs(g[k]) > FEASIBILITY_TOL if equality else g[k] < -ACTIVE_TOL
-        on = (not equality) and not bad and g[k] <= ACTIVE_TOL
+        # active: at its limit, or (at a solution) with a multiplier above its slack: IPOPT's
+        # complementarity lam g ~ mu leaves an active constraint a slack of mu / lam, 1e-6 when
+        # the objective is flat
+        on = (not equality) and not bad and (g[k] <= ACTIVE_TOL or (kkt and abs(lam_g[k]) > g[k]))
         close = (not equality) and not bad and not on and g[k] <= NEAR_TOL
         constraints.append({"name": name, "kind": "equality" if equality else "inequality >= 0",
                             "value": float(g[k]), "multiplier": float(-lam_g[k] * nlp.objective_scale), "active": bool(on),
@@ -457,7 +463,7 @@ def optimize_orbit(nlp: OrbitNLP, *, max_iter: int = 200, tol: float = 1e-10,
                    T, J.reshape(nz, nz), max_modulus(floquet_multipliers(J.reshape(nz, nz))),
                    float(np.abs(z_next - z).max()), f, f_start,
                    max_modulus(floquet_multipliers(J0)), constraints, bound_records,
-                   active if feasible else violated + [b for b in active if b.startswith("bound[")],
+                   active if feasible else violated + active,
                    near, history, cost)
 
 

@@ -179,6 +179,21 @@ def test_two_section_coordinates_the_monopod_reaches_its_real_multiplier_at_rho_
     assert not result["verification"]["simulation"]["convergence_expected"]      # rho 20 repels
 
 
+def test_a_small_move_still_names_the_active_constraint():
+    """SLIP from 67.5 deg (lambda = 0.163) to rho <= 0.1 moves 0.1 deg: the distance is ~1e-6, so
+    IPOPT's barrier leaves the active Jury condition a slack of ~2e-6, above ACTIVE_TOL; its
+    multiplier says it is active."""
+    model = get_model("slip")
+    params = model.resolve({"touchdown_angle": 67.5})
+    p = model.vector(params)
+    fp = find_orbit(model, params, check=False)
+    free = [model.system.parameter_names.index("touchdown_angle")]
+    opt = optimize_orbit(OrbitNLP(model.system, model.section, fp.sequence, p, fp.z, fp.durations, free,
+                                  rho_max=0.1, objective=distance_objective(fp.z, p, free)))
+    assert opt.feasible and opt.spectral_radius == pytest.approx(0.1, abs=1e-6)
+    assert opt.binding == ["spectral_radius[the multiplier at +rho_max]"]
+
+
 def test_a_start_that_already_satisfies_the_constraint_stays_put():
     model = get_model("hopper")
     result = optimize_study(model, model.resolve({"kt": 2.0, "c": 11.9}), free=["kt", "c"], rho_max=0.8, returns=10)
@@ -288,10 +303,13 @@ def test_a_solve_that_would_change_the_sequence_names_the_sequence_constraints(s
     """rho <= 0.3 is below the branch's infimum kappa^2 e = 0.32, reached where the apex grazes
     the sensor (b_c = (1 - e) sqrt(2 g H)): past it the sequence would lose its sensor event. IPOPT
     ends there infeasible, and the sensor's transversality and the last segment's duration are
-    the constraints named near their limits."""
+    the constraints named (active or near their limits), the impact's are not."""
     opt = _solve_sensor(sensor_ball, 0.3)
     b_c = (1 - E) * np.sqrt(2 * G * H)
     assert not opt.feasible and "spectral_radius[the multiplier at +rho_max]" in opt.binding
     assert opt.parameters[2] == pytest.approx(b_c, abs=1e-2)
-    assert set(opt.near_active) == {"transversal[air[sensor]]", "positive_duration[air[apex]]"}
+    held = {"transversal[air[sensor]]", "positive_duration[air[apex]]"}
+    assert held <= set(opt.binding) | set(opt.near_active)
+    assert not any(n.startswith(("transversal[air[impact]", "positive_duration[air[impact]"))
+                   for n in opt.binding + opt.near_active)
     assert opt.spectral_radius > 0.3
