@@ -192,35 +192,41 @@ class OrbitNLP:
         if not self.free or len(set(self.free)) != len(self.free) or not all(0 <= i < system.np for i in self.free):
             raise ValueError(f"free parameter indices must be distinct and in 0..{system.np - 1}, got {self.free}")
         self.rho_max, self.objective = float(rho_max), objective
-        nz, nf = section.nz, len(self.free)
+        nz = section.nz
         jury_conditions(np.zeros((nz, nz)), 1.0)       # nz > 2: ValueError before anything is built
         self.bounds = self._check_bounds(bounds)
         self.z_scale, self.p_scale = variable_scale(self.z0), variable_scale(self.p0[self.free])
         self.pmap = poincare_map(system, section, sequence, "cvodes", integrator_options)
 
+        self._build(objective)
+
+    def _build(self, objective: Objective):
+        """The CasADi graph: the map and its exact Jacobian of the decoded y, the scaled constraints
+        (fixed point, Jury, durations, guard rates) and the scaled objective."""
+        system, section, sequence = self.system, self.section, self.sequence
+        nz, ny = section.nz, section.nz + len(self.free)
         zs, ps = ca.MX.sym("z", nz), ca.MX.sym("p", system.np)
         z_next, T, X = self.pmap.symbolic(zs, ps, self.durations0)
         self.map_jacobian = ca.Function("orbit_map", [zs, ps], [z_next, T, X, ca.jacobian(z_next, zs)],
                                         ["z", "p"], ["z_next", "T", "x_events", "J"])
-        y = ca.MX.sym("y", nz + nf)
+        y = ca.MX.sym("y", ny)
         z, p = self._decode_symbolic(y)
         z_next, T, X, J = self.map_jacobian(z, p)
         rates = ca.vertcat(*[_guard_rate(system, tr.mode, tr.guard)(X[:, i], p)
                              for i, tr in enumerate(sequence)])
-        raw = ca.Function("raw", [y], [T, rates])
-        T0, rate0 = (np.array(v).reshape(-1) for v in raw(np.zeros(nz + nf)))
+        T0, rate0 = (np.array(v).reshape(-1) for v in ca.Function("raw", [y], [T, rates])(np.zeros(ny)))
         self.duration_scale = np.where(T0 > 0, T0, 1.0)
         self.rate_scale = np.where(rate0 != 0, rate0, 1.0)   # signed: each scaled rate starts at +1
         jury = jury_conditions(J, self.rho_max)
         g = ca.vertcat((z_next - z) / self.z_scale, jury, T / self.duration_scale, rates / self.rate_scale)
         f = objective.expression(z, p)
-        grad0 = np.abs(np.array(ca.Function("grad_f", [y], [ca.gradient(f, y)])(np.zeros(nz + nf)))).max()
-        #: IPOPT minimises objective / objective_scale: the starting gradient's largest entry in the scaled
-        #: variables (1 where it is 0, as for the distance at its own start), so a slope of 0.02 m per unit
-        #: of a variable does not make every step tiny against the constraints
+        # IPOPT minimises objective / objective_scale, the starting gradient's largest entry in y (1
+        # where it is 0, as for the distance at its own start): a slope of 0.02 m per unit of y must
+        # not make every step tiny against the constraints
+        grad0 = np.abs(np.array(ca.Function("grad_f", [y], [ca.gradient(f, y)])(np.zeros(ny)))).max()
         self.objective_scale = float(grad0) if grad0 > 1e-8 else 1.0
         self.nlp = {"x": y, "f": f / self.objective_scale, "g": g}
-        self.n_fixed, self.n_jury = nz, jury.shape[0]
+        self.n_jury = jury.shape[0]
         self.constraint_names = ([f"fixed_point[{n}]" for n in section.coordinate_names] + jury_names(nz)
                                  + [f"positive_duration[{tr.mode}[{tr.guard}]]" for tr in sequence.transitions]
                                  + [f"transversal[{tr.mode}[{tr.guard}]]" for tr in sequence.transitions])
