@@ -7,7 +7,8 @@ by IPOPT through CasADi's ``nlpsol``:
 
     minimise    objective(z, p)
     subject to  P(z, p) - z = 0                  z is a fixed point of the map (a periodic orbit)
-                S_k(J(z, p) / rho_max) >= 0      Jury's conditions: spectral radius of J <= rho_max
+                S_k(J(z, p) / rho_max) >= 0      Jury's conditions (nz <= 2): spectral radius of J <= rho_max
+                or  X - A^T X A = M M^T, tr X = nz   Stein's (any nz), A = J / rho_max: spectral radius < rho_max
                 T_i(z, p) >= 0                   no segment of the mode sequence shrinks away
                 s_i dg_i/dt (x_i^-) >= 0         no event grazes its guard
                 lo <= p_f <= hi
@@ -24,10 +25,40 @@ d = det J / rho_max^2:
 Each set is *exactly* {J : spectral radius <= rho_max} (an iff, boundary included: the closed
 triangle is where both roots of z^2 - t z + d lie in the closed unit disk), so the optimum is not
 made conservative, and the condition that binds names what reaches the circle: a real multiplier
-at +rho_max or -rho_max, or (nz = 2, 1 - d) a complex pair. Section dimensions above 2 are not
-covered yet (ValueError): Jury's conditions grow quickly with the degree, and the robot's
-20-coordinate map would want a Stein formulation (X > 0 with (J/rho)^T X (J/rho) - X < 0).
-Whatever the formulation, :func:`verify_optimum` recomputes the multipliers the ordinary way.
+at +rho_max or -rho_max, or (nz = 2, 1 - d) a complex pair. Jury's conditions grow quickly
+with the degree, so above 2 coordinates (the robot's map has 20) the constraint is Stein's.
+
+**Stein's formulation** (the discrete Lyapunov theorem): rho(A) < 1 iff there is X = X^T > 0
+with X - A^T X A > 0. With A = J / rho_max the NLP carries two lower-triangular matrices as
+extra variables, L and M (nz (nz + 1) / 2 entries each), X = L L^T, and the equalities
+
+    X - A^T X A - M M^T = 0  (its lower triangle),     tr X - nz = 0  (X's scale, else X = 0 would do)
+
+with the bounds diag M >= eps (:data:`STEIN_EPS`) and diag L >= 0 (only to pick one of L's 2^nz
+sign patterns). diag M >= eps makes M nonsingular, so X - A^T X A = M M^T > 0; and then X > 0
+(X u = 0 would give u^T M M^T u = -|L^T A u|^2 <= 0): the constraint is **strict**, rho(J) <
+rho_max, and the two factorisations are smooth (polynomials in J, L, M; no eigenvalues). For
+an eigenvector v of J (eigenvalue lambda), 1 - |lambda / rho_max|^2 = |M^T v|^2 / v^* X v.
+
+*How conservative eps makes it*: a Cholesky pivot of a matrix is at least its smallest
+eigenvalue, so every diagonalisable J with (rho(J) / rho_max)^2 <= 1 - eps^2 kappa^2 is
+admitted, kappa the condition number of J's eigenvector matrix (X = V^-* V^-1, scaled to trace
+nz, is a certificate): the cut is at most rho_max (1 - sqrt(1 - eps^2 kappa^2)) ~ rho_max
+eps^2 kappa^2 / 2, 5e-9 rho_max kappa^2 at eps = 1e-4. For nz = 1 it is exact: X = 1, so the
+optimum sits at rho = rho_max sqrt(1 - eps^2). diag M >= eps is also why eps is not 0: at
+M_ii = 0 the constraint's derivative in M_ii vanishes and its bound multiplier says nothing.
+
+*Start* (:func:`stein_start`): X solves X - B^T X B = I for B = J_0 / r, r = max(rho_max,
+(1 + 1e-2) rho(J_0)) (SciPy's ``solve_discrete_lyapunov``; finite since r > rho(J_0)),
+scaled to trace nz: when the start already meets the constraint (r = rho_max) M is then a
+multiple of I; otherwise X is the start's own certificate for rho < r, the one nearest to what
+the optimum needs, and M the Cholesky factor of X - A^T X A with its eigenvalues raised to
+eps^2 (so M starts on its bound where the start violates the constraint).
+
+Stein's constraint has no per-eigenvalue parts, so what binds is named from the eigenvalues of
+J at the optimum (:func:`nearest_the_circle`): the multiplier(s) within 1e-6 (relative) of its
+spectral radius. Whatever the formulation, :func:`verify_optimum` recomputes the multipliers
+the ordinary way. ``spectral_constraint="auto"`` takes Jury's for nz <= 2 and Stein's above.
 
 **Derivatives.** The map is the CVODES route of :mod:`stability.poincare`, a CasADi graph through
 CVODES and the event rootfinders, so J is its exact Jacobian; the gradient of S_k needs dJ/d(z, p),
@@ -75,8 +106,9 @@ from .poincare import poincare_map, quiet_casadi
 from .simulate import SimulationError
 from .system import HybridSystem, ModeSequence, Section, as_vector
 
-__all__ = ["Objective", "Optimum", "OrbitNLP", "constraint_gradient_check", "distance_objective",
-           "jury_conditions", "optimize_orbit", "variable_scale", "verify_optimum"]
+__all__ = ["SPECTRAL_CONSTRAINTS", "STEIN_EPS", "Objective", "Optimum", "OrbitNLP", "constraint_gradient_check",
+           "distance_objective", "jury_conditions", "nearest_the_circle", "optimize_orbit", "spectral_formulation",
+           "stein_residuals", "stein_start", "variable_scale", "verify_optimum"]
 
 #: A scaled inequality below this counts as active at the optimum (or, negative, as violated); so
 #: does one whose multiplier exceeds its value (optimize_orbit).
@@ -144,8 +176,8 @@ def jury_conditions(J, rho_max: float):
         d = (J[0, 0] * J[1, 1] - J[0, 1] * J[1, 0]) / rho_max**2
         out = [1 - d, 1 - t + d, 1 + t + d]
     else:
-        raise ValueError(f"the spectral-radius constraint covers section dimensions 1 and 2 (Jury's "
-                         f"conditions); this section has {n} coordinates")
+        raise ValueError(f"Jury's conditions cover section dimensions 1 and 2; this section has {n} "
+                         f"coordinates (Stein's formulation covers any: spectral_constraint='stein')")
     return ca.vertcat(*out) if isinstance(J, (ca.MX, ca.SX, ca.DM)) else [float(v) for v in out]
 
 
@@ -167,6 +199,104 @@ def spectral_radius_from_jury(values, rho_max: float) -> float:
     return rho_max * float(np.abs(np.roots([1.0, -t, d])).max())
 
 
+#: The formulations of the spectral-radius constraint (``spectral_constraint``).
+SPECTRAL_CONSTRAINTS = ("jury", "stein", "auto")
+#: Stein's lower bound on the diagonal of M (dimensionless: X has trace nz and A = J / rho_max):
+#: strict and conservative by at most rho_max eps^2 kappa^2 / 2 (module docstring)
+STEIN_EPS = 1e-4
+#: Multipliers whose modulus is within this (relative) of the spectral radius are named as
+#: nearest the circle.
+NEAREST_REL = 1e-6
+
+
+def spectral_formulation(choice: str, nz: int) -> str:
+    """``"jury"`` or ``"stein"`` for ``choice`` (jury, stein or auto: Jury's for nz <= 2, Stein's
+    above); ValueError naming a bad choice, or Jury's asked for above 2 coordinates."""
+    if choice not in SPECTRAL_CONSTRAINTS:
+        raise ValueError(f"spectral_constraint must be one of {', '.join(SPECTRAL_CONSTRAINTS)}, got {choice!r}")
+    if choice == "auto":
+        return "jury" if nz <= 2 else "stein"
+    if choice == "jury" and nz > 2:
+        raise ValueError(f"spectral_constraint 'jury' covers section dimensions 1 and 2; this section has {nz} "
+                         f"coordinates (use 'stein' or 'auto')")
+    return choice
+
+
+def _lower(n: int) -> list[tuple[int, int]]:
+    """The lower triangle's (row, column) pairs, row by row: the order of L's and M's entries."""
+    return [(i, j) for i in range(n) for j in range(i + 1)]
+
+
+def lower_triangular(entries, n: int):
+    """The n x n lower-triangular matrix of ``entries`` (:func:`_lower`'s order): a CasADi vector
+    gives a CasADi matrix, anything else a NumPy array."""
+    if isinstance(entries, (ca.MX, ca.SX, ca.DM)):
+        out = type(entries).zeros(n, n)
+        for k, (i, j) in enumerate(_lower(n)):
+            out[i, j] = entries[k]
+        return out
+    out = np.zeros((n, n))
+    for k, (i, j) in enumerate(_lower(n)):
+        out[i, j] = np.asarray(entries, dtype=float).reshape(-1)[k]
+    return out
+
+
+def lower_entries(T) -> np.ndarray:
+    """The entries of a lower-triangular NumPy matrix in :func:`_lower`'s order."""
+    return np.array([T[i, j] for i, j in _lower(T.shape[0])], dtype=float)
+
+
+def stein_residuals(J, L, M, rho_max: float):
+    """Stein's equalities (module docstring): the lower triangle of X - A^T X A - M M^T, X = L L^T,
+    A = J / rho_max, then tr X - nz. NumPy arrays (a float array) or CasADi matrices (a column)."""
+    n = J.shape[0]
+    casadi = isinstance(J, (ca.MX, ca.SX, ca.DM))
+    A = J / rho_max
+    if casadi:
+        X = ca.mtimes(L, L.T)
+        R = X - ca.mtimes([A.T, X, A]) - ca.mtimes(M, M.T)
+        return ca.vertcat(*[R[i, j] for i, j in _lower(n)], ca.trace(X) - n)
+    X = L @ L.T
+    R = X - A.T @ X @ A - M @ M.T
+    return np.array([R[i, j] for i, j in _lower(n)] + [np.trace(X) - n])
+
+
+def stein_start(J, rho_max: float, eps: float = STEIN_EPS) -> tuple[np.ndarray, np.ndarray]:
+    """(L, M) at the start (module docstring, *Start*): X from the Stein equation of J / r,
+    r = max(rho_max, 1.01 rho(J)), scaled to trace nz; M the Cholesky factor of X - A^T X A with
+    its eigenvalues raised to eps^2."""
+    from scipy.linalg import solve_discrete_lyapunov
+
+    J = np.asarray(J, dtype=float)
+    n = J.shape[0]
+    r = max(rho_max, (1 + 1e-2) * max_modulus(floquet_multipliers(J)))
+    B = J / r
+    X = solve_discrete_lyapunov(B.T, np.eye(n))        # B^T X B - X + I = 0
+    X = 0.5 * (X + X.T)
+    X *= n / np.trace(X)
+    A = J / rho_max
+    S = X - A.T @ X @ A
+    w, V = np.linalg.eigh(0.5 * (S + S.T))
+    S = (V * np.maximum(w, eps**2)) @ V.T
+    M = np.linalg.cholesky(0.5 * (S + S.T))
+    np.fill_diagonal(M, np.maximum(np.diag(M), eps))
+    return np.linalg.cholesky(X), M
+
+
+def nearest_the_circle(J, rel: float = NEAREST_REL) -> str:
+    """The multiplier(s) of J whose modulus is within ``rel`` of its spectral radius, in words: what
+    reaches the circle rho_max when Stein's constraint binds (it has no per-eigenvalue parts)."""
+    lam = np.linalg.eigvals(np.asarray(J, dtype=float))
+    rho = float(np.abs(lam).max())
+    parts = []
+    for v in sorted(lam[np.abs(lam) >= rho * (1 - rel)], key=lambda c: (-c.real, -c.imag)):
+        if abs(v.imag) <= 1e-12 * max(rho, 1e-300):
+            parts.append(f"a real multiplier at {'+' if v.real >= 0 else '-'}rho_max (lambda = {v.real:.9g})")
+        elif v.imag > 0:
+            parts.append(f"a complex pair at |lambda| = rho_max (lambda = {v.real:.6g} +- {v.imag:.6g}i)")
+    return " and ".join(parts)
+
+
 def _guard_rate(system: HybridSystem, mode: str, guard: str) -> ca.Function:
     """dg/dt = grad g(x) . f(x, p) just before the event, for one transition."""
     x, p = system.symbols()
@@ -177,11 +307,17 @@ def _guard_rate(system: HybridSystem, mode: str, guard: str) -> ca.Function:
 
 class OrbitNLP:
     """The nonlinear program of the module docstring, built once: CasADi functions of the scaled
-    variables y (``decode`` turns y into (z, p)), with every constraint named."""
+    variables y (``decode`` turns y into (z, p)), with every constraint named.
+
+    ``spectral_constraint``: "jury", "stein" or "auto" (Jury's for nz <= 2, Stein's above; module
+    docstring); ``formulation`` is the one used. With Stein's, y = (z, p_f, L, M) ends with L's
+    and M's lower triangles (``aux``: their slice), started at :func:`stein_start`'s; ``stein_eps``
+    is the bound on diag M."""
 
     def __init__(self, system: HybridSystem, section: Section, sequence: ModeSequence, p0, z0, durations0,
                  free: Sequence[int], *, rho_max: float, objective: Objective,
-                 bounds: Sequence[tuple[float, float]] | None = None, integrator_options: dict | None = None):
+                 bounds: Sequence[tuple[float, float]] | None = None, integrator_options: dict | None = None,
+                 spectral_constraint: str = "auto", stein_eps: float = STEIN_EPS):
         if not (isinstance(rho_max, (int, float)) and math.isfinite(rho_max) and rho_max > 0):
             raise ValueError(f"rho_max must be a finite number > 0, got {rho_max!r}")
         self.system, self.section, self.sequence = system, section, sequence
@@ -193,18 +329,28 @@ class OrbitNLP:
             raise ValueError(f"free parameter indices must be distinct and in 0..{system.np - 1}, got {self.free}")
         self.rho_max, self.objective = float(rho_max), objective
         nz = section.nz
-        jury_conditions(np.zeros((nz, nz)), 1.0)       # nz > 2: ValueError before anything is built
+        # a bad choice, or Jury's above 2 coordinates: ValueError before anything is built
+        self.formulation = spectral_formulation(spectral_constraint, nz)
+        if not (isinstance(stein_eps, (int, float)) and 0 < stein_eps < 1):
+            raise ValueError(f"stein_eps must be a number in (0, 1), got {stein_eps!r}")
+        self.stein_eps = float(stein_eps)
+        self.n_aux = 2 * len(_lower(nz)) if self.formulation == "stein" else 0
         self.bounds = self._check_bounds(bounds)
         self.z_scale, self.p_scale = variable_scale(self.z0), variable_scale(self.p0[self.free])
         self.pmap = poincare_map(system, section, sequence, "cvodes", integrator_options)
 
         self._build(objective)
+        self.aux0 = np.zeros(0)
+        if self.formulation == "stein":
+            L0, M0 = stein_start(np.array(self.map_jacobian(self.z0, self.p0)[3]), self.rho_max, self.stein_eps)
+            self.aux0 = np.concatenate([lower_entries(L0), lower_entries(M0)])
 
     def _build(self, objective: Objective):
         """The CasADi graph: the map and its exact Jacobian of the decoded y, the scaled constraints
         (fixed point, Jury, durations, guard rates) and the scaled objective."""
         system, section, sequence = self.system, self.section, self.sequence
-        nz, ny = section.nz, section.nz + len(self.free)
+        nz = section.nz
+        ny = nz + len(self.free) + self.n_aux
         zs, ps = ca.MX.sym("z", nz), ca.MX.sym("p", system.np)
         z_next, T, X = self.pmap.symbolic(zs, ps, self.durations0)
         self.map_jacobian = ca.Function("orbit_map", [zs, ps], [z_next, T, X, ca.jacobian(z_next, zs)],
@@ -217,8 +363,11 @@ class OrbitNLP:
         T0, rate0 = (np.array(v).reshape(-1) for v in ca.Function("raw", [y], [T, rates])(np.zeros(ny)))
         self.duration_scale = np.where(T0 > 0, T0, 1.0)
         self.rate_scale = np.where(rate0 != 0, rate0, 1.0)   # signed: each scaled rate starts at +1
-        jury = jury_conditions(J, self.rho_max)
-        g = ca.vertcat((z_next - z) / self.z_scale, jury, T / self.duration_scale, rates / self.rate_scale)
+        Js = ca.MX.sym("J", nz, nz)
+        spectral = self._spectral_expression(Js, y)
+        self.spectral_of_jacobian = ca.Function("spectral", [Js, y], [spectral])   # J of any route
+        spectral = self.spectral_of_jacobian(J, y)
+        g = ca.vertcat((z_next - z) / self.z_scale, spectral, T / self.duration_scale, rates / self.rate_scale)
         f = objective.expression(z, p)
         # IPOPT minimises objective / objective_scale, the starting gradient's largest entry in y (1
         # where it is 0, as for the distance at its own start): a slope of 0.02 m per unit of y must
@@ -226,14 +375,44 @@ class OrbitNLP:
         grad0 = np.abs(np.array(ca.Function("grad_f", [y], [ca.gradient(f, y)])(np.zeros(ny)))).max()
         self.objective_scale = float(grad0) if grad0 > 1e-8 else 1.0
         self.nlp = {"x": y, "f": f / self.objective_scale, "g": g}
-        self.n_jury = jury.shape[0]
-        self.constraint_names = ([f"fixed_point[{n}]" for n in section.coordinate_names] + jury_names(nz)
+        self.n_spectral = spectral.shape[0]
+        stein = self.formulation == "stein"
+        spectral_names = ([f"stein[X - A^T X A - M M^T][{i},{j}]" for i, j in _lower(nz)] + ["stein[tr X = nz]"]
+                          if stein else jury_names(nz))
+        self.constraint_names = ([f"fixed_point[{n}]" for n in section.coordinate_names] + spectral_names
                                  + [f"positive_duration[{tr.mode}[{tr.guard}]]" for tr in sequence.transitions]
                                  + [f"transversal[{tr.mode}[{tr.guard}]]" for tr in sequence.transitions])
+        #: per constraint: an equality (= 0) or an inequality (>= 0)
+        self.equality = np.concatenate([np.ones(nz, bool), np.full(self.n_spectral, stein),
+                                        np.zeros(g.shape[0] - nz - self.n_spectral, bool)])
         self.lbg = np.zeros(g.shape[0])
-        self.ubg = np.concatenate([np.zeros(nz), np.full(g.shape[0] - nz, np.inf)])
-        self.jury_function = ca.Function("jury", [y], [jury, ca.jacobian(jury, y)])
+        self.ubg = np.where(self.equality, 0.0, np.inf)
+        self.spectral_function = ca.Function("spectral_of_y", [y], [spectral, ca.jacobian(spectral, y)])
         self.evaluate = ca.Function("evaluate", [y], [z, p, z_next, T, J, g, f])
+
+    def _spectral_expression(self, J, y):
+        """The spectral-radius constraint's values for the Jacobian J (a symbol) and the variables y."""
+        if self.formulation == "jury":
+            return jury_conditions(J, self.rho_max)
+        L, M = self.stein_factors(y)
+        return stein_residuals(J, L, M, self.rho_max)
+
+    @property
+    def aux(self) -> slice:
+        """Where L's and M's entries sit in y (empty for Jury's)."""
+        start = self.section.nz + len(self.free)
+        return slice(start, start + self.n_aux)
+
+    def stein_factors(self, y):
+        """(L, M) of the variables ``y`` (CasADi or NumPy, as y is)."""
+        nz, k = self.section.nz, len(_lower(self.section.nz))
+        aux = y[self.aux.start:self.aux.stop]
+        return lower_triangular(aux[:k], nz), lower_triangular(aux[k:], nz)
+
+    @property
+    def y0(self) -> np.ndarray:
+        """The start in the scaled variables: (z0, p0_f) at 0, Stein's L and M at :func:`stein_start`'s."""
+        return np.concatenate([np.zeros(self.section.nz + len(self.free)), self.aux0])
 
     def _check_bounds(self, bounds):
         names = [self.system.parameter_names[i] for i in self.free]
@@ -262,21 +441,28 @@ class OrbitNLP:
     def decode(self, y) -> tuple[np.ndarray, np.ndarray]:
         """(z, full p) of the scaled variables ``y``."""
         y = np.asarray(y, dtype=float).reshape(-1)
-        nz = self.section.nz
+        nz, nf = self.section.nz, len(self.free)
         p = self.p0.copy()
-        p[self.free] = self.p0[self.free] + self.p_scale * y[nz:]
+        p[self.free] = self.p0[self.free] + self.p_scale * y[nz:nz + nf]
         return self.z0 + self.z_scale * y[:nz], p
 
-    def encode(self, z, p_free) -> np.ndarray:
+    def encode(self, z, p_free, aux=None) -> np.ndarray:
+        """The scaled variables of (z, p_f) and Stein's L and M entries ``aux`` (default: the start's)."""
         return np.concatenate([(np.asarray(z, float) - self.z0) / self.z_scale,
-                               (np.asarray(p_free, float) - self.p0[self.free]) / self.p_scale])
+                               (np.asarray(p_free, float) - self.p0[self.free]) / self.p_scale,
+                               self.aux0 if aux is None else np.asarray(aux, float).reshape(-1)])
 
     def y_bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """Bounds of y: the free parameters' box; Stein's diag L >= 0 and diag M >= eps."""
         nz = self.section.nz
         lo = np.concatenate([np.full(nz, -np.inf), [(b[0] - self.p0[i]) / s for b, i, s in
                                                     zip(self.bounds, self.free, self.p_scale)]])
         hi = np.concatenate([np.full(nz, np.inf), [(b[1] - self.p0[i]) / s for b, i, s in
                                                    zip(self.bounds, self.free, self.p_scale)]])
+        if self.n_aux:
+            diag = np.array([i == j for i, j in _lower(nz)])
+            lo = np.concatenate([lo, np.where(diag, 0.0, -np.inf), np.where(diag, self.stein_eps, -np.inf)])
+            hi = np.concatenate([hi, np.full(self.n_aux, np.inf)])
         return lo, hi
 
 
@@ -305,6 +491,11 @@ class Optimum:
     near_active: list[str] = field(default_factory=list)   #: inequalities within NEAR_TOL of their limit
     iterations: list[dict] = field(default_factory=list)
     cost: dict = field(default_factory=dict)
+    formulation: str = "jury"       #: the spectral-radius constraint used: "jury" or "stein"
+    #: Stein's certificate at the optimum (X = L L^T, M, its residuals, X's smallest eigenvalue,
+    #: eps, the margin rho_max - rho); {} for Jury's
+    certificate: dict = field(default_factory=dict)
+    y: np.ndarray | None = None     #: the scaled variables at the optimum (OrbitNLP.decode)
 
     @property
     def multipliers(self):
@@ -316,7 +507,9 @@ class Optimum:
                 "spectral_radius_start": self.spectral_radius_start, "residual": self.residual,
                 "objective": self.objective, "objective_start": self.objective_start,
                 "multipliers": [m.as_dict() for m in self.multipliers], "constraints": self.constraints,
-                "bounds": self.bounds, "binding": self.binding, "near_active": self.near_active, "iterations": self.iterations, "cost": self.cost}
+                "bounds": self.bounds, "binding": self.binding, "near_active": self.near_active,
+                "iterations": self.iterations, "cost": self.cost, "formulation": self.formulation,
+                "certificate": self.certificate}
 
 
 class _IterationLog(ca.Callback):
@@ -395,18 +588,26 @@ def _map_seconds(nlp: OrbitNLP, repeat: int = 5) -> float:
 
 def optimize_orbit(nlp: OrbitNLP, *, max_iter: int = 200, tol: float = 1e-10,
                    log: Callable[[str], None] | None = None) -> Optimum:
-    """Solve ``nlp`` with IPOPT from the start (y = 0); ``log`` receives one line per iteration
-    (objective, fixed-point residual, spectral radius, free parameters)."""
+    """Solve ``nlp`` with IPOPT from the start (``nlp.y0``); ``log`` receives one line per iteration
+    (objective, fixed-point residual, spectral radius, free parameters). With Stein's constraint
+    the iterate's spectral radius is that of its Jacobian (one more map Jacobian per iteration:
+    Stein's values do not give it, Jury's do)."""
     nz, names = nlp.section.nz, [nlp.system.parameter_names[i] for i in nlp.free]
     history: list[dict] = []
-    jury = slice(nz, nz + nlp.n_jury)
+    spectral = slice(nz, nz + nlp.n_spectral)
+    stein = nlp.formulation == "stein"
+
+    def iterate_rho(y, g):
+        if not stein:
+            return spectral_radius_from_jury(g[spectral], nlp.rho_max)
+        return max_modulus(floquet_multipliers(np.array(nlp.evaluate(y)[4])))
 
     def on_iteration(y, f, g):
         z, p = nlp.decode(y)
         f *= nlp.objective_scale
         rec = {"iteration": len(history), "objective": f,
                "fixed_point_residual": float(np.abs(g[:nz] * nlp.z_scale).max()),
-               "spectral_radius": spectral_radius_from_jury(g[jury], nlp.rho_max),
+               "spectral_radius": iterate_rho(y, g),
                "z": z.tolist(), "free": dict(zip(names, p[nlp.free].tolist()))}
         history.append(rec)
         if on_iteration.log is not None:
@@ -415,7 +616,7 @@ def optimize_orbit(nlp: OrbitNLP, *, max_iter: int = 200, tol: float = 1e-10,
                 + "  ".join(f"{n} = {v:.8g}" for n, v in rec["free"].items()))
 
     on_iteration.log = log
-    callback = _IterationLog(nz + len(nlp.free), nlp.lbg.size, on_iteration)
+    callback = _IterationLog(nlp.y0.size, nlp.lbg.size, on_iteration)
     opts = {"ipopt.hessian_approximation": "limited-memory", "ipopt.print_level": 0, "ipopt.sb": "yes",
             "ipopt.tol": tol, "ipopt.constr_viol_tol": FEASIBILITY_TOL / 10, "ipopt.max_iter": int(max_iter),
             "print_time": False, "error_on_fail": False, "iteration_callback": callback}
@@ -425,7 +626,7 @@ def optimize_orbit(nlp: OrbitNLP, *, max_iter: int = 200, tol: float = 1e-10,
     t0 = time.perf_counter()
     with _quiet_casadi_but(log) as speak:
         on_iteration.log = speak
-        sol = solver(x0=np.zeros(lbx.size), lbx=lbx, ubx=ubx, lbg=nlp.lbg, ubg=nlp.ubg)
+        sol = solver(x0=np.clip(nlp.y0, lbx, ubx), lbx=lbx, ubx=ubx, lbg=nlp.lbg, ubg=nlp.ubg)
     wall = time.perf_counter() - t0
     stats = solver.stats()
     y = np.array(sol["x"]).reshape(-1)
@@ -433,15 +634,15 @@ def optimize_orbit(nlp: OrbitNLP, *, max_iter: int = 200, tol: float = 1e-10,
     values = nlp.evaluate(y)
     z, p, z_next, T, g = (np.array(values[i]).reshape(-1) for i in (0, 1, 2, 3, 5))
     J, f = np.array(values[4]), float(values[6])
-    f_start = float(nlp.evaluate(np.zeros(lbx.size))[6])
+    f_start = float(nlp.evaluate(nlp.y0)[6])
     J0 = np.array(nlp.map_jacobian(nlp.z0, nlp.p0)[3])
     names_g = list(nlp.constraint_names)
-    if nz == 1:   # one multiplier: say which side of the circle it is on
+    if nz == 1 and not stein:   # one multiplier: say which side of the circle it is on
         names_g[nz] = f"spectral_radius[the multiplier at {'+' if J.reshape(-1)[0] >= 0 else '-'}rho_max]"
     constraints, violated, active, near = [], [], [], []
     kkt = bool(stats.get("success", False))   # multipliers mean something only at IPOPT's solution
     for k, name in enumerate(names_g):
-        equality = k < nz
+        equality = bool(nlp.equality[k])
         bad = abs(g[k]) > FEASIBILITY_TOL if equality else g[k] < -ACTIVE_TOL
         # active: at its limit, or (at a solution) with a multiplier above its slack: IPOPT's
         # complementarity lam g ~ mu leaves an active constraint a slack of mu / lam, 1e-6 when
@@ -452,6 +653,14 @@ def optimize_orbit(nlp: OrbitNLP, *, max_iter: int = 200, tol: float = 1e-10,
                             "value": float(g[k]), "multiplier": float(-lam_g[k] * nlp.objective_scale), "active": bool(on),
                             "violated": bool(bad), "near": bool(close)})
         (violated if bad else active if on else near if close else []).append(name)
+    certificate = {}
+    if stein:
+        record, certificate = _stein_record(nlp, y, J, lam_x, kkt)
+        constraints.append(record)
+        if record["active"]:
+            active.append(record["name"])
+        elif record["near"]:
+            near.append(record["name"])
     bound_records = []
     for k, (name, i, (lo, hi)) in enumerate(zip(names, nlp.free, nlp.bounds)):
         v = float(p[i])
@@ -470,22 +679,48 @@ def optimize_orbit(nlp: OrbitNLP, *, max_iter: int = 200, tol: float = 1e-10,
                    float(np.abs(z_next - z).max()), f, f_start,
                    max_modulus(floquet_multipliers(J0)), constraints, bound_records,
                    active if feasible else violated + active,
-                   near, history, cost)
+                   near, history, cost, nlp.formulation, certificate, y)
+
+
+def _stein_record(nlp: OrbitNLP, y, J, lam_x, kkt: bool) -> tuple[dict, dict]:
+    """Stein's constraint at the optimum as one inequality record (min diag M - eps >= 0, its
+    multiplier the largest of the diag M bounds' in the objective's units) named by the
+    multiplier(s) nearest the circle, and the certificate (X, M, residuals, X > 0, the margin)."""
+    L, M = nlp.stein_factors(y)
+    X = L @ L.T
+    diag = np.array([i == j for i, j in _lower(nlp.section.nz)])
+    m_index = np.arange(nlp.aux.start, nlp.aux.stop)[len(diag):][diag]
+    value = float(np.diag(M).min() - nlp.stein_eps)
+    multiplier = float(np.abs(lam_x[m_index]).max() * nlp.objective_scale)
+    on = value <= ACTIVE_TOL or (kkt and multiplier > value)
+    rho = max_modulus(floquet_multipliers(J))
+    residuals = stein_residuals(J, L, M, nlp.rho_max)
+    certificate = {"eps": nlp.stein_eps, "X": X, "M": M, "X_min_eigenvalue": float(np.linalg.eigvalsh(X).min()),
+                   "X_condition_number": float(np.linalg.cond(X)),
+                   "stein_residual_max_abs": float(np.abs(residuals).max()),
+                   "M_diagonal_minus_eps_min": value, "margin_rho_max_minus_rho": nlp.rho_max - rho,
+                   "nearest_the_circle": nearest_the_circle(J)}
+    name = f"spectral_radius[Stein; nearest the circle: {certificate['nearest_the_circle']}]"
+    record = {"name": name, "kind": "inequality >= 0 (min diag M - eps, a bound)", "value": value,
+              "multiplier": multiplier, "active": bool(on), "violated": bool(value < -ACTIVE_TOL),
+              "near": bool(not on and value <= NEAR_TOL)}
+    return record, certificate
 
 
 def constraint_gradient_check(nlp: OrbitNLP, y, *, step: float = 1e-5, integrator: str = "variational",
                               integrator_options: dict | None = None) -> dict:
-    """The exact gradient of Jury's conditions (CasADi's second derivatives of the CVODES map)
-    against central differences, step ``step`` in the scaled variables, of Jury's conditions of
-    the exact Jacobians of another route (``integrator``): max |exact - FD| / max(1, max |FD|)."""
+    """The exact gradient of the spectral-radius constraint (Jury's conditions or Stein's
+    residuals; CasADi's second derivatives of the CVODES map) against central differences, step
+    ``step`` in the scaled variables, of the same constraint of the exact Jacobians of another
+    route (``integrator``): max |exact - FD| / max(1, max |FD|)."""
     y = np.asarray(y, dtype=float).reshape(-1)
-    exact = np.array(nlp.jury_function(y)[1])
+    exact = np.array(nlp.spectral_function(y)[1])
     other = poincare_map(nlp.system, nlp.section, nlp.sequence, integrator, integrator_options)
     durations = np.array(nlp.evaluate(y)[3]).reshape(-1)
 
     def jury_at(yy):
         z, p = nlp.decode(yy)
-        return np.array(jury_conditions(other.with_jacobian(z, p, durations).jacobian, nlp.rho_max))
+        return np.array(nlp.spectral_of_jacobian(other.with_jacobian(z, p, durations).jacobian, yy)).reshape(-1)
 
     fd = np.empty_like(exact)
     for j in range(y.size):
