@@ -129,3 +129,37 @@ def harvested_logistic() -> tuple[HybridSystem, Section]:
     section = Section("year", "harvest", (Variable("u"),), lambda z, p: ca.vertcat(z[0], 0.0),
                       lambda x, p: x[0], removed=("flow direction (the clock s)",))
     return system, section
+
+
+def damped_linear_kicks() -> tuple[HybridSystem, Section]:
+    """Three coordinates decaying at the rate d for one second, then kicked by a linear reset:
+    a section of dimension 3 with its multipliers in closed form.
+
+    State (x1, x2, x3, s), s' = 1 the time since the last kick, x' = -d x; parameters (d, a,
+    theta, k, c, b). The guard ``kick`` (s = 1, rising) resets x -> R x + (b, 0, b), s -> 0, with
+
+        R = [[a cos theta, -a sin theta, c], [a sin theta, a cos theta, 0], [0, 0, k]],
+
+    so the map is P(z) = e^-d R z + (b, 0, b) and its multipliers are exactly e^-d a e^(+-i theta)
+    (a complex pair) and e^-d k (real): the coupling c makes R non-normal without moving them.
+    The spectral radius is e^-d max(|a|, |k|): the smallest rate d with rho <= rho_max is
+    ln(max(|a|, |k|) / rho_max).
+    """
+    def flow_field(x, p):
+        return ca.vertcat(-p[0] * x[0], -p[0] * x[1], -p[0] * x[2], 1.0)
+
+    def kick(x, p):
+        a, theta, k, c, b = (p[i] for i in range(1, 6))
+        return ca.vertcat(a * ca.cos(theta) * x[0] - a * ca.sin(theta) * x[1] + c * x[2] + b,
+                          a * ca.sin(theta) * x[0] + a * ca.cos(theta) * x[1],
+                          k * x[2] + b, 0.0)
+
+    run = Mode("run", flow_field, (Guard("kick", lambda x, p: x[3] - 1.0, RISING, next_mode="run", reset=kick),))
+    system = HybridSystem("damped_linear_kicks",
+                          (Variable("x1"), Variable("x2"), Variable("x3"), Variable("s", "s")),
+                          (Variable("d", "1/s"), Variable("a"), Variable("theta", "rad"), Variable("k"),
+                           Variable("c"), Variable("b")), {"run": run})
+    section = Section("run", "kick", (Variable("x1"), Variable("x2"), Variable("x3")),
+                      lambda z, p: ca.vertcat(z[0], z[1], z[2], 0.0), lambda x, p: x[:3],
+                      removed=("flow direction (the clock s)",))
+    return system, section
