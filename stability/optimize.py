@@ -201,14 +201,9 @@ def spectral_radius_from_jury(values, rho_max: float) -> float:
 
 #: The formulations of the spectral-radius constraint (``spectral_constraint``).
 SPECTRAL_CONSTRAINTS = ("jury", "stein", "auto")
-#: Stein's lower bound on the diagonal of M (dimensionless: X has trace nz and A = J / rho_max):
-#: strict and conservative by at most rho_max eps^2 kappa^2 / 2 (module docstring)
+#: Stein's lower bound on m (dimensionless: X has trace nz and A = J / rho_max), s^2 X - A^T X A
+#: = m^2 I: strict, and conservative by at most rho_max eps^2 kappa^2 / 2 (module docstring)
 STEIN_EPS = 1e-4
-#: Stein's X is at least this times I (X = floor I + L L^T, trace nz): without a floor the
-#: iterates may shrink X onto an invariant subspace (a certificate for part of the spectrum only,
-#: its other directions at the scale eps^2); it admits every J whose eigenvector matrix V has
-#: condition number kappa <= floor^-1/2 (module docstring)
-STEIN_X_FLOOR = 1e-4
 #: Stein's certified radius starts this much above the start's spectral radius (where that is
 #: above rho_max): s = START_MARGIN rho(J_0) / rho_max.
 START_MARGIN = 1.01
@@ -254,53 +249,39 @@ def lower_entries(T) -> np.ndarray:
     return np.array([T[i, j] for i, j in _lower(T.shape[0])], dtype=float)
 
 
-def stein_x(L, floor: float = STEIN_X_FLOOR):
-    """X = floor I + L L^T (CasADi or NumPy, as L is)."""
-    if isinstance(L, (ca.MX, ca.SX, ca.DM)):
-        return floor * ca.DM.eye(L.shape[0]) + ca.mtimes(L, L.T)
-    return floor * np.eye(L.shape[0]) + L @ L.T
-
-
-def stein_residuals(J, L, M, s, rho_max: float, floor: float = STEIN_X_FLOOR):
-    """Stein's equalities (module docstring): the lower triangle of s^2 X - A^T X A - M M^T,
+def stein_residuals(J, L, m, s, rho_max: float):
+    """Stein's equalities (module docstring): the lower triangle of s^2 X - A^T X A - m^2 I,
     X = L L^T, A = J / rho_max, then tr X - nz. NumPy arrays (a float array) or CasADi matrices
     (a column); ``s`` the certified radius in units of rho_max."""
     n = J.shape[0]
     A = J / rho_max
     if isinstance(J, (ca.MX, ca.SX, ca.DM)):
-        X = stein_x(L, floor)
-        R = s**2 * X - ca.mtimes([A.T, X, A]) - ca.mtimes(M, M.T)
+        X = ca.mtimes(L, L.T)
+        R = s**2 * X - ca.mtimes([A.T, X, A]) - m**2 * ca.DM.eye(n)
         return ca.vertcat(*[R[i, j] for i, j in _lower(n)], ca.trace(X) - n)
-    X = stein_x(L, floor)
-    R = s**2 * X - A.T @ X @ A - M @ M.T
+    X = L @ L.T
+    R = s**2 * X - A.T @ X @ A - m**2 * np.eye(n)
     return np.array([R[i, j] for i, j in _lower(n)] + [np.trace(X) - n])
 
 
-def stein_start(J, rho_max: float, eps: float = STEIN_EPS,
-                floor: float = STEIN_X_FLOOR) -> tuple[np.ndarray, np.ndarray, float]:
-    """(L, M, s) at the start (module docstring, *Start*), where Stein's equalities hold: X solves
-    X - B^T X B = I for B = J / r, r = max(rho_max, 1.01 rho(J)), scaled to trace nz and, if its
-    smallest eigenvalue is below 2 floor, blended with I until it is not; s the smallest
-    certified radius of that X times 1.01 (at least r / rho_max) and M the Cholesky factor of
-    s^2 X - A^T X A (its diagonal raised to eps where smaller)."""
-    from scipy.linalg import eigh, solve_discrete_lyapunov
+def stein_start(J, rho_max: float, eps: float = STEIN_EPS) -> tuple[np.ndarray, float, float]:
+    """(L, m, s) at the start (module docstring, *Start*), where Stein's equalities hold exactly:
+    s = max(1, 1.01 rho(J) / rho_max), raised by 1 % steps while m < 2 eps; X = c S, S solving
+    S - B^T S B = I for B = J / (s rho_max) (SciPy's ``solve_discrete_lyapunov``), c = nz / tr S,
+    so that s^2 X - A^T X A = s^2 c I: m = s sqrt(c)."""
+    from scipy.linalg import solve_discrete_lyapunov
 
     J = np.asarray(J, dtype=float)
     n = J.shape[0]
-    r = max(rho_max, START_MARGIN * max_modulus(floquet_multipliers(J)))
-    X = solve_discrete_lyapunov((J / r).T, np.eye(n))        # B^T X B - X + I = 0
-    X = 0.5 * (X + X.T)
-    X *= n / np.trace(X)
-    low = float(np.linalg.eigvalsh(X).min())
-    if low < 2 * floor:                 # X = (1 - t) X + t I has trace nz and smallest eigenvalue 2 floor
-        t = (2 * floor - low) / (1 - low)
-        X = (1 - t) * X + t * np.eye(n)
-    A = J / rho_max
-    certified = math.sqrt(max(float(eigh(A.T @ X @ A, X, eigvals_only=True).max()), 0.0))
-    s = max(r / rho_max, START_MARGIN * certified)
-    M = np.linalg.cholesky(s**2 * X - A.T @ X @ A)
-    np.fill_diagonal(M, np.maximum(np.diag(M), eps))
-    return np.linalg.cholesky(X - floor * np.eye(n)), M, s
+    s = max(1.0, START_MARGIN * max_modulus(floquet_multipliers(J)) / rho_max)
+    while True:
+        S = solve_discrete_lyapunov((J / (s * rho_max)).T, np.eye(n))        # B^T S B - S + I = 0
+        c = n / np.trace(S)
+        if s * math.sqrt(c) >= 2 * eps:
+            break
+        s *= START_MARGIN
+    X = c * 0.5 * (S + S.T)
+    return np.linalg.cholesky(X), s * math.sqrt(c), s
 
 
 def nearest_the_circle(J, rel: float = NEAREST_REL) -> str:
@@ -337,8 +318,7 @@ class OrbitNLP:
     def __init__(self, system: HybridSystem, section: Section, sequence: ModeSequence, p0, z0, durations0,
                  free: Sequence[int], *, rho_max: float, objective: Objective,
                  bounds: Sequence[tuple[float, float]] | None = None, integrator_options: dict | None = None,
-                 spectral_constraint: str = "auto", stein_eps: float = STEIN_EPS,
-                 stein_floor: float = STEIN_X_FLOOR):
+                 spectral_constraint: str = "auto", stein_eps: float = STEIN_EPS):
         if not (isinstance(rho_max, (int, float)) and math.isfinite(rho_max) and rho_max > 0):
             raise ValueError(f"rho_max must be a finite number > 0, got {rho_max!r}")
         self.system, self.section, self.sequence = system, section, sequence
@@ -355,10 +335,7 @@ class OrbitNLP:
         if not (isinstance(stein_eps, (int, float)) and 0 < stein_eps < 1):
             raise ValueError(f"stein_eps must be a number in (0, 1), got {stein_eps!r}")
         self.stein_eps = float(stein_eps)
-        if not (isinstance(stein_floor, (int, float)) and 0 < stein_floor < 1):
-            raise ValueError(f"stein_floor must be a number in (0, 1), got {stein_floor!r}")
-        self.stein_floor = float(stein_floor)
-        self.n_aux = 2 * len(_lower(nz)) + 1 if self.formulation == "stein" else 0
+        self.n_aux = len(_lower(nz)) + 2 if self.formulation == "stein" else 0
         self.bounds = self._check_bounds(bounds)
         self.z_scale, self.p_scale = variable_scale(self.z0), variable_scale(self.p0[self.free])
         self.pmap = poincare_map(system, section, sequence, "cvodes", integrator_options)
@@ -366,9 +343,8 @@ class OrbitNLP:
         self._build(objective)
         self.aux0 = np.zeros(0)
         if self.formulation == "stein":
-            L0, M0, s0 = stein_start(np.array(self.map_jacobian(self.z0, self.p0)[3]), self.rho_max,
-                                     self.stein_eps, self.stein_floor)
-            self.aux0 = np.concatenate([lower_entries(L0), lower_entries(M0), [s0]])
+            L0, m0, s0 = stein_start(np.array(self.map_jacobian(self.z0, self.p0)[3]), self.rho_max, self.stein_eps)
+            self.aux0 = np.concatenate([lower_entries(L0), [m0, s0]])
 
     def _build(self, objective: Objective):
         """The CasADi graph: the map and its exact Jacobian of the decoded y, the scaled constraints
@@ -403,7 +379,7 @@ class OrbitNLP:
         self.n_spectral = spectral.shape[0]
         stein = self.formulation == "stein"
         spectral_names = (["spectral_radius[Stein: the certified radius s rho_max <= rho_max]"]
-                          + [f"stein[s^2 X - A^T X A - M M^T][{i},{j}]" for i, j in _lower(nz)] + ["stein[tr X = nz]"]
+                          + [f"stein[s^2 X - A^T X A - m^2 I][{i},{j}]" for i, j in _lower(nz)] + ["stein[tr X = nz]"]
                           if stein else jury_names(nz))
         self.constraint_names = ([f"fixed_point[{n}]" for n in section.coordinate_names] + spectral_names
                                  + [f"positive_duration[{tr.mode}[{tr.guard}]]" for tr in sequence.transitions]
@@ -420,8 +396,8 @@ class OrbitNLP:
         """The spectral-radius constraint's values for the Jacobian J (a symbol) and the variables y."""
         if self.formulation == "jury":
             return jury_conditions(J, self.rho_max)
-        L, M, s = self.stein_factors(y)
-        return ca.vertcat(1 - s, stein_residuals(J, L, M, s, self.rho_max, self.stein_floor))
+        L, m, s = self.stein_factors(y)
+        return ca.vertcat(1 - s, stein_residuals(J, L, m, s, self.rho_max))
 
     @property
     def aux(self) -> slice:
@@ -430,11 +406,11 @@ class OrbitNLP:
         return slice(start, start + self.n_aux)
 
     def stein_factors(self, y):
-        """(L, M, s) of the variables ``y`` (CasADi or NumPy, as y is): s the certified radius in
-        units of rho_max."""
+        """(L, m, s) of the variables ``y`` (CasADi or NumPy, as y is): X = L L^T, m the scale of
+        s^2 X - A^T X A = m^2 I, s the certified radius in units of rho_max."""
         nz, k = self.section.nz, len(_lower(self.section.nz))
         aux = y[self.aux.start:self.aux.stop]
-        return lower_triangular(aux[:k], nz), lower_triangular(aux[k:2 * k], nz), aux[2 * k]
+        return lower_triangular(aux[:k], nz), aux[k], aux[k + 1]
 
     @property
     def y0(self) -> np.ndarray:
@@ -480,7 +456,7 @@ class OrbitNLP:
                                self.aux0 if aux is None else np.asarray(aux, float).reshape(-1)])
 
     def y_bounds(self) -> tuple[np.ndarray, np.ndarray]:
-        """Bounds of y: the free parameters' box; Stein's diag L >= 0, diag M >= eps, s >= 0."""
+        """Bounds of y: the free parameters' box; Stein's diag L >= 0, m >= eps, s >= 0."""
         nz = self.section.nz
         lo = np.concatenate([np.full(nz, -np.inf), [(b[0] - self.p0[i]) / s for b, i, s in
                                                     zip(self.bounds, self.free, self.p_scale)]])
@@ -488,7 +464,7 @@ class OrbitNLP:
                                                    zip(self.bounds, self.free, self.p_scale)]])
         if self.n_aux:
             diag = np.array([i == j for i, j in _lower(nz)])
-            lo = np.concatenate([lo, np.where(diag, 0.0, -np.inf), np.where(diag, self.stein_eps, -np.inf), [0.0]])
+            lo = np.concatenate([lo, np.where(diag, 0.0, -np.inf), [self.stein_eps, 0.0]])
             hi = np.concatenate([hi, np.full(self.n_aux, np.inf)])
         return lo, hi
 
@@ -710,27 +686,24 @@ def optimize_orbit(nlp: OrbitNLP, *, max_iter: int = 200, tol: float = 1e-10,
 
 
 def _stein_record(nlp: OrbitNLP, y, J, lam_x, kkt: bool) -> tuple[dict, dict]:
-    """Stein's bounds diag M >= eps at the optimum as one record (min diag M - eps >= 0, its
-    multiplier the largest of theirs, in the objective's units; reported, not listed as binding:
-    the certified radius is what binds), and the certificate (X, M, s, the residuals, X's
-    smallest eigenvalue, the margin rho_max - rho, the multiplier(s) nearest the circle)."""
-    L, M, s = nlp.stein_factors(y)
-    X = stein_x(L, nlp.stein_floor)
-    k = len(_lower(nlp.section.nz))
-    diag = np.array([i == j for i, j in _lower(nlp.section.nz)])
-    m_index = np.arange(nlp.aux.start, nlp.aux.stop)[k:2 * k][diag]
-    value = float(np.diag(M).min() - nlp.stein_eps)
-    multiplier = float(np.abs(lam_x[m_index]).max() * nlp.objective_scale)
+    """Stein's bound m >= eps at the optimum as a record (its multiplier in the objective's units;
+    reported, not listed as binding: the certified radius is what binds), and the certificate
+    (X, m, s, the residuals, X's smallest eigenvalue, the margin rho_max - rho, the multiplier(s)
+    nearest the circle)."""
+    L, m, s = nlp.stein_factors(y)
+    X = L @ L.T
+    value = float(m - nlp.stein_eps)
+    multiplier = float(abs(lam_x[nlp.aux.stop - 2]) * nlp.objective_scale)
     on = value <= ACTIVE_TOL or (kkt and multiplier > value)
     rho = max_modulus(floquet_multipliers(J))
-    residuals = stein_residuals(J, L, M, s, nlp.rho_max, nlp.stein_floor)
-    certificate = {"eps": nlp.stein_eps, "X_floor": nlp.stein_floor, "X": X, "M": M, "certified_radius": float(s) * nlp.rho_max,
+    residuals = stein_residuals(J, L, m, s, nlp.rho_max)
+    certificate = {"eps": nlp.stein_eps, "X": X, "m": float(m), "certified_radius": float(s) * nlp.rho_max,
                    "X_min_eigenvalue": float(np.linalg.eigvalsh(X).min()),
                    "X_condition_number": float(np.linalg.cond(X)),
                    "stein_residual_max_abs": float(np.abs(residuals).max()),
-                   "M_diagonal_minus_eps_min": value, "margin_rho_max_minus_rho": nlp.rho_max - rho,
+                   "margin_rho_max_minus_rho": nlp.rho_max - rho,
                    "nearest_the_circle": nearest_the_circle(J)}
-    record = {"name": "stein[diag M >= eps]", "kind": "bound (min diag M - eps >= 0)", "value": value,
+    record = {"name": "stein[m >= eps]", "kind": "bound (m - eps >= 0)", "value": value,
               "multiplier": multiplier, "active": bool(on), "violated": bool(value < -ACTIVE_TOL),
               "near": bool(not on and value <= NEAR_TOL)}
     return record, certificate
