@@ -8,7 +8,7 @@ by IPOPT through CasADi's ``nlpsol``:
     minimise    objective(z, p)
     subject to  P(z, p) - z = 0                  z is a fixed point of the map (a periodic orbit)
                 S_k(J(z, p) / rho_max) >= 0      Jury's conditions (nz <= 2): spectral radius of J <= rho_max
-                or  X - A^T X A = M M^T, tr X = nz   Stein's (any nz), A = J / rho_max: spectral radius < rho_max
+                or  s^2 X - A^T X A = m^2 I, ...     Stein's (any nz), A = J / rho_max: spectral radius < rho_max
                 T_i(z, p) >= 0                   no segment of the mode sequence shrinks away
                 s_i dg_i/dt (x_i^-) >= 0         no event grazes its guard
                 lo <= p_f <= hi
@@ -29,39 +29,44 @@ at +rho_max or -rho_max, or (nz = 2, 1 - d) a complex pair. Jury's conditions gr
 with the degree, so above 2 coordinates (the robot's map has 20) the constraint is Stein's.
 
 **Stein's formulation** (the discrete Lyapunov theorem): rho(A) < 1 iff there is X = X^T > 0
-with X - A^T X A > 0. With A = J / rho_max the NLP carries two lower-triangular matrices as
-extra variables, L and M (nz (nz + 1) / 2 entries each), X = L L^T, and the equalities
+with X - A^T X A > 0. With A = J / rho_max the NLP carries extra variables: a lower-triangular
+L (nz (nz + 1) / 2 entries, X = L L^T), a scale m and the certified radius s (in units of
+rho_max), with the constraints
 
-    X - A^T X A - M M^T = 0  (its lower triangle),     tr X - nz = 0  (X's scale, else X = 0 would do)
+    s^2 X - A^T X A - m^2 I = 0  (its lower triangle),   tr X - nz = 0,   1 - s >= 0,   m >= eps
 
-with the bounds diag M >= eps (:data:`STEIN_EPS`) and diag L >= 0 (only to pick one of L's 2^nz
-sign patterns). diag M >= eps makes M nonsingular, so X - A^T X A = M M^T > 0; and then X > 0
-(X u = 0 would give u^T M M^T u = -|L^T A u|^2 <= 0): the constraint is **strict**, rho(J) <
-rho_max, and the two factorisations are smooth (polynomials in J, L, M; no eigenvalues). For
-an eigenvector v of J (eigenvalue lambda), 1 - |lambda / rho_max|^2 = |M^T v|^2 / v^* X v.
+(:data:`STEIN_EPS`; diag L >= 0 only picks one of L's 2^nz sign patterns). At s = 1, m > 0 makes
+X - A^T X A = m^2 I > 0, and then X > 0 (X u = 0 would give m^2 |u|^2 = -|L^T A u|^2): the
+constraint is **strict**, rho(J) < rho_max, and smooth (polynomials in J, L, m, s; no
+eigenvalues). X is *unique* given J (X = m^2 S, S = sum_k (A^T)^k A^k the Stein solution, m^2 =
+nz / tr S): a free right-hand side M M^T left a manifold of certificates along which IPOPT
+drifted to degenerate ones. So the constraint says tr S(J / rho_max) <= nz / eps^2.
 
-*How conservative eps makes it*: a Cholesky pivot of a matrix is at least its smallest
-eigenvalue, so every diagonalisable J with (rho(J) / rho_max)^2 <= 1 - eps^2 kappa^2 is
-admitted, kappa the condition number of J's eigenvector matrix (X = V^-* V^-1, scaled to trace
-nz, is a certificate): the cut is at most rho_max (1 - sqrt(1 - eps^2 kappa^2)) ~ rho_max
-eps^2 kappa^2 / 2, 5e-9 rho_max kappa^2 at eps = 1e-4. For nz = 1 it is exact: X = 1, so the
-optimum sits at rho = rho_max sqrt(1 - eps^2). diag M >= eps is also why eps is not 0: at
-M_ii = 0 the constraint's derivative in M_ii vanishes and its bound multiplier says nothing.
+*How conservative eps makes it*: tr S >= sum_k rho(A)^(2k) = 1 / (1 - rho(A)^2), so the optimum
+has rho <= rho_max sqrt(1 - eps^2 / nz) (strict); and for a diagonalisable J (eigenvector matrix
+V, condition number kappa) tr S <= nz kappa^2 / (1 - rho(A)^2), so every J with rho <= rho_max
+sqrt(1 - eps^2 kappa^2) is admitted: the cut is at most rho_max (1 - sqrt(1 - eps^2 kappa^2))
+~ rho_max eps^2 kappa^2 / 2, 5e-9 rho_max kappa^2 at eps = 1e-4. For nz = 1 it is exact: the
+optimum sits at rho = rho_max sqrt(1 - eps^2); for a normal J, sum_i 1 / (1 - |lambda_i /
+rho_max|^2) = nz / eps^2.
 
-*Start* (:func:`stein_start`): X solves X - B^T X B = I for B = J_0 / r, r = max(rho_max,
-(1 + 1e-2) rho(J_0)) (SciPy's ``solve_discrete_lyapunov``; finite since r > rho(J_0)),
-scaled to trace nz: when the start already meets the constraint (r = rho_max) M is then a
-multiple of I; otherwise X is the start's own certificate for rho < r, the one nearest to what
-the optimum needs, and M the Cholesky factor of X - A^T X A with its eigenvalues raised to
-eps^2 (so M starts on its bound where the start violates the constraint).
+*Why s*: where the start violates the constraint (rho(J_0) > rho_max) there is no X for A; with
+s the start is feasible (:func:`stein_start`: s = 1.01 rho(J_0) / rho_max, X from SciPy's
+``solve_discrete_lyapunov`` for J_0 / (s rho_max), scaled to trace nz, m from it) and only
+1 - s >= 0 is violated; IPOPT moves s to 1 while X follows J. An infeasible start made the
+iterates shrink X onto an invariant subspace (a certificate for part of the spectrum). Where the
+start already meets the constraint, s = 1 (raised in 1 % steps if m would start below 2 eps).
 
-Stein's constraint has no per-eigenvalue parts, so what binds is named from the eigenvalues of
-J at the optimum (:func:`nearest_the_circle`): the multiplier(s) within 1e-6 (relative) of its
-spectral radius. Whatever the formulation, :func:`verify_optimum` recomputes the multipliers
-the ordinary way. ``spectral_constraint="auto"`` takes Jury's for nz <= 2 and Stein's above.
+Stein's constraint has no per-eigenvalue parts, so what binds (1 - s >= 0, with m at eps) is
+named from the eigenvalues of J at the optimum (:func:`nearest_the_circle`): the multiplier(s)
+within 1e-6 (relative) of its spectral radius. Whatever the formulation, :func:`verify_optimum`
+recomputes the multipliers the ordinary way. ``spectral_constraint="auto"`` takes Jury's for
+nz <= 2 and Stein's above. Stein's adds nz (nz + 1) / 2 + 2 variables and nz (nz + 1) / 2 + 2
+constraints (230 and 232 for the robot's 20 coordinates).
 
 **Derivatives.** The map is the CVODES route of :mod:`stability.poincare`, a CasADi graph through
-CVODES and the event rootfinders, so J is its exact Jacobian; the gradient of S_k needs dJ/d(z, p),
+CVODES and the event rootfinders, so J is its exact Jacobian; the gradient of S_k (or of Stein's
+residuals) needs dJ/d(z, p),
 the map's second derivatives, and CasADi differentiates the graph once more (the sensitivities'
 own sensitivities, the rootfinders' implicit derivatives again): exact, not finite differences.
 :func:`constraint_gradient_check` compares them with central differences of the exact

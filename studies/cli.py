@@ -331,12 +331,16 @@ def cmd_robustness(args) -> int:
 def cmd_optimize(args) -> int:
     from studies.jobs import optimize as job
 
+    try:   # a bad formulation: exit 2 before the model is built
+        job.check_spectral_constraint(args.spectral_constraint)
+    except ValueError as exc:
+        raise UsageError(str(exc)) from None
     model = _model(args)
     params = model.resolve(parse_sets(args.set))
     try:   # bad names, values or counts: exit 2 before any orbit
         bounds = job.parse_bounds(args.bound)
         job.check_options(model, params, args.free, args.max_spectral_radius, args.objective, bounds,
-                      args.state_weight, args.returns, args.max_iter)
+                      args.state_weight, args.returns, args.max_iter, args.spectral_constraint)
     except ValueError as exc:
         if isinstance(exc, ParameterError):
             raise
@@ -347,7 +351,7 @@ def cmd_optimize(args) -> int:
     result, files = job.run_optimize(model, params, args.out, command=" ".join(["tripedal", *sys.argv[1:]]),
                                  free=args.free, rho_max=args.max_spectral_radius, objective=args.objective,
                                  bounds=bounds, state_weight=args.state_weight, returns=args.returns,
-                                 max_iter=args.max_iter, log=log)
+                                 max_iter=args.max_iter, spectral_constraint=args.spectral_constraint, log=log)
     if args.json:
         _print_json(result)
     else:
@@ -626,6 +630,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="the largest allowed |multiplier| (default 0.8)")
     p.add_argument("--bound", action="append", metavar="NAME=LO:HI",
                    help="bounds of a free parameter, within what the model allows (repeatable; LO or HI may be empty)")
+    p.add_argument("--spectral-constraint", default="auto", metavar="jury|stein|auto",
+                   help="how the spectral radius is bounded: jury (Jury's conditions, 1 or 2 section coordinates), "
+                        "stein (Stein's X > 0, any dimension, strict) or auto (default: jury up to 2, stein above)")
     p.add_argument("--state-weight", type=float, default=1.0,
                    help="distance: the weight of the section state's relative change (default 1)")
     p.add_argument("--returns", type=int, default=60,

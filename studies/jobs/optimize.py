@@ -3,8 +3,10 @@ Poincaré map has spectral radius <= rho_max, over the orbit's section state and
 named ``--free``.
 
 The start is the model's orbit at the given parameters, found as ``fixed-point`` finds it (with
-its cross-checks). The NLP is :class:`stability.optimize.OrbitNLP` (P(z, p) = z, Jury's
-conditions on the exact Jacobian, the start's mode sequence held), solved by IPOPT with one
+its cross-checks). The NLP is :class:`stability.optimize.OrbitNLP` (P(z, p) = z, the spectral
+radius of the exact Jacobian bounded by Jury's conditions or Stein's formulation,
+``--spectral-constraint jury|stein|auto``, auto: Jury's for 1 or 2 section coordinates, Stein's
+above; the start's mode sequence held), solved by IPOPT with one
 progress line per iteration. The free parameters are bounded by what the model declares
 (nonnegative, positive: >= 0; minimum, maximum) and by ``--bound NAME=LO:HI``.
 
@@ -33,6 +35,7 @@ from robots.model import Model, ParameterError
 from stability.map_value import MapError
 from stability.optimize import (
     RHO_SLACK,
+    SPECTRAL_CONSTRAINTS,
     OrbitNLP,
     constraint_gradient_check,
     distance_objective,
@@ -80,12 +83,21 @@ def parse_bounds(items: Sequence[str] | None) -> dict[str, tuple[float, float]]:
     return out
 
 
+def check_spectral_constraint(choice: str) -> str:
+    """``--spectral-constraint``'s value checked without a model (jury, stein or auto); ValueError naming it."""
+    if choice not in SPECTRAL_CONSTRAINTS:
+        raise ValueError(f"--spectral-constraint {choice!r}: expected one of {', '.join(SPECTRAL_CONSTRAINTS)}")
+    return choice
+
+
 def check_options(model: Model, params: Mapping[str, float], free: Sequence[str], rho_max: float,
                   objective: str = "distance", bounds: Mapping[str, tuple[float, float]] | None = None,
                   state_weight: float = 1.0, returns: int = DEFAULT_RETURNS,
-                  max_iter: int = DEFAULT_MAX_ITER) -> tuple[list[int], list[tuple[float, float]]]:
+                  max_iter: int = DEFAULT_MAX_ITER,
+                  spectral_constraint: str = "auto") -> tuple[list[int], list[tuple[float, float]]]:
     """(free parameter indices, their bounds) after checking every option: a ValueError (or the
-    model's ParameterError) naming the bad one and its value."""
+    model's ParameterError) naming the bad one and its value. Runs before the start orbit and the
+    NLP (the expensive parts), so Jury's asked for above 2 section coordinates fails here."""
     if not (isinstance(rho_max, (int, float)) and math.isfinite(rho_max) and rho_max > 0):
         raise ValueError(f"--max-spectral-radius must be a finite number > 0, got {rho_max}")
     known = objectives_of(model)
@@ -100,9 +112,10 @@ def check_options(model: Model, params: Mapping[str, float], free: Sequence[str]
         raise ValueError(f"--max-iter must be >= 1, got {max_iter}")
     if not free:
         raise ValueError("--free: name at least one parameter to optimise")
-    if model.section.nz > 2:
-        raise ValueError(f"{model.name}: its section has {model.section.nz} coordinates; the spectral-radius "
-                         f"constraint covers 1 and 2 so far (Jury's conditions)")
+    check_spectral_constraint(spectral_constraint)
+    if spectral_constraint == "jury" and model.section.nz > 2:
+        raise ValueError(f"--spectral-constraint jury: Jury's conditions cover 1 and 2 section coordinates; "
+                         f"{model.name}'s section has {model.section.nz} (use stein or auto)")
     names = model.system.parameter_names
     indices, out_bounds = [], []
     for name in free:
@@ -138,23 +151,23 @@ def check_options(model: Model, params: Mapping[str, float], free: Sequence[str]
 def optimize_study(model: Model, params: Mapping[str, float], *, free: Sequence[str], rho_max: float = DEFAULT_RHO_MAX,
                    objective: str = "distance", bounds: Mapping[str, tuple[float, float]] | None = None,
                    state_weight: float = 1.0, returns: int = DEFAULT_RETURNS, max_iter: int = DEFAULT_MAX_ITER,
-                   orbit=None, log: Callable[[str], None] | None = None) -> dict:
+                   spectral_constraint: str = "auto", orbit=None, log: Callable[[str], None] | None = None) -> dict:
     """The study's result (module docstring). ``orbit``: the start's FixedPoint at ``params``
     instead of solving for one. Raises NoFixedPoint / SimulationError when there is no start orbit."""
-    indices, box = check_options(model, params, free, rho_max, objective, bounds, state_weight, returns, max_iter)
+    indices, box = check_options(model, params, free, rho_max, objective, bounds, state_weight, returns, max_iter,
+                                 spectral_constraint)
     fp = orbit if orbit is not None else find_orbit(model, params)
     p0 = model.vector(params)
     options = {"state_weight": state_weight} if objective == "distance" else {}
     goal = objectives_of(model)[objective](model, params, fp, indices, **options)
     nlp = OrbitNLP(model.system, model.section, fp.sequence, p0, fp.z, fp.durations, indices, rho_max=rho_max,
-                   objective=goal, bounds=box)
+                   objective=goal, bounds=box, spectral_constraint=spectral_constraint)
     opt = optimize_orbit(nlp, max_iter=max_iter, log=log)
     route = {"integrator": model.solve.integrator,
                  "integrator_options": None if model.solve.integrator_options is None
                  else dict(model.solve.integrator_options)}
     try:
-        gradient = constraint_gradient_check(nlp, nlp.encode(opt.z, opt.parameters[indices]),
-                                             integrator_options=route["integrator_options"])
+        gradient = constraint_gradient_check(nlp, opt.y, integrator_options=route["integrator_options"])
     except MapError as exc:    # IPOPT stopped where the other route's map fails (an infeasible end)
         gradient = {"step": None, "route": "variational", "max_rel_err": None, "error": str(exc)}
     check = (verify_optimum(model.system, model.section, opt, fp.sequence, fp.z, rho_max=rho_max, returns=returns,
@@ -165,7 +178,11 @@ def optimize_study(model: Model, params: Mapping[str, float], *, free: Sequence[
         "model": model.name, "options": {k: str(v) for k, v in model.options.items()},
         "objective": {"name": goal.name, "description": goal.description, "start": opt.objective_start,
                       "optimum": opt.objective},
-        "max_spectral_radius": rho_max, "status": opt.status, "feasible": opt.feasible, "binding": opt.binding,
+        "max_spectral_radius": rho_max,
+        "spectral_constraint": {"requested": spectral_constraint, "used": opt.formulation,
+                                "description": SPECTRAL_DESCRIPTIONS[opt.formulation],
+                                "stein_certificate": _certificate(opt.certificate)},
+        "status": opt.status, "feasible": opt.feasible, "binding": opt.binding,
         "near_active": opt.near_active,
         "mode_sequence": str(fp.sequence),
         "parameters_start": dict(params),
@@ -184,11 +201,26 @@ def optimize_study(model: Model, params: Mapping[str, float], *, free: Sequence[
         "start_checks": fp.checks, "constraints": opt.constraints, "iterations": opt.iterations, "cost": opt.cost,
         "constraint_gradient_check": {k: gradient[k] for k in ("step", "route", "max_rel_err", "error") if k in gradient},
         "verification": check,
-        "not_covered": ["section dimensions above 2 (the robot's map)", "the robot's objectives cot, heat, speed",
+        "not_covered": ["the robot's objectives cot, heat, speed",
                         "the robot's contact and hardware constraints (friction cone, torque, current)",
                         "a guard outside the held mode sequence firing first is found by the check, not constrained"],
     }
     return result
+
+
+SPECTRAL_DESCRIPTIONS = {
+    "jury": "Jury's conditions on J / rho_max (exactly rho <= rho_max, boundary included)",
+    "stein": ("Stein's formulation: X = L L^T with s^2 X - (J/rho_max)^T X (J/rho_max) = m^2 I, tr X = nz, "
+              "s <= 1, m >= eps (strictly rho < rho_max; conservative by at most rho_max eps^2 kappa^2 / 2, "
+              "kappa the condition number of J's eigenvectors)"),
+}
+
+
+def _certificate(cert: dict) -> dict | None:
+    """Stein's certificate for the result: numbers and lists (None for Jury's)."""
+    if not cert:
+        return None
+    return {k: (np.asarray(v).tolist() if isinstance(v, np.ndarray) else v) for k, v in cert.items()}
 
 
 def outcome(result: dict) -> tuple[bool, str]:
@@ -240,7 +272,8 @@ def _changes(result: dict) -> str:
 def format_optimize(result: dict) -> str:
     _ok, line = outcome(result)
     lines = [(f"{result['model']}: {result['objective']['name']} with spectral radius <= {result['max_spectral_radius']:g} "
-             f"along {result['mode_sequence']} (IPOPT: {result['status']})"), f"  {line}"]
+             f"({result['spectral_constraint']['used']}) along {result['mode_sequence']} (IPOPT: {result['status']})"),
+             f"  {line}"]
     for f in result["free"]:
         rel = "" if f["relative_change"] is None else f" ({100 * f['relative_change']:+.4g} %)"
         lines.append(f"  {f['name']:<14} {f['start']:.10g} -> {f['optimum']:.10g} {f['unit']}{rel}"
@@ -271,7 +304,9 @@ def report_markdown(result: dict, command: str | None = None) -> str:
            (f"Objective `{result['objective']['name']}`: {result['objective']['description']}; "
            f"{result['objective']['start']:.6g} at the start, {result['objective']['optimum']:.6g} at the optimum."),
            (f"Constraint: spectral radius of the exact Poincaré-map Jacobian <= {result['max_spectral_radius']:g} "
-           f"(Jury's conditions), the orbit a fixed point, the mode sequence {result['mode_sequence']} held."), "",
+           f"(`--spectral-constraint {result['spectral_constraint']['requested']}`: "
+           f"{result['spectral_constraint']['description']}), the orbit a fixed point, the mode sequence "
+           f"{result['mode_sequence']} held."), "",
            "| | start | optimum | change |", "|---|---|---|---|"]
     for f in result["free"]:
         rel = "" if f["relative_change"] is None else f" ({100 * f['relative_change']:+.4g} %)"
@@ -286,6 +321,13 @@ def report_markdown(result: dict, command: str | None = None) -> str:
     for c in result["constraints"]:
         md.append(f"| {c['name']} | {c['kind']} | {c['value']:.3g} | {c['multiplier']:.3g} | {c['active']} | "
                   f"{c['near']} | {c['violated']} |")
+    cert = result["spectral_constraint"]["stein_certificate"]
+    if cert is not None:
+        md += ["", (f"Stein's certificate at the optimum: certified radius {cert['certified_radius']:.10g}, m = "
+                    f"{cert['m']:.3g} (eps {cert['eps']:g}), residuals max {cert['stein_residual_max_abs']:.2g}, X's "
+                    f"smallest eigenvalue {cert['X_min_eigenvalue']:.3g} (condition number "
+                    f"{cert['X_condition_number']:.3g}); rho_max - rho = {cert['margin_rho_max_minus_rho']:.3g}; "
+                    f"nearest the circle: {cert['nearest_the_circle']}.")]
     v = result["verification"]
     md += ["", "## Checks", ""]
     g = result["constraint_gradient_check"]
