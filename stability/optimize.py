@@ -62,7 +62,7 @@ named from the eigenvalues of J at the optimum (:func:`nearest_the_circle`): the
 within 1e-6 (relative) of its spectral radius. Whatever the formulation, :func:`verify_optimum`
 recomputes the multipliers the ordinary way. ``spectral_constraint="auto"`` takes Jury's for
 nz <= 2 and Stein's above. Stein's adds nz (nz + 1) / 2 + 2 variables and nz (nz + 1) / 2 + 2
-constraints (230 and 232 for the robot's 20 coordinates).
+constraints (212 each for the robot's 20 coordinates).
 
 **Derivatives.** The map is the CVODES route of :mod:`stability.poincare`, a CasADi graph through
 CVODES and the event rootfinders, so J is its exact Jacobian; the gradient of S_k (or of Stein's
