@@ -48,7 +48,9 @@ V, condition number kappa) tr S <= nz kappa^2 / (1 - rho(A)^2), so every J with 
 sqrt(1 - eps^2 kappa^2) is admitted: the cut is at most rho_max (1 - sqrt(1 - eps^2 kappa^2))
 ~ rho_max eps^2 kappa^2 / 2, 5e-9 rho_max kappa^2 at eps = 1e-4. For nz = 1 it is exact: the
 optimum sits at rho = rho_max sqrt(1 - eps^2); for a normal J, sum_i 1 / (1 - |lambda_i /
-rho_max|^2) = nz / eps^2.
+rho_max|^2) = nz / eps^2. IPOPT meets 1 - s >= 0 to its constraint tolerance (s - 1 ~ 1e-9
+at the hopper's optimum), which eps's margin (eps^2 / 2 = 5e-9 relative) covers: the ordinary
+multipliers stay below rho_max.
 
 *Why s*: where the start violates the constraint (rho(J_0) > rho_max) there is no X for A; with
 s the start is feasible (:func:`stein_start`: s = 1.01 rho(J_0) / rho_max, X from SciPy's
