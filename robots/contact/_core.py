@@ -36,6 +36,12 @@ LEAVE, STICK, SLIDE = "leave", "stick", "slide"
 LABELS = (LEAVE, STICK, SLIDE)
 
 _RCOND = 1e-10  # singular values below _RCOND * s_max count as redundant directions
+#: a null direction moves the motion by more than this (relative) for a continuum. A direction
+#: cut at singular value s moves it by ~sqrt(s / s_max) (the motion's energy is s), so the
+#: test is sqrt(_RCOND), consistent with the cut (measured: the quadrupedal gait's front toes
+#: 0.22 um apart in the sagittal projection, s = 1.2e-13 of 18, moved it by ~1e-7, which the
+#: earlier 1e-8 called a continuum of motions)
+_CONTINUUM = _RCOND ** 0.5
 
 
 def stack_rows(J_n: np.ndarray, J_t: np.ndarray) -> np.ndarray:
@@ -144,7 +150,7 @@ class DelassusProblem:
         if null.size:
             motion = self.W @ B @ null
             wb = max(np.linalg.norm(self.W @ B, 2), 1e-300)
-            continuum = bool(np.linalg.norm(motion, 2) > 1e-8 * wb)
+            continuum = bool(np.linalg.norm(motion, 2) > _CONTINUUM * wb)
             redundant = not continuum
         return LabelledSolve(
             labels=tuple(labels),

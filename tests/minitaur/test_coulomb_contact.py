@@ -180,7 +180,9 @@ def test_fixed_point_at_the_defaults_exits_3_naming_why(capsys):
     which of the two the rigid ground gives depends on the integration error there (measured:
     the compiled DOP853 stepper at the settling tolerance 1e-8 falls on a knee in hop 3; SciPy's
     at 1e-8 and both at 1e-10 meet the Zeno execution at t = 0.0887 s), so either is accepted
-    and both are named."""
+    and both are named. Since the coupled slip onsets (Dec 22 2026) the run at rtol 1e-10 makes
+    16 hops before the trunk goes down; should the settling run reach its 20 returns, Newton's
+    failure on the non-periodic motion is the named reason (as at S = 6.5 mm)."""
     from studies.cli import main
     assert main(["fixed-point", "minitaur"]) == 3
     out, err = capsys.readouterr()
@@ -188,8 +190,8 @@ def test_fixed_point_at_the_defaults_exits_3_naming_why(capsys):
     line = err.strip().splitlines()[-1]
     fell = re.search(r"stopped after (\d+) of 20 returns: (a 5-bar knee|the trunk) touched the ground", line)
     zeno = "a Zeno execution" in line and "events by t = " in line
-    assert (fell and int(fell.group(1)) < 20) or zeno, line
-    assert "contact = coulomb" in line and "Traceback" not in err
+    assert (fell and int(fell.group(1)) < 20) or zeno or line.startswith("tripedal: no periodic orbit: Newton"), line
+    assert ("contact = coulomb" in line or "no periodic orbit" in line) and "Traceback" not in err
 
 
 def test_several_consistent_outcomes_the_stick_preference_and_the_kick_check():
@@ -345,3 +347,38 @@ def test_the_onset_kick_changes_no_other_toe_velocity():
     assert re.fullmatch(r"LB would slide on below the capture speed 1 mm/s \(LB at [0-9.e-]+ mm/s; "
                         r"a capture could not fire\)", coulomb._slowed_slides(h, before, p, labels, stance))
     assert coulomb._slowed_slides(h, after, p, labels, stance) is None
+
+
+def test_nearly_coincident_front_toes_have_one_motion():
+    """A stored state (``data/coulomb_front_pair.json``: the quadrupedal fore-aft gait at mu =
+    0.8, S = 3 mm, RF's touchdown in the first hop): RF lands while LF sticks, the impact leaves
+    LF at zero normal speed, and the force level over LF and RF finds both sticking. The two
+    front toes are 0.22 um apart in the sagittal projection, so their sideways rows are
+    redundant to within the Delassus matrix's smallest singular value 1.2e-13 (of 18): the rank
+    cut counts that direction as redundant, and the force level must then have one motion
+    (until Dec 22 2026 the continuum test, at 1e-8 relative where such a direction moves the
+    motion by ~sqrt(1.2e-13 / 18) ~ 1e-7, called it a continuum, and the run stopped on "1
+    distinct consistent accelerations that the stick preference does not decide"). Checked:
+    the outcome, both toes at rest after the reset (Pinocchio's toe velocities), no toe pulled
+    and both inside their cones."""
+    import json
+    from pathlib import Path
+
+    data = json.loads((Path(__file__).parent / "data" / "coulomb_front_pair.json").read_text())
+    model = get_model("minitaur", gait=data["gait"], contact="coulomb")
+    params = model.resolve(data["parameters"])
+    p, x = model.vector(params), np.array(data["x"])
+    h = hybrid_of(model).robot
+    event = next(g for g in model.system.modes[data["mode"]].guards if g.name == data["guard"])
+    name = event.choose(x, p)
+    assert name == "touchdown_RF [LF=leave,RF=stick] -> LF:stick+RF:stick/swing"
+    impl = event.choose.__self__
+    after = coulomb._numeric_reset(h, ("branch", impl.mode, name), impl.branch(name).reset)(x, p)
+    data_pin = h.pin_model.createData()
+    pin.forwardKinematics(h.pin_model, data_pin, after[:h.nq], after[h.nq:])
+    pin.updateFramePlacements(h.pin_model, data_pin)
+    for leg in ("LF", "RF"):
+        u = pin.getFrameVelocity(h.pin_model, data_pin, toe_frame_ids(h.pin_model, [leg])[0], pin.LOCAL_WORLD_ALIGNED)
+        assert np.abs(u.linear).max() < 1e-9
+    labels, stance = coulomb.mode_labels(name.split(" -> ")[1])
+    assert coulomb._violations(h, after, p, labels, stance) == []
