@@ -65,6 +65,15 @@ def hop(tmp_path_factory):
     return run, result, h, traj, params
 
 
+def pinocchio_toe_velocities(h, state, legs):
+    """{leg: the toe's velocity [m/s], world axes} at ``state`` by Pinocchio's own kinematics."""
+    data_pin = h.pin_model.createData()
+    pin.forwardKinematics(h.pin_model, data_pin, state[:h.nq], state[h.nq:])
+    pin.updateFramePlacements(h.pin_model, data_pin)
+    return {leg: pin.getFrameVelocity(h.pin_model, data_pin, toe_frame_ids(h.pin_model, [leg])[0],
+                                      pin.LOCAL_WORLD_ALIGNED).linear for leg in legs}
+
+
 def test_mode_names_round_trip():
     legs = ("LF", "LB", "RB")
     for labels, stance in [({}, ()), ({"LF": "stick"}, ()), ({}, ("LB",)), ({"LF": "slip", "RB": "stick"}, ("LF", "RB"))]:
@@ -251,11 +260,8 @@ def test_several_consistent_outcomes_the_stick_preference_and_the_kick_check():
     held = reset("stick_RB -> LF:stick+LB:stick+RB:stick/LF")    # the state the onsets start from
     lam_stick = coulomb._numeric_forces(h, {l: coulomb.STICK for l in legs}, stance)(held, p)
     after = reset(name)
-    data_pin = h.pin_model.createData()
-    pin.forwardKinematics(h.pin_model, data_pin, after[:h.nq], after[h.nq:])
-    pin.updateFramePlacements(h.pin_model, data_pin)
-    u = np.array([pin.getFrameVelocity(h.pin_model, data_pin, toe_frame_ids(h.pin_model, [leg])[0],
-                                       pin.LOCAL_WORLD_ALIGNED).linear for leg in legs])
+    toes = pinocchio_toe_velocities(h, after, legs)
+    u = np.array([toes[leg] for leg in legs])
     assert np.abs(u[0]).max() < 1e-9 and np.abs(u[:, 2]).max() < 1e-9
     for i in (1, 2):        # LB, RB: the onset speed, along minus their sticking force
         assert np.hypot(*u[i, :2]) == pytest.approx(coulomb.ONSET_SPEED, rel=1e-9)
@@ -326,16 +332,9 @@ def test_the_onset_kick_changes_no_other_toe_velocity():
     assert name == "touchdown_RB [LF=slide,LB=slide0,RB=slide] -> LF:slip+LB:slip+RB:slip/LF+RB onset LB"
     impl = event.choose.__self__
     reset = lambda n: coulomb._numeric_reset(h, ("branch", impl.mode, n), impl.branch(n).reset)(x, p)
-
-    def toe_velocities(state):
-        data_pin = h.pin_model.createData()
-        pin.forwardKinematics(h.pin_model, data_pin, state[:h.nq], state[h.nq:])
-        pin.updateFramePlacements(h.pin_model, data_pin)
-        return {leg: pin.getFrameVelocity(h.pin_model, data_pin, toe_frame_ids(h.pin_model, [leg])[0],
-                                          pin.LOCAL_WORLD_ALIGNED).linear for leg in ("LF", "LB", "RB")}
     before = reset("touchdown_RB [LF=slide,LB=slide0,RB=slide] -> LF:slip+LB:stick+RB:slip/LF+RB")
     after = reset(name)
-    u0, u = toe_velocities(before), toe_velocities(after)
+    u0, u = (pinocchio_toe_velocities(h, state, ("LF", "LB", "RB")) for state in (before, after))
     assert np.abs(u0["LB"]).max() < 1e-9                                 # LB at rest before its kick
     for leg in ("LF", "RB"):                                             # sliding on, untouched
         assert np.hypot(*u0[leg][:2]) > coulomb.STICK_SPEED
@@ -374,11 +373,7 @@ def test_nearly_coincident_front_toes_have_one_motion():
     assert name == "touchdown_RF [LF=leave,RF=stick] -> LF:stick+RF:stick/swing"
     impl = event.choose.__self__
     after = coulomb._numeric_reset(h, ("branch", impl.mode, name), impl.branch(name).reset)(x, p)
-    data_pin = h.pin_model.createData()
-    pin.forwardKinematics(h.pin_model, data_pin, after[:h.nq], after[h.nq:])
-    pin.updateFramePlacements(h.pin_model, data_pin)
-    for leg in ("LF", "RF"):
-        u = pin.getFrameVelocity(h.pin_model, data_pin, toe_frame_ids(h.pin_model, [leg])[0], pin.LOCAL_WORLD_ALIGNED)
-        assert np.abs(u.linear).max() < 1e-9
+    for leg, u in pinocchio_toe_velocities(h, after, ("LF", "RF")).items():
+        assert np.abs(u).max() < 1e-9, leg
     labels, stance = coulomb.mode_labels(name.split(" -> ")[1])
     assert coulomb._violations(h, after, p, labels, stance) == []
