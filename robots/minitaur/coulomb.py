@@ -51,15 +51,13 @@ Rules where rigid Coulomb friction is silent (stated, since the law is not uniqu
   along its sticking force, s = -lambda_t,stick / |lambda_t,stick| (at the cone boundary the
   friction saturates in the direction it was pushing). The reset gives the toe that slip
   velocity, ONSET_SPEED s (2 mm/s, above the capture speed so that a toe which then slows down
-  is captured, never passes through zero speed), by the smallest impulse that leaves every
-  other contact toe's velocity as it was: sticking toes at rest, sliding toes at their slip
-  velocity (energy change ~ 1/2 m_eff ONSET_SPEED^2 ~ 1e-7 J). From there the friction
+  is captured, never passes through zero speed), by the smallest impulse that keeps every
+  other contact toe on its constraint: sticking toes at rest, slipping toes on the ground
+  (energy change ~ 1/2 m_eff ONSET_SPEED^2 ~ 1e-7 J). From there the friction
   is mu lambda_n against the actual slip velocity. The onset is admissible only if the toe
-  then accelerates along s (force.py checks it before the kick), and the kicked state is
-  checked again: the kick's velocity moves the controller's torques through its damping terms
-  (0.8 N m for a 2 mm/s kick, measured), so a sticking toe near its cone may be pushed outside
-  it (it then starts to slide too: the coupled onsets below), and if a contact toe is pulled
-  the outcome is undefined and the run stops naming it.
+  then accelerates along s (force.py checks it before the kick). The kick moves the other
+  slipping toes' tangential velocities and the controller's torques through its damping terms
+  (0.8 N m for a 2 mm/s kick, measured), so the state it leaves is settled again (below).
 * **Return to stick (slip -> stick).** The slip speed reaching zero is two conditions in 3-D
   and the direction is undefined there. The rule: the toe is captured when its slip speed falls
   to STICK_SPEED (1 mm/s), by a plastic tangential impulse that stops it while every other toe
@@ -86,28 +84,28 @@ Rules where rigid Coulomb friction is silent (stated, since the law is not uniqu
   Coulomb to (1e-7 / 1e-4)^2 = 1e-6 relative above the onset speed; the regularisation only
   keeps the vector field finite should a slip speed pass through zero.
 
-* **A slipping toe a reset leaves at rest.** Stopping a sticking toe that was at rest but not
-  exactly (slower than STICK_SPEED), in the reset of an outcome, keeps only the normal row of a
-  slipping toe, so its tangential velocity moves with that impulse; one it leaves at or below
-  STICK_SPEED is at rest by the threshold rule above and is captured in the same reset (it then
-  sticks, and the reset state's check holds it to its cone). Without this it could never be
-  captured (its guard |u_t|^2 - STICK_SPEED^2 would start on its firing side) and would slow into
-  the slip direction's regularisation, a viscous law of time constant ~1e-10 s: measured (Dec 22
-  2026) as stalls of 200000 steps of 2e-10 s at mu = 1.0, 1.5 and on the pushed mu = 3 orbit,
-  where the onset kick then kept only the slipping toes' normal rows too (it keeps their whole
-  velocity now), and at mu = 0.8 after stopping RB at 0.3 mm/s left LF sliding at 0.73 mm/s.
-
-* **Coupled slip onsets.** Several toes may start to slide from rest at one event: the force
-  level finds them together (robots.contact.force: each slides along its sticking force with
-  every onset toe sticking), and the kick gives each its onset velocity in one reset. The kick
-  itself can also put a sticking toe outside its cone (through the controller's damping terms,
-  above); that toe, which was at its cone to within a few per cent, then starts to slide in the
-  same reset, by the same coupled rule from the state before the kick. ``choose`` repeats the
-  two settlements (capture of toes left at rest, onset of toes pushed outside their cones) until
-  the kicked state satisfies its labels; each pass moves one toe one way, so it ends.
+* **Every outcome's reset state is a state after a reset** (``_Event._settle``). The reset stops
+  the toes that stick (slower than STICK_SPEED: at rest, but not exactly) and kicks the onset
+  toes; both impulses move the slipping toes' tangential velocities and the controller's
+  torques, so the force level picks the consistent set again at the reset state, over the same
+  toes. The outcome is the fixed point of "reset, then force level": a slipping toe left at
+  rest is captured or slides on from rest, a sticking toe pushed out of its cone slides (a
+  coupled onset: every onset toe along its sticking force with all of them sticking, the rule
+  of robots.contact.force, which also covers several toes found sliding from rest at once), a
+  toe that would be pulled leaves. Measured before this rule (Dec 22 2026): a slipping toe a
+  kick left below STICK_SPEED could never be captured (its guard |u_t|^2 - STICK_SPEED^2 starts
+  on its firing side) and slowed into the slip direction's regularisation, a viscous law of time
+  constant ~1e-10 s (stalls of 200000 steps of 2e-10 s at mu = 1.0, 1.5 and on the pushed mu = 3
+  orbit), and sticking toes a kick pushed to 1.003-1.035 of their cones stopped the runs at mu =
+  0.8 and 1.5. A cycle of outcomes, no fixed point in a few passes, or a reset that would change
+  the kinetic energy by more than SETTLE_ENERGY_MAX (nearly redundant contact rows: two toes at
+  almost the same place in the sagittal projection, whose sideways rows the trunk ties together)
+  is a named failure.
+* **A toe at the ground rising slower than GRAZING_SPEED** (10 um/s) is still at the ground: it
+  is a force-level candidate after an impact and joins the impact of a toe landing with it.
 
 What is not covered: impacts or force levels with no consistent outcome or several that the
-stick preference does not decide, and kicked states in which a toe would be pulled; they stop the
+stick preference does not decide, and the named failures of the settlement above; they stop the
 simulation with a named failure (OutcomeUndefined) rather than guess.
 
 Mode names: ``"<contact toes>/<stance legs>"``, a contact toe written ``LEG:stick`` or
@@ -142,6 +140,12 @@ IMPACT_REST_SPEED = 1.0e-5    #: m/s, a toe sliding into an impact slower than t
 GRAZING_SPEED = 1e-5
 TOGETHER_GAP = 1e-9           #: m, an air toe this close to the ground lands with the one that touches down
 SOLVE_TOL = 1e-9              #: relative tolerance of the impact and force-level consistency checks
+#: J, the largest kinetic-energy change of an outcome's stop and kick impulses. Nominally ~1e-7 J;
+#: through the two rear toes' nearly redundant sideways rows a kick reaches 0.5-3 mJ (measured
+#: Dec 22 2026 at mu 0.8 and 1.0: the onset direction, along the sticking force, is mostly the
+#: sideways squeeze, which the toe can hardly move along) and 4.9 J on the tripedal fore-aft gait
+#: (a 7.5 rad/s roll); this bound names the kicks that change the motion, not the mJ ones
+SETTLE_ENERGY_MAX = 1e-2
 #: Marks a branch whose outcome the stick preference chose among several consistent ones.
 PREFERRED = "stick-preferred"
 
@@ -301,15 +305,13 @@ def _impact_solve(h, x, p, stick, slide, slide0=(), fixed=None, post=None):
 
 def _targeted_velocity(h, x, rows_target, stick_for_rank):
     """x with v changed by the least-kinetic-energy impulse through the given toe rows so that
-    each listed toe row velocity takes its target: [(leg, axes, target 3-vector, or None: the
-    toe's velocity at x, kept)]."""
+    each listed toe row velocity takes its target: [(leg, axes, target 3-vector)]."""
     q, v = h.split(x)
     tree = cd.joint_tree(h.pin_model)
     kin = cd.point_kinematics_sx(tree, cd._point_frames(h.pin_model, toe_frame_ids(h.pin_model, list(h.legs))), q, v)
     rows, targets = [], []
     for leg, axes, target in rows_target:
-        _, vel, jac, _ = kin[h.legs.index(leg)]
-        target = vel if target is None else target
+        jac = kin[h.legs.index(leg)][2]
         for k in axes:
             rows.append(jac[k, :]); targets.append(target[k])
     A = ca.vertcat(*rows)
@@ -322,10 +324,13 @@ def _targeted_velocity(h, x, rows_target, stick_for_rank):
 def _onset_kick(h, x, p, labels, stance, onsets):
     """The slip-onset reset: each toe of ``onsets`` (sticking in ``labels``) is given the slip
     velocity ONSET_SPEED s, s = -lambda_t,stick / |lambda_t,stick| (its sticking force in
-    ``labels``); every other contact toe keeps its velocity (sticking: at rest; slipping: its
-    slip velocity, so no other toe is slowed to the capture speed or sped up by the kick;
-    measured: keeping only their normal rows, two simultaneous kicks of LB and RB at mu = 1.0
-    slowed each other's toe in turn, 800 events at one instant)."""
+    ``labels``) by the least-kinetic-energy impulse that keeps every other contact toe on its
+    constraint: sticking toes at rest, slipping toes on the ground (their normal row; their
+    tangential velocity moves with the kick, and one it leaves at rest is captured or slides
+    on from rest by the force level at the reset state, :meth:`_Event._settle`). Holding the
+    slipping toes' whole velocity instead (tried Dec 22 2026) adds their sideways rows, nearly
+    redundant with the onset toe's for the two rear toes, and made kicks of 5 mJ where this one
+    is ~1e-7 J."""
     _, lam, _ = dynamics(h, x, p, labels, stance)
     contact = _contact_legs(h, labels)
     rows = []
@@ -338,8 +343,9 @@ def _onset_kick(h, x, p, labels, stance, onsets):
         elif labels[leg] == STICK:
             rows.append((leg, (0, 1, 2), ca.DM.zeros(3)))
         else:
-            rows.append((leg, (0, 1, 2), None))
-    return _targeted_velocity(h, x, rows, tuple(contact))
+            rows.append((leg, (2,), ca.DM.zeros(3)))
+    stick = tuple(l for l in contact if labels[l] == STICK and l not in onsets)
+    return _targeted_velocity(h, x, rows, stick)
 
 
 def _capture(h, x, p, labels, leg):
@@ -418,25 +424,6 @@ def _resting_slides(h, x, p, labels, stance):
                  and np.hypot(vel[3 * legs.index(l)], vel[3 * legs.index(l) + 1]) <= STICK_SPEED)
 
 
-def _slowed_slides(h, x, p, labels, stance) -> str | None:
-    """None, or which slipping toes the onset kick has left at or below STICK_SPEED (``choose``
-    captures such toes in the same reset, so this is the last check of the kicked state). A toe
-    left so could never be captured (its guard |u_t|^2 - STICK_SPEED^2 starts on its firing side)
-    and would decelerate into the slip direction's regularisation, where the friction is a
-    viscous law of time constant ~ m_eff SLIP_REGULARISATION / (mu lambda_n) ~ 1e-10 s: measured
-    (Dec 22 2026, the rigid Coulomb orbit at mu = 3 pushed 0.94 N s backwards) LB's kick left LF
-    at 0.12 mm/s and RB at 0.46 mm/s, and the simulation then stalled (200000 steps of 2e-10 s)."""
-    slow = _resting_slides(h, x, p, labels, stance)
-    if not slow:
-        return None
-    vel = _terms(h, stance)(x, p)[6].reshape(-1)
-    legs = list(h.legs)
-    speeds = ", ".join(f"{l} at {1e3 * np.hypot(vel[3 * legs.index(l)], vel[3 * legs.index(l) + 1]):.3g} mm/s"
-                       for l in slow)
-    return (f"{' and '.join(slow)} would slide on below the capture speed {1e3 * STICK_SPEED:g} mm/s ({speeds}; "
-            f"a capture could not fire)")
-
-
 def _numeric_reset(h, key, build):
     def make():
         x, p = ca.SX.sym("x", h.nq + h.nv), ca.SX.sym("p", len(h.parameters))
@@ -469,22 +456,6 @@ def _violations(h, x, p, labels, stance) -> list[tuple[str, str, float]]:
         elif labels[leg] == STICK and np.hypot(lam[j, 0], lam[j, 1]) > mu * lam[j, 2] + tol:
             out.append((leg, "outside", float(np.hypot(lam[j, 0], lam[j, 1]) / (mu * lam[j, 2]))))
     return out
-
-
-def _outside_cone(h, x, p, labels, stance) -> tuple[str, ...]:
-    """The sticking toes whose sticking force at state x lies outside the friction cone."""
-    return tuple(leg for leg, kind, _ in _violations(h, x, p, labels, stance) if kind == "outside")
-
-
-def _inconsistency(h, x, p, labels, stance) -> str | None:
-    """None if at state x the forces of the mode (``labels``, ``stance``) satisfy its labels (no
-    contact toe pulled, every sticking toe inside the cone, to SOLVE_TOL of the weight);
-    otherwise what fails (the first such toe)."""
-    for leg, kind, value in _violations(h, x, p, labels, stance):
-        if kind == "pulled":
-            return f"{leg} would be pulled (normal force {value:.3g} N)"
-        return f"{leg} would stick outside the cone (|F_t| / (mu F_n) = {value:.4g})"
-    return None
 
 
 def _impact_code(labels_by_leg):
@@ -569,60 +540,62 @@ class _Event:
         # toes that start to slide from rest (one or several: force.py's onset rule couples them,
         # each sliding along its sticking force with every onset toe sticking, as _onset_kick does)
         onsets = _resting_slides(h, x1, p, labels, stance)
-        def branch_name(labels, onsets):
+        def branch_name(labels, onsets, preferred):
             name = self.name + ("" if impact is None else f" [{_impact_code(impact)}]")
             name += f" -> {mode_name(labels, stance, h.legs)}"
             name += f" onset {'+'.join(onsets)}" if onsets else ""
             return name + (f" {PREFERRED}" if preferred else "")
 
-        name = branch_name(labels, onsets)
-        if labels:
-            name = self._settle(x, p, labels, onsets, stance, branch_name)
-        return name
+        if not labels:
+            return branch_name(labels, onsets, preferred)
+        return self._settle(x, x1, p, labels, onsets, stance, branch_name, preferred)
 
-    def _settle(self, x, p, labels, onsets, stance, branch_name):
-        """The branch name whose reset state satisfies its labels. The reset stops the toes that
-        stick (exactly, a plastic impulse: zero for toes already at rest) and kicks the onset
-        toes; both impulses move the tangential velocity of every slipping toe (only its normal
-        row is kept) and the controller's torques through its damping terms (measured: a 2 mm/s
+    def _settle(self, x, x1, p, labels, onsets, stance, branch_name, preferred):
+        """The branch name whose reset state the force level confirms. The reset stops the toes
+        that stick (exactly, a plastic impulse: zero for toes already at rest) and kicks the
+        onset toes; these impulses move the velocity of the slipping toes (a stop keeps only their
+        normal rows) and the controller's torques through its damping terms (measured: a 2 mm/s
         kick moved them by 0.8 N m and put a sticking toe at 1.035 of its cone; stopping RB at
-        0.3 mm/s after an impact left LF sliding at 0.73 mm/s). The reset state can break the
-        labels two ways, each settled in the same reset by the module's rules:
-
-        * a slipping toe left at rest (at or below STICK_SPEED) is captured (the threshold rule:
-          it then sticks); else it could never be captured and would slow into the slip
-          direction's regularisation (a stall);
-        * a sticking toe pushed outside its cone starts to slide with the onset toes (a coupled
-          onset: every onset toe slides along its sticking force with all of them sticking, the
-          rule of robots.contact.force).
-
-        Each pass moves one or more toes slip -> stick or stick -> onset, and onset toes leave
-        the kick at ONSET_SPEED, so the passes end; what is still inconsistent is named."""
+        0.3 mm/s after an impact left LF sliding at 0.73 mm/s). So the reset state is itself a
+        state after a reset, and the force level picks its consistent contact set again (the
+        module's rule, over the same toes: a slipping toe left at rest is captured or slides on
+        from rest, a sticking toe pushed out of its cone slides, a toe that would be pulled
+        leaves; the set is solved, not patched a toe at a time). The outcome is the fixed point
+        of "reset, then force level": where the force level at the reset state returns the
+        labels it was reset with and no toe at rest must slide. Toes that were kicked stay kicked
+        (their reset starts from the same state). A cycle between outcomes, or no fixed point in
+        a few passes, is named; so is a reset that would change the kinetic energy by more than
+        SETTLE_ENERGY_MAX (its impulses stop toes slower than 1 mm/s and kick toes to 2 mm/s, ~1e-7
+        J; through nearly redundant rows, two sticking toes at almost the same place in the
+        sagittal projection, they can be huge: measured 1.4 J, a 7.5 rad/s roll, on the tripedal
+        fore-aft gait at mu = 3)."""
         h = self.h
+        M = _terms(h, stance)(x1, p)[0]      # the resets change velocities only: one mass matrix
+        energy = lambda xx: 0.5 * float(xx[h.nq:] @ M @ xx[h.nq:])
+        e1 = energy(x1)
+        where = f"{self.mode}.{self.name}"
         reset = lambda name: _numeric_reset(h, ("branch", self.mode, name), self.branch(name).reset)(x, p)
-        name = branch_name(labels, onsets)
-        after = reset(name)
-        slowed = None
-        for _ in range(2 * len(labels)):
-            slow = _resting_slides(h, after, p, labels, stance)
-            if slow:
-                labels = {l: (STICK if l in slow else lab) for l, lab in labels.items()}
-            else:
-                outside = _outside_cone(h, after, p, labels, stance)
-                if not outside:
-                    break
-                onsets = tuple(l for l in h.legs if l in onsets or l in outside)
-                labels = {l: (SLIP if l in outside else lab) for l, lab in labels.items()}
-            name = branch_name(labels, onsets)
+        name = branch_name(labels, onsets, preferred)
+        seen = [name]
+        for _ in range(3 * len(h.legs)):
             after = reset(name)
-        else:   # still not settled after moving every toe twice: name what is left
-            slowed = _slowed_slides(h, after, p, labels, stance)
-        reason = _inconsistency(h, after, p, labels, stance) or slowed
-        if reason is not None:
-            what = f"the slip-onset kick of {'+'.join(onsets)}" if onsets else "the reset's sticking impulse"
-            raise OutcomeUndefined(f"{self.mode}.{self.name}: after {what}, {reason}: the outcome "
-                                   f"{name!r} is not consistent here")
-        return name
+            if abs(energy(after) - e1) > SETTLE_ENERGY_MAX:
+                raise OutcomeUndefined(f"{where}: the reset of {name!r} would change the kinetic energy by "
+                                       f"{energy(after) - e1:.3g} J (its stop and kick impulses should be ~1e-7 J; "
+                                       f"nearly redundant contact rows)")
+            new, again = force_level(h, after, p, tuple(labels), stance, f"the reset of {where}")
+            rest = _resting_slides(h, after, p, new, stance)
+            if new == labels and not rest:
+                return name
+            onsets = tuple(l for l in h.legs if (l in onsets and new.get(l) == SLIP) or l in rest)
+            labels, preferred = new, preferred or again
+            name = branch_name(labels, onsets, preferred)
+            if name in seen:
+                raise OutcomeUndefined(f"{where}: the outcomes {seen[seen.index(name):]} follow each other "
+                                       f"at the reset state (reset, force level, reset...): none is consistent")
+            seen.append(name)
+        raise OutcomeUndefined(f"{where}: no outcome whose reset state the force level confirms after "
+                               f"{len(seen)} passes ({seen[-3:]})")
 
     def _solve_impact(self, x, p):
         h = self.h

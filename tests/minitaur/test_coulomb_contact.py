@@ -189,9 +189,10 @@ def test_fixed_point_at_the_defaults_exits_3_naming_why(capsys):
     which of the two the rigid ground gives depends on the integration error there (measured:
     the compiled DOP853 stepper at the settling tolerance 1e-8 falls on a knee in hop 3; SciPy's
     at 1e-8 and both at 1e-10 meet the Zeno execution at t = 0.0887 s), so either is accepted
-    and both are named. Since the coupled slip onsets (Dec 22 2026) the run at rtol 1e-10 makes
-    16 hops before the trunk goes down; should the settling run reach its 20 returns, Newton's
-    failure on the non-periodic motion is the named reason (as at S = 6.5 mm)."""
+    and both are named. Since the force level settles every reset state (Dec 22 2026) the
+    settling run makes 6 hops and stops on a slip-onset kick that would change the kinetic
+    energy by 10 mJ (a named outcome failure, also accepted); should it reach its 20 returns,
+    Newton's failure on the non-periodic motion is the named reason (as at S = 6.5 mm)."""
     from studies.cli import main
     assert main(["fixed-point", "minitaur"]) == 3
     out, err = capsys.readouterr()
@@ -199,7 +200,10 @@ def test_fixed_point_at_the_defaults_exits_3_naming_why(capsys):
     line = err.strip().splitlines()[-1]
     fell = re.search(r"stopped after (\d+) of 20 returns: (a 5-bar knee|the trunk) touched the ground", line)
     zeno = "a Zeno execution" in line and "events by t = " in line
-    assert (fell and int(fell.group(1)) < 20) or zeno or line.startswith("tripedal: no periodic orbit: Newton"), line
+    undefined = re.search(r"stopped after (\d+) of 20 returns: event \S+: .* (would change the kinetic energy|"
+                          r"is consistent|does not decide)", line)
+    assert (fell and int(fell.group(1)) < 20) or zeno or undefined or line.startswith(
+        "tripedal: no periodic orbit: Newton"), line
     assert ("contact = coulomb" in line or "no periodic orbit" in line) and "Traceback" not in err
 
 
@@ -308,19 +312,22 @@ def test_coulomb_map_jacobian_matches_finite_differences_and_saltation():
     assert relative_error(value.jacobian, saltation_jacobian(pmap, z, p, T)) < 1e-8
 
 
-def test_the_onset_kick_changes_no_other_toe_velocity():
+def test_a_kick_that_slows_other_toes_is_settled_by_the_force_level_or_named():
     """A stored state (``data/coulomb_slowed_slides.json``: the mu = 3 orbit pushed 0.94 N s
     backwards, at RB's touchdown): the impact makes LB slide from rest while LF and RB slide on.
-    LB's slip-onset kick gives LB the onset speed along minus its sticking force and leaves every
-    other toe's velocity as it was (sticking toes at rest, sliding toes at their slip velocity).
-    An earlier kick kept only the normal rows of the sliding toes: here it left LF and RB at 0.12
-    and 0.46 mm/s, below the 1 mm/s capture speed, where their capture guards started on their
-    firing side and never fired (the run then stalled: 200000 steps of 2e-10 s in the slip
-    direction's regularisation). Checked against Pinocchio's toe velocities before and after the
-    kick, and against the forces of the outcome's mode (no toe pulled). ``_slowed_slides`` names
-    a sliding toe below the capture speed (LB before its kick)."""
+    LB's slip-onset kick gives LB the onset speed along minus its sticking force, keeps every
+    toe on the ground and LF, RB only on their normal rows, so it moves their tangential
+    velocities: it leaves them at 0.12 and 0.46 mm/s, below the 1 mm/s capture speed (checked
+    with Pinocchio's toe velocities). Left so, their capture guards would start on their firing
+    side and never fire (measured: the run stalled, 200000 steps of 2e-10 s in the slip
+    direction's regularisation). The force level at the kicked state takes them as at rest, and
+    RB must start to slide from rest too: the coupled onset LB+RB, whose kick, through the rear
+    toes' nearly redundant sideways rows, would change the kinetic energy by 10.5 mJ (the
+    nominal kick is ~1e-7 J), above SETTLE_ENERGY_MAX: a named failure, not a silent kick."""
     import json
     from pathlib import Path
+
+    from stability.system import OutcomeUndefined
 
     data = json.loads((Path(__file__).parent / "data" / "coulomb_slowed_slides.json").read_text())
     model = get_model("minitaur", contact="coulomb")
@@ -328,24 +335,20 @@ def test_the_onset_kick_changes_no_other_toe_velocity():
     p, x = model.vector(params), np.array(data["x"])
     h = hybrid_of(model).robot
     event = next(g for g in model.system.modes[data["mode"]].guards if g.name == data["guard"])
-    name = event.choose(x, p)
-    assert name == "touchdown_RB [LF=slide,LB=slide0,RB=slide] -> LF:slip+LB:slip+RB:slip/LF+RB onset LB"
     impl = event.choose.__self__
     reset = lambda n: coulomb._numeric_reset(h, ("branch", impl.mode, n), impl.branch(n).reset)(x, p)
-    before = reset("touchdown_RB [LF=slide,LB=slide0,RB=slide] -> LF:slip+LB:stick+RB:slip/LF+RB")
-    after = reset(name)
-    u0, u = (pinocchio_toe_velocities(h, state, ("LF", "LB", "RB")) for state in (before, after))
+    base = "touchdown_RB [LF=slide,LB=slide0,RB=slide] -> "
+    before = reset(base + "LF:slip+LB:stick+RB:slip/LF+RB")
+    kicked = reset(base + "LF:slip+LB:slip+RB:slip/LF+RB onset LB")
+    u0, u = (pinocchio_toe_velocities(h, state, ("LF", "LB", "RB")) for state in (before, kicked))
     assert np.abs(u0["LB"]).max() < 1e-9                                 # LB at rest before its kick
-    for leg in ("LF", "RB"):                                             # sliding on, untouched
-        assert np.hypot(*u0[leg][:2]) > coulomb.STICK_SPEED
-        assert np.abs(u[leg] - u0[leg]).max() < 1e-9
-    assert abs(u["LB"][2]) < 1e-9 and abs(u["LF"][2]) < 1e-9 and abs(u["RB"][2]) < 1e-9
+    assert min(np.hypot(*u0[leg][:2]) for leg in ("LF", "RB")) > coulomb.STICK_SPEED
     assert np.hypot(*u["LB"][:2]) == pytest.approx(coulomb.ONSET_SPEED, rel=1e-9)
-    labels, stance = coulomb.mode_labels(name.split(" -> ")[1].split(" onset")[0])
-    assert coulomb._violations(h, after, p, labels, stance) == []
-    assert re.fullmatch(r"LB would slide on below the capture speed 1 mm/s \(LB at [0-9.e-]+ mm/s; "
-                        r"a capture could not fire\)", coulomb._slowed_slides(h, before, p, labels, stance))
-    assert coulomb._slowed_slides(h, after, p, labels, stance) is None
+    assert max(abs(u[leg][2]) for leg in ("LF", "LB", "RB")) < 1e-9      # every toe on the ground
+    assert 1e3 * np.hypot(*u["LF"][:2]) == pytest.approx(0.124, abs=5e-4)
+    assert 1e3 * np.hypot(*u["RB"][:2]) == pytest.approx(0.462, abs=5e-4)
+    with pytest.raises(OutcomeUndefined, match=r"onset LB\+RB' would change the kinetic energy by 0\.01\d+ J"):
+        event.choose(x, p)
 
 
 def test_nearly_coincident_front_toes_have_one_motion():
