@@ -330,10 +330,16 @@ def _earlier_excursion(hit, watched, table, grid, guards_at, shift, crossing):
 
 def _peak(fn, direction: int, a: float, b: float) -> float:
     """Where fn is furthest on its non-firing side in [a, b] (the excursion of a guard that
-    started on zero moving away; bounded Brent search, the start included)."""
-    res = minimize_scalar(lambda tt: direction * fn(tt), bounds=(a, b), method="bounded",
+    started on zero moving away; bounded Brent search, the start included). The search runs in
+    the time since a: bounded Brent's tolerance is relative to its variable (sqrt(eps) |t|), so
+    in absolute time it could not resolve an excursion shorter than 1.5e-8 t (measured: a toe
+    of the rigid Coulomb robot sent up at 44 um/s re-lands 0.20 us later; at t = 14.95 s the
+    peak was not found, the guard fired at its start, an identity impact, and two such toes
+    fired in turn for ever at one instant; at t = 0 the same state found the re-landing)."""
+    res = minimize_scalar(lambda s: direction * fn(a + s), bounds=(0.0, b - a), method="bounded",
                           options={"xatol": 4 * EPS_TIME + 1e-12 * (b - a)})
-    return float(res.x) if direction * fn(res.x) < direction * fn(a) else a
+    peak = a + float(res.x)
+    return peak if direction * fn(peak) < direction * fn(a) else a
 
 
 def _integrate_mode(num, mode_name, mode, x, p, t, t_max, disarmed, rate_of,

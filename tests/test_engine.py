@@ -212,6 +212,34 @@ def test_a_guard_that_starts_on_zero_moving_away_fires_when_it_comes_back(height
     assert abs(traj.events[0].state_before[0]) < 1e-15
 
 
+@pytest.mark.parametrize("method", ["DOP853", "scipy-DOP853"])
+@pytest.mark.parametrize("height", [0.0, -1e-16])
+def test_a_short_excursion_from_zero_is_found_late_in_a_run(height, method):
+    """The toe of the test above sent up at only 44 um/s, so it re-lands 2 v / a = 0.13 us
+    later, and the mode starts at t = 15 s (after a 15 s wait mode): the rigid Coulomb robot's
+    toes at hop 61 of the default-friction run, where two toes left by a third's impact fired
+    their touchdowns in turn, for ever, at one instant. The excursion's peak was searched by
+    bounded Brent in absolute time, whose tolerance sqrt(eps) |t| = 2.2e-7 s at t = 15 s exceeds
+    the excursion: it was not found, and the guard fired at its start (dt = 0) with the toe still
+    rising. Now the search runs in the time since the mode's start."""
+    speed, pull, wait = 4.4e-5, 700.0, 15.0
+    hold = Mode("hold", lambda x, p: ca.vertcat(0 * x[0], 0 * x[1], 0 * x[2], 1 + 0 * x[3]), (
+        Guard("go", lambda x, p: x[3] - wait, RISING, next_mode="bounce"),))
+    bounce = Mode("bounce", lambda x, p: ca.vertcat(x[1], -p[0] + 0 * x[0], 0 * x[2], 1 + 0 * x[3]), (
+        Guard("ground", lambda x, p: x[0], FALLING, next_mode="rest"),))
+    rest = Mode("rest", lambda x, p: ca.vertcat(0 * x[0], 0 * x[1], 0 * x[2], 0 * x[3]), ())
+    system = HybridSystem("late toe", (Variable("z", "m"), Variable("v", "m/s"), Variable("c", "m"),
+                                       Variable("clock", "s")),
+                          (Variable("a", "m/s^2"),), {"hold": hold, "bounce": bounce, "rest": rest})
+    traj = simulate(system, [height, speed, 1.0, 0.0], [pull], "hold", t_max=20.0, method=method, atol=1e-6)
+    assert [(e.mode, e.guard) for e in traj.events] == [("hold", "go"), ("bounce", "ground")]
+    start = traj.events[0].time
+    assert start == pytest.approx(wait, abs=1e-12)
+    t_land = (speed + math.sqrt(speed**2 + 2 * pull * height)) / pull
+    assert traj.events[1].time - start == pytest.approx(t_land, rel=1e-6)
+    assert traj.events[1].state_before[1] == pytest.approx(-math.sqrt(speed**2 + 2 * pull * height), rel=1e-6)  # falling
+
+
 def test_a_level_crossed_and_recrossed_within_one_step_is_found():
     """40 balls thrown up (integrated, not closed form, so the solver takes steps of up to 50 ms
     on this quadratic flow) through a level 20 ms below their apex: the level is crossed upward
