@@ -34,6 +34,7 @@ examples:
   tripedal fixed-point minitaur       (rigid Coulomb ground, the default: the vertical gait falls, exit 3)
   tripedal fixed-point minitaur --contact pinned --set kst=6.5 --json     (the paper's rigid model)
   tripedal fixed-point minitaur --contact compliant --set stance_compression=0.0065 --returns 3
+  tripedal fixed-point minitaur --set stance_compression=0.0065 --returns 3 --settle 150   (period-3 pronk, mu 0.8)
   tripedal simulate minitaur --gait tripedal-vertical --set friction=1.5 --hops 10 --out out/robot
   tripedal anchor --gait tripedal-vertical --contact pinned --vary kst=5.5:7.5:5 --out out/anchor
   tripedal continuation hopper --set kt=2 --set c=11.9 --parameter kt --to 7.5
@@ -114,6 +115,17 @@ def _gains(args):
     return values
 
 
+def _with_settling(model, returns: int):
+    """``model`` whose fixed-point search starts Newton from the last of ``returns`` returns to
+    the section simulated from its start (0: from its initial guess), in place of its policy's."""
+    import dataclasses
+
+    what = (f"settling {returns} returns from the start, then Newton with the exact Jacobian and the cross-checks"
+            if returns else "Newton from the model's initial guess")
+    return dataclasses.replace(model, solve=dataclasses.replace(model.solve, settle_returns=returns,
+                                                                description=what))
+
+
 def cmd_fixed_point(args) -> int:
     from studies.jobs.homotopy import check_same_system, reach_by_homotopy, staged_homotopy
     from studies.jobs.orbit import find_all_orbits, find_orbit, format_orbit, orbit_report
@@ -126,6 +138,12 @@ def cmd_fixed_point(args) -> int:
         raise UsageError(f"--returns must be >= 1, got {args.returns}")
     if args.returns != 1 and (args.all or args.from_gait):
         raise UsageError("--returns K > 1 goes with the plain search only (not --all or --from-gait)")
+    if args.settle is not None:
+        if args.settle < 0:
+            raise UsageError(f"--settle must be >= 0 returns, got {args.settle}")
+        if args.all or args.from_gait:
+            raise UsageError("--settle N goes with the plain search only (not --all or --from-gait)")
+        model = _with_settling(model, args.settle)
     if args.from_gait:
         if args.all:
             raise UsageError("--all and --from-gait: give one")
@@ -542,6 +560,9 @@ def build_parser() -> argparse.ArgumentParser:
                         "last (says which group stops the path)")
     p.add_argument("--returns", type=int, default=1, metavar="K",
                    help="a period-K orbit: a fixed point of the K-th return map P^K (default 1)")
+    p.add_argument("--settle", type=int, default=None, metavar="N",
+                   help="start Newton from the last of N returns to the section simulated from the model's start "
+                        "(default: the model's own, 20 for the robot, none for the templates)")
     p.set_defaults(func=cmd_fixed_point)
 
     p = model_command("sweep", "fixed points and spectra over a 1-D or 2-D parameter grid (resumable)")

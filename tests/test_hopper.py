@@ -2,6 +2,7 @@
 import math
 
 
+import numpy as np
 import pytest
 
 from robots.registry import get_model
@@ -195,6 +196,36 @@ def test_a_period_two_search_finds_the_same_orbit_with_squared_multipliers(capsy
     assert two.checks["map_vs_simulation_max_abs_err"] < 10 * README_KT3["map_vs_simulation"]
     from studies.cli import main
     assert main(["fixed-point", "hopper", "--set", "kt=3", "--set", "c=11.9", "--returns", "0"]) == 2
+
+
+def test_settling_returns_seed_newton_and_decay_by_the_multiplier(capsys):
+    """``tripedal fixed-point --settle N``: Newton starts from the last of N returns simulated
+    from the model's start (the robot's way, for any model). From the hopper's start (chi = 0.1 m)
+    8 settling returns approach the orbit with ratios 0.7535 ... 0.7564, rising toward the exact
+    multiplier 0.757143 as the deviation shrinks (a map linear near its fixed point), and Newton
+    from there finds the orbit of the initial-guess search (to Newton's tolerance: 3.1e-11
+    measured). A bad count is exit 2, named."""
+    import json
+
+    from robots.registry import get_model
+    from studies.cli import _with_settling, main
+    from studies.jobs.orbit import find_orbit, settle
+    base = get_model("hopper")
+    params = base.resolve({"kt": 3.0, "c": 11.9})
+    model = _with_settling(base, 8)
+    zs, _ = settle(model, params)
+    fp, ref = find_orbit(model, params), find_orbit(base, params)
+    assert fp.z == pytest.approx(ref.z, abs=1e-10)
+    ratios = np.abs(zs[1:, 0] - fp.z[0]) / np.abs(zs[:-1, 0] - fp.z[0])
+    assert np.all(np.diff(ratios) > 0) and ratios[-1] == pytest.approx(fp.multipliers[0].value.real, abs=2e-3)
+    assert fp.checks["seed_residual"] == pytest.approx(abs(zs[-1, 0] - zs[-2, 0]), rel=1e-12)
+    assert main(["fixed-point", "hopper", "--set", "kt=3", "--set", "c=11.9", "--settle", "8", "--json"]) == 0
+    out, err = capsys.readouterr()
+    assert json.loads(out)["section"]["chi"] == pytest.approx(fp.z[0], abs=1e-12)
+    assert "settling 8 returns from the start" in err
+    assert main(["fixed-point", "hopper", "--set", "kt=3", "--settle", "-1"]) == 2
+    assert "--settle must be >= 0 returns, got -1" in capsys.readouterr().err
+    assert main(["fixed-point", "hopper", "--set", "kt=3", "--settle", "3", "--all"]) == 2
 
 
 def test_min_leg_force_matches_the_touchdown_closed_form_and_the_momentum_balance():
