@@ -254,24 +254,26 @@ def test_mujoco_stiff_contact_reproduces_the_rigid_coulomb_orbit():
 
 @pytest.mark.slow
 def test_mujoco_stiff_contact_against_the_rigid_coulomb_pronk_at_the_default_friction():
-    """Issue 11's target at the default mu = 0.8 (S = 6.5 mm), where since the coupled slip
-    onsets (Dec 22 2026) the rigid Coulomb ground pronks 20 hops from the start pose without an
-    orbit (README, "The ground"): MuJoCo stiffened toward rigid (solref 0.5 ms, timestep 0.25 ms)
-    pronks them too, from the same start under the same controller. Measured Dec 22 2026: no fall
-    in either; the same touchdown order in all 20 hops (LB+LF+RB together in the first, then RB,
-    LF, LB); apex heights within 4.5 mm hop by hop (the issue's 5 mm met) and their means over
-    hops 11-20 within 0.3 mm (0.1843 vs 0.1840 m); mean periods within 1.4 % (0.2498 vs 0.2463
-    s), both drifting backwards (-0.12 vs -0.13 m/s). Hop by hop the periods differ by up to 6.8 %
-    (the issue's 3 % is not met): MuJoCo settles on a period-2 pattern (0.2523 / 0.2400 s, the
-    same at solref 1, 0.5 and 0.25 ms), the rigid model has not settled by hop 20. A model that
-    fell, reordered the touchdowns or drifted in height or period by a fraction of the means'
-    agreement would fail. About 190 s."""
+    """Issue 11's target at the default mu = 0.8 (S = 6.5 mm), where the rigid Coulomb ground
+    pronks 20 hops from the start pose without an orbit (README, "The ground"): MuJoCo stiffened
+    toward rigid (solref 0.5 ms, timestep 0.25 ms) pronks them too, from the same start under
+    the same controller. Measured Dec 22 2026 (after the reset-state settlement of
+    robots/minitaur/coulomb.py): no fall in either; the same touchdown order in 18 of 20 hops
+    (LB+LF+RB together in the first, then RB, LF, LB; in hop 3 tripedal's LB lands after the
+    apex, in hop 4 its LF before RB) and in all of hops 11-20; apex heights within 3.1 mm hop by
+    hop (the issue's 5 mm met) and their means over hops 11-20 within 0.6 mm (0.1834 vs 0.1840
+    m); mean periods within 1.0 % (0.2487 vs 0.2463 s), both drifting backwards (-0.133 vs -0.131
+    m/s). Hop by hop the periods differ by up to 6.5 % (the issue's 3 % is not met): MuJoCo
+    settles on a period-2 pattern (0.2523 / 0.2403 s, the same at solref 1, 0.5 and 0.25 ms),
+    the rigid model on none by hop 20 (nearly period 3: 0.256, 0.247, 0.241 s). A model that
+    fell, reordered the settled touchdowns or drifted in height or period by a fraction of the
+    means' agreement would fail. About 190 s."""
     model = get_model("minitaur")
     params = model.resolve({"friction": 0.8, "stance_compression": 0.0065})
     result = run_crosscheck(model, params, 20, solref=(0.0005, 1.0), timestep_s=0.00025)
     assert result["hops_reached"] == {"tripedal": 20, "mujoco": 20}
     assert result["falls"] == {"tripedal": None, "mujoco": None}
-    assert result["touchdown_order_agrees"] == 20
+    assert result["touchdown_order_agrees"] >= 18 and result["settled"]["touchdown_order_agrees"] == 10
     assert result["apex_height_max_abs_diff_m"] < 0.005
     mean = result["settled"]["mean"]
     assert abs(mean["apex_height_m"]["tripedal"] - mean["apex_height_m"]["engine"]) < 1e-3
