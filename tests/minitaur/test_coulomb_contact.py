@@ -409,8 +409,8 @@ def test_the_period_three_pronk_at_the_default_friction():
     lead = fp.multipliers[0].value
     assert abs(lead.imag) < 1e-12 and lead.real == pytest.approx(-0.73103, abs=5e-5)
     assert abs(fp.multipliers[1].value) == pytest.approx(0.10257, abs=5e-5)
-    decay = fp.checks["decay"]["slowest_component_ratio_median_hops_1_15"]
-    assert decay["re"] == pytest.approx(lead.real, abs=1e-3)
+    decay = complex(fp.checks["decay"]["slowest_component_ratio_median_hops_1_15"])
+    assert abs(decay.imag) < 1e-12 and decay.real == pytest.approx(lead.real, abs=1e-3)
     assert fp.checks["jacobian_saltation_max_rel_err"] < 1e-5
     assert fp.checks["multipliers_saltation_max_abs_diff"] < 1e-6
     assert fp.checks["map_vs_simulation_max_abs_err"] < 1e-7
