@@ -52,6 +52,19 @@ EVENT_GUARD_TOL = 1e-13
 DEFAULTS = {"rtol": 1e-12, "atol": 1e-12}
 
 
+def _event_converged(g: float) -> bool:
+    """Whether the event Newton iteration may stop after one more step: |g| <= EVENT_GUARD_TOL.
+
+    The guard's own units decide how far from the event |g| <= 1e-13 leaves the time: for a guard
+    in N^2 ~1e-17 s, but for one in m^2/s^2 of a toe's slip speed (values ~1e-6, rates ~1e-4 /s)
+    up to 5e-10 s, and the state moves by f dT across the event's vector-field jump. Measured (Dec
+    22 2026, the robot's rigid Coulomb ground): the map's value then flipped by up to 6e-10 between
+    points 1e-11 apart, whichever iteration happened to stop first, independent of the integration
+    tolerance; Newton on P^3 stalled at |P(z) - z| = 1.35e-9. One more Newton step past the
+    tolerance makes the time error quadratic in that last step (noise 3e-11 there)."""
+    return abs(g) <= EVENT_GUARD_TOL
+
+
 def _dense(name, inputs, outputs):
     return ca.Function(_identifier(name), inputs, [ca.densify(o) for o in outputs])
 
@@ -321,7 +334,8 @@ class VariationalMap:
         x_g, theta_g = self._integrate(mf, x, theta, p, float(Tg), n_par)
         delta, x_e = 0.0, x_g
         history = []
-        for _ in range(MAX_EVENT_ITERATIONS + 1):
+        final = False
+        for _ in range(MAX_EVENT_ITERATIONS + 2):
             g, gx, _ = tf.guard(x_e, p)
             g = float(g[0])
             f_e = np.array(mf.value(x_e, p)[0])
@@ -331,8 +345,10 @@ class VariationalMap:
                 raise MapError(_unconverged(tr, history, f"guard {g!r} with rate {rate!r} along the flow at "
                                                          f"t = {Tg + delta:.6g} s"))
             step = -g / rate
-            if abs(g) <= EVENT_GUARD_TOL or abs(step) <= EVENT_TIME_STEP:
+            if final or abs(step) <= EVENT_TIME_STEP:
                 break
+            # |g| below the guard tolerance: take this last Newton step too (see _event_converged)
+            final = _event_converged(g)
             delta += step
             if not math.isfinite(delta) or abs(delta) > 10.0 * max(1.0, Tg):
                 raise MapError(_unconverged(tr, history, f"Newton left the segment (correction {delta:.3g} s to "
@@ -350,7 +366,8 @@ class VariationalMap:
     def _closed_form_segment(self, mf, tf, x, theta, p, Tg, n_par, tr):
         T = float(Tg)
         history = []
-        for _ in range(MAX_EVENT_ITERATIONS + 1):
+        final = False
+        for _ in range(MAX_EVENT_ITERATIONS + 2):
             phi, phix, phit, phip = mf.derivatives(x, T, p)
             g, gx, gp = tf.guard(phi, p)
             g = float(g[0])
@@ -359,8 +376,9 @@ class VariationalMap:
             if not math.isfinite(g) or rate == 0.0 or not math.isfinite(rate):
                 raise MapError(_unconverged(tr, history, f"guard {g!r} with rate {rate!r} at t = {T:.6g} s"))
             step = -g / rate
-            if abs(g) <= EVENT_GUARD_TOL or abs(step) <= EVENT_TIME_STEP:
+            if final or abs(step) <= EVENT_TIME_STEP:
                 break
+            final = _event_converged(g)
             T += step
         else:
             raise MapError(_unconverged(tr, history))

@@ -25,15 +25,17 @@ from stability.variational import VariationalMap
 from toy_systems import kicked_ball
 
 
-def damped_oscillator() -> tuple[HybridSystem, Section]:
+def damped_oscillator(guard_scale: float = 1.0) -> tuple[HybridSystem, Section]:
     """x'' + 2 zeta w x' + w^2 x = 0, integrated (no closed-form flow given to the engine); each
-    downward pass through x = 0 multiplies the speed by k. Apex map h -> lambda h, in closed form."""
+    downward pass through x = 0 (guard ``guard_scale`` x) multiplies the speed by k. Apex map
+    h -> lambda h, in closed form."""
     def field(x, p):
         w, zeta = p[0], p[1]
         return ca.vertcat(x[1], -w ** 2 * x[0] - 2 * zeta * w * x[1])
 
     run = Mode("run", field, (
-        Guard("pass", lambda x, p: x[0], FALLING, next_mode="run", reset=lambda x, p: ca.vertcat(x[0], p[2] * x[1])),
+        Guard("pass", lambda x, p: guard_scale * x[0], FALLING, next_mode="run",
+              reset=lambda x, p: ca.vertcat(x[0], p[2] * x[1])),
         Guard("apex", lambda x, p: x[1], FALLING, next_mode="run"),
     ))
     system = HybridSystem("oscillator", (Variable("x", "m"), Variable("v", "m/s")),
@@ -77,6 +79,25 @@ def test_integrated_segments_match_the_closed_form():
         down[j] -= step
         fd = (oscillator_closed_form(h, *up)[0] - oscillator_closed_form(h, *down)[0]) / (2 * step)
         assert mv.parameter_jacobian[0, j] == pytest.approx(fd, rel=1e-7), name
+
+
+@pytest.mark.parametrize("guard_scale", [1e-6, 1e-9])
+def test_a_guard_in_small_units_still_gives_the_event_time(guard_scale):
+    """A guard whose values are tiny in its own units (as a toe's slip speed squared, ~1e-6 m^2/s^2):
+    |g| <= 1e-13 alone would stop the event Newton iteration up to 1e-13 / (guard_scale |x'|) s
+    from the event (0.1 us and 0.1 ms here). Measured on the robot (Dec 22 2026): that left the
+    map's value flipping by 6e-10 between points 1e-11 apart. The event times and the map must
+    match the closed form as with a unit guard. Catches stopping on |g| alone again."""
+    system, section = damped_oscillator(guard_scale)
+    w, zeta, k, h = 7.0, 0.05, 1.3, 0.2
+    p = [w, zeta, k]
+    traj = first_return(system, section, [h], p)
+    h_next, t1, t2 = oscillator_closed_form(h, w, zeta, k)
+    for guess in (traj.durations(), [t1 * (1 + 1e-3), t2]):
+        mv = poincare_map(system, section, traj.sequence(), "variational").with_jacobian([h], p, guess)
+        assert mv.durations == pytest.approx([t1, t2], rel=1e-12, abs=1e-13)
+        assert mv.z_next[0] == pytest.approx(h_next, rel=1e-11)
+        assert mv.jacobian[0, 0] == pytest.approx(h_next / h, rel=1e-10)
 
 
 def test_closed_form_flows_and_resets_kicked_ball():
