@@ -135,8 +135,15 @@ def contact_forces(
     *,
     slip_speed_tol: float = 1e-9,
     tol: float = 1e-9,
+    slide_only=(),
 ) -> ForceResult:
     """The force-level contact set of the module docstring.
+
+    ``slide_only``: indices of toes at rest that may not stick: the stick -> slip guard of each
+    fired (its sticking force reached the cone and is leaving it). At the guard the sticking force
+    lies on the cone, so "stick" holds to the tolerance and the onset test "outside the cone" does
+    not; the guard's crossing decides instead. Such a toe slides along its sticking force (the
+    onset rule, admissible if it then accelerates along it, to the tolerance) or leaves.
 
     ``M`` (nv x nv), ``h`` (nv) bias, ``tau`` (nv) generalised torques (zeros on the free
     flyer), ``J_n`` (k x nv), ``J_t`` (2k x nv, rows x_i, y_i per toe), ``drift_n`` (k) and
@@ -161,7 +168,7 @@ def contact_forces(
 
     options = []
     for i in range(k):
-        if mu[i] == 0.0:
+        if mu[i] == 0.0 or i in slide_only:
             options.append((LEAVE, SLIDE))
         elif sliding[i]:
             options.append((LEAVE, SLIDE))
@@ -171,7 +178,7 @@ def contact_forces(
             options.append((LEAVE, STICK, SLIDE))
     kept = []
     for labels in itertools.product(*options):
-        sol = _solve_labelling(problem, labels, u, sliding, c_scale, g_norm, tol)
+        sol = _solve_labelling(problem, labels, u, sliding, c_scale, g_norm, tol, slide_only)
         if sol is not None:
             kept.append(sol)
     solutions = _group(problem, kept, a_free, mu)
@@ -188,7 +195,7 @@ def _force_scale(lam, c_scale, g_norm):
     return max(float(np.max(np.abs(lam))) if lam.size else 0.0, c_scale / g_norm, 1e-300)
 
 
-def _solve_labelling(problem, labels, u, sliding, c_scale, g_norm, tol):
+def _solve_labelling(problem, labels, u, sliding, c_scale, g_norm, tol, slide_only=()):
     k, mu = problem.k, problem.mu
     directions: list = [None] * k
     onset = [i for i, lab in enumerate(labels) if lab == SLIDE and mu[i] > 0 and not sliding[i]]
@@ -204,7 +211,7 @@ def _solve_labelling(problem, labels, u, sliding, c_scale, g_norm, tol):
         for i in onset:
             f_t = stick.lam[i, 1:]
             norm_t = np.linalg.norm(f_t)
-            if norm_t <= mu[i] * stick.lam[i, 0] + tol * f_scale or norm_t <= tol * f_scale:
+            if norm_t <= tol * f_scale or (i not in slide_only and norm_t <= mu[i] * stick.lam[i, 0] + tol * f_scale):
                 return None  # inside the cone: the toe sticks
             directions[i] = -f_t / norm_t
     sol = problem.solve(labels, directions)

@@ -565,11 +565,16 @@ def _slip_direction(velocity_t, eta):
 
 def coulomb_dynamics_function(model: pin.Model, stick_legs: Sequence[str], slip_legs: Sequence[str], *,
                               solver: str = "auto", proximal_mu: float = 1e-10,
-                              proximal_iterations: int = 16) -> ca.Function:
-    """``coulomb_dynamics(q, v, tau, mu, eta) -> (a, lambda, toe_acc)``: toes of ``stick_legs``
+                              proximal_iterations: int = 16, biased_legs: Sequence[str] = ()) -> ca.Function:
+    """``coulomb_dynamics(q, v, tau, mu, eta[, bias]) -> (a, lambda, toe_acc)``: toes of ``stick_legs``
     pinned (3 rows), toes of ``slip_legs`` held on the ground (normal row) while the ground pushes
     them with lambda_n (e_z - mu s), s = the regularised slip direction of their tangential
     velocity (:func:`_slip_direction`, ``eta`` [m/s]); the other toes fly.
+
+    ``biased_legs`` (a subset of ``slip_legs``) adds the input ``bias`` [m/s], 2 per biased toe in
+    model leg order: their s is the direction of (tangential velocity + bias), the slip-from-rest
+    law of robots.minitaur.coulomb (the bias there is ONSET_BLEND times the sticking-force
+    direction, so a toe at rest slides along it and, once faster than the bias, along its velocity).
 
         M a + b = tau + J_c^T lambda,  lambda_slip = lambda_n (-mu s_x, -mu s_y, 1),
         J_stick a + Jdot_stick v = 0,  J_n,slip a + Jdot_n,slip v = 0.
@@ -586,7 +591,19 @@ def coulomb_dynamics_function(model: pin.Model, stick_legs: Sequence[str], slip_
     all_legs = list(active_legs(model))
     q, v, tau = _symbols(tree, "q", "v", "tau")
     mu, eta = ca.SX.sym("mu"), ca.SX.sym("eta")
+    biased = [leg for leg in legs if leg in {leg_name(l) for l in biased_legs}]
+    if len(biased) != len(set(biased_legs)) or set(biased) & set(stick):
+        raise ValueError(f"biased_legs {list(biased_legs)} must be slipping toes of {list(slip_legs)}")
+    slip_bias = ca.SX.sym("bias", 2 * len(biased))
     kin = point_kinematics_sx(tree, _point_frames(model, toe_frame_ids(model, all_legs)), q, v)
+    slip_dirs = {}
+    for leg in legs:
+        if leg not in stick:
+            vt = kin[all_legs.index(leg)][1][0:2]
+            if leg in biased:
+                k = biased.index(leg)
+                vt = vt + slip_bias[2 * k:2 * k + 2]
+            slip_dirs[leg] = _slip_direction(vt, eta)
     mass = crba_sx(tree, q)
     bias = rnea_sx(tree, q, v, ca.SX.zeros(tree.nv, 1))
     rows_c, rows_f, drift = [], [], []   # constraint rows A, force rows W (lambda enters as W^T lam)
@@ -595,7 +612,7 @@ def coulomb_dynamics_function(model: pin.Model, stick_legs: Sequence[str], slip_
         if leg in stick:
             rows_c.append(jac); rows_f.append(jac); drift.append(dr)
         else:
-            s = _slip_direction(vel[0:2], eta)
+            s = slip_dirs[leg]
             rows_c.append(jac[2, :]); drift.append(dr[2])
             rows_f.append(jac[2, :] - mu * (s[0] * jac[0, :] + s[1] * jac[1, :]))
     if legs:
@@ -616,16 +633,17 @@ def coulomb_dynamics_function(model: pin.Model, stick_legs: Sequence[str], slip_
             if leg in stick:
                 lam.append(reduced[i:i + 3]); i += 3
             else:
-                _, vel, _, _ = kin[all_legs.index(leg)]
-                s = _slip_direction(vel[0:2], eta)
+                s = slip_dirs[leg]
                 lam.append(ca.vertcat(-mu * s[0] * reduced[i], -mu * s[1] * reduced[i], reduced[i])); i += 1
         lam = ca.vertcat(*lam)
     else:
         acc = aba_sx(tree, q, v, tau)
         lam = ca.SX.zeros(0, 1)
     toe_acc = ca.vertcat(*[k[2] @ acc + k[3] for k in kin])
-    return ca.Function("coulomb_dynamics", [q, v, tau, mu, eta], [acc, lam, toe_acc],
-                       ["q", "v", "tau", "mu", "eta"], ["a", "lambda", "toe_acc"])
+    inputs, names = [q, v, tau, mu, eta], ["q", "v", "tau", "mu", "eta"]
+    if biased:
+        inputs, names = inputs + [slip_bias], names + ["bias"]
+    return ca.Function("coulomb_dynamics", inputs, [acc, lam, toe_acc], names, ["a", "lambda", "toe_acc"])
 
 
 def coulomb_impulse_function(model: pin.Model, stick_legs: Sequence[str], slide_legs: Sequence[str], *,

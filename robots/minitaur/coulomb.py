@@ -6,7 +6,9 @@ The physics (design notes: ../shared/CONTACT.md; the NumPy laws: :mod:`robots.co
 Rigid point toes on a flat ground, one-sided, with Coulomb friction mu (parameter ``friction``):
 
 * a toe in contact *sticks* (3 constraint rows, |lambda_t| <= mu lambda_n) or *slips* (its
-  normal row only; the ground pushes lambda_n (e_z - mu s), s the unit slip direction);
+  normal row only; the ground pushes lambda_n (e_z - mu s), s the unit slip direction: along
+  its tangential velocity, label ``slip``, or, for a toe that started to slide from rest and is
+  still slower than ONSET_SPEED, label ``slip0``, by the slip-from-rest law below);
 * *touchdown*: a plastic, frictional impact over the landing toe and every toe already down,
   solved by :func:`robots.contact.impact.touchdown_impact` (stated law: a toe sticks if its
   sticking impulse is in the cone, otherwise slides along its pre-impact tangential velocity, or,
@@ -34,10 +36,13 @@ differences check it like every other event):
 * ``touchdown_<leg>`` (toe in the air): toe height with the lift-off margin of
   :mod:`robots.minitaur.modes`, FALLING; reset = the impact of the chosen labelling;
 * ``liftoff_<leg>`` (toe in contact): its normal force lambda_n, FALLING; no reset;
-* ``slip_<leg>`` (sticking toe): mu^2 lambda_n^2 - |lambda_t|^2 [N^2], FALLING; reset = the
-  slip-onset kick below;
+* ``slip_<leg>`` (sticking toe): mu^2 lambda_n^2 - |lambda_t|^2 [N^2], FALLING; no reset (the
+  toe slides from rest, ``slip0``; at the event the force level may not let it stick again);
 * ``stick_<leg>`` (slipping toe): |u_t|^2 - STICK_SPEED^2 [m^2/s^2], FALLING; reset = the
   capture impulse below;
+* ``slid_<leg>`` (``slip0`` toe): |u_t|^2 - ONSET_SPEED^2, RISING; no reset (the toe takes the
+  plain slip law); ``reverse_<leg>`` (``slip0`` toe): u_t . sigma + ONSET_BLEND / 2 [m/s],
+  FALLING (the toe turned back against the direction it started along); reset = the capture;
 * ``stance_<leg>`` / ``swing_<leg>`` (the controller, sensed leg compression with hysteresis,
   as for the compliant ground: it never reads the contact state); the forces jump with the
   torques, so the force level is solved again there too;
@@ -45,19 +50,26 @@ differences check it like every other event):
 
 Rules where rigid Coulomb friction is silent (stated, since the law is not unique there)
 --------------------------------------------------------------------------------------------
-* **Slip onset (stick -> slip, or a resting toe that must slide after a reset).** At zero slip
-  speed the friction direction is that of the tangential acceleration, undefined in the slip
-  mode's vector field. The onset rule of :mod:`robots.contact.force` is used: the toe slides
-  along its sticking force, s = -lambda_t,stick / |lambda_t,stick| (at the cone boundary the
-  friction saturates in the direction it was pushing). The reset gives the toe that slip
-  velocity, ONSET_SPEED s (2 mm/s, above the capture speed so that a toe which then slows down
-  is captured, never passes through zero speed), by the smallest impulse that keeps every
-  other contact toe on its constraint: sticking toes at rest, slipping toes on the ground
-  (energy change ~ 1/2 m_eff ONSET_SPEED^2 ~ 1e-7 J). From there the friction
-  is mu lambda_n against the actual slip velocity. The onset is admissible only if the toe
-  then accelerates along s (force.py checks it before the kick). The kick moves the other
-  slipping toes' tangential velocities and the controller's torques through its damping terms
-  (0.8 N m for a 2 mm/s kick, measured), so the state it leaves is settled again (below).
+* **Slip onset (stick -> slip, or a resting toe that must slide after a reset): the
+  slip-from-rest law, no impulse.** At zero slip speed the friction direction is that of the
+  tangential acceleration, undefined in the slip mode's vector field (its s = u_t / |u_t|). The
+  onset rule of :mod:`robots.contact.force` gives the direction: the toe slides along
+  sigma = -lambda_t,stick / |lambda_t,stick|, its sticking force's direction with every toe that
+  starts to slide with it held (at the cone boundary the friction saturates in the direction it
+  was pushing; Coulomb's exact onset direction, which maximises dissipation, was measured within
+  1-4 degrees of it, at the same cost). The onset is admissible only if the toe then accelerates
+  along sigma (force.py checks it). In mode ``slip0`` the friction direction is
+  s = (u_t + ONSET_BLEND sigma(x)) / |u_t + ONSET_BLEND sigma(x)|, with sigma(x) recomputed at
+  every state from the sticking solve: exactly sigma at rest, the toe's own velocity direction to
+  within ONSET_BLEND / |u_t| (0.1 rad at ONSET_SPEED) once it moves, a smooth function of the
+  state throughout. At |u_t| = ONSET_SPEED (2 mm/s) the toe takes the plain law (``slid_<leg>``:
+  a guarded switch with saltation; the friction turns by at most 0.1 rad there); should it turn
+  back against sigma (u_t . sigma = -ONSET_BLEND / 2) it is captured (``reverse_<leg>``), and the
+  force level decides again. No impulse is involved: until Dec 22 2026 the onset was an impulsive
+  "kick" to 2 mm/s along sigma, which through the two rear toes' nearly redundant sideways rows
+  (Delassus singular value 2.45e-4, an effective mass of ~1750 kg) put 3-10 mJ into the robot and
+  stopped the default run at its 6th hop; a toe sliding from rest now starts with zero slip
+  speed and the friction's full value.
 * **Return to stick (slip -> stick).** The slip speed reaching zero is two conditions in 3-D
   and the direction is undefined there. The rule: the toe is captured when its slip speed falls
   to STICK_SPEED (1 mm/s), by a plastic tangential impulse that stops it while every other toe
@@ -67,8 +79,9 @@ Rules where rigid Coulomb friction is silent (stated, since the law is not uniqu
   the onset rule. The guard |u_t|^2 - STICK_SPEED^2 is smooth and so is the capture impulse:
   the map through it is differentiable and its Jacobian is checked by finite differences.
   The same threshold holds after every event: a contact toe slower than STICK_SPEED is at rest
-  for the force level, and the outcome's reset stops it exactly if it sticks (a plastic
-  impulse over the outcome's labelling: zero for toes already at rest) or kicks it if it slides.
+  for the force level, and the outcome's reset stops it exactly (a plastic impulse over the
+  outcome's labelling: zero for toes already at rest; it only dissipates), whether it then
+  sticks or slides from rest.
 * **Several consistent outcomes: the stick preference** (:func:`robots.contact._core.stick_preferred`).
   Rigid Coulomb friction with several toes is not always unique (Painleve): after an event
   both "LB sticks" and "LB slides" can satisfy every condition, each with its own acceleration
@@ -85,15 +98,14 @@ Rules where rigid Coulomb friction is silent (stated, since the law is not uniqu
   keeps the vector field finite should a slip speed pass through zero.
 
 * **Every outcome's reset state is a state after a reset** (``_Event._settle``). The reset stops
-  the toes that stick (slower than STICK_SPEED: at rest, but not exactly) and kicks the onset
-  toes; both impulses move the slipping toes' tangential velocities and the controller's
-  torques, so the force level picks the consistent set again at the reset state, over the same
-  toes. The outcome is the fixed point of "reset, then force level": a slipping toe left at
+  the toes at rest (slower than STICK_SPEED, but not exactly) whether they stick or slide from
+  rest; the impulse moves the slipping toes' tangential velocities and the controller's torques,
+  so the force level picks the consistent set again at the reset state, over the same toes. The outcome is the fixed point of "reset, then force level": a slipping toe left at
   rest is captured or slides on from rest, a sticking toe pushed out of its cone slides (a
   coupled onset: every onset toe along its sticking force with all of them sticking, the rule
   of robots.contact.force, which also covers several toes found sliding from rest at once), a
-  toe that would be pulled leaves. Measured before this rule (Dec 22 2026): a slipping toe a
-  kick left below STICK_SPEED could never be captured (its guard |u_t|^2 - STICK_SPEED^2 starts
+  toe that would be pulled leaves. Measured before this rule (Dec 22 2026, with the onset kick
+  of that time): a slipping toe a kick left below STICK_SPEED could never be captured (its guard |u_t|^2 - STICK_SPEED^2 starts
   on its firing side) and slowed into the slip direction's regularisation, a viscous law of time
   constant ~1e-10 s (stalls of 200000 steps of 2e-10 s at mu = 1.0, 1.5 and on the pushed mu = 3
   orbit), and sticking toes a kick pushed to 1.003-1.035 of their cones stopped the runs at mu =
@@ -128,9 +140,10 @@ from robots.minitaur import casadi_dynamics as cd
 from robots.minitaur.pinocchio_model import leg_indices, toe_frame_ids
 from stability.system import FALLING, RISING, Guard, HybridSystem, Mode, OutcomeUndefined, Variable
 
-STICK, SLIP = "stick", "slip"
+STICK, SLIP, SLIP0 = "stick", "slip", "slip0"
 STICK_SPEED = 1.0e-3          #: m/s, a slipping toe this slow is captured; slower toes are at rest
-ONSET_SPEED = 2.0e-3          #: m/s, the slip speed a toe is given at slip onset (> STICK_SPEED)
+ONSET_SPEED = 2.0e-3          #: m/s, a toe sliding from rest (slip0) takes the plain slip law this fast
+ONSET_BLEND = 2.0e-4          #: m/s, epsilon of the slip-from-rest direction (u_t + epsilon sigma) / |.|
 SLIP_REGULARISATION = 1.0e-7  #: m/s, eta of the slip direction u_t / sqrt(|u_t|^2 + eta^2)
 IMPACT_REST_SPEED = 1.0e-5    #: m/s, a toe sliding into an impact slower than this: outcome undefined
 #: m/s, a toe at the ground leaving slower than this is a force-level candidate, and one this slow
@@ -140,11 +153,10 @@ IMPACT_REST_SPEED = 1.0e-5    #: m/s, a toe sliding into an impact slower than t
 GRAZING_SPEED = 1e-5
 TOGETHER_GAP = 1e-9           #: m, an air toe this close to the ground lands with the one that touches down
 SOLVE_TOL = 1e-9              #: relative tolerance of the impact and force-level consistency checks
-#: J, the largest kinetic-energy change of an outcome's stop and kick impulses. Nominally ~1e-7 J;
-#: through the two rear toes' nearly redundant sideways rows a kick reaches 0.5-3 mJ (measured
-#: Dec 22 2026 at mu 0.8 and 1.0: the onset direction, along the sticking force, is mostly the
-#: sideways squeeze, which the toe can hardly move along) and 4.9 J on the tripedal fore-aft gait
-#: (a 7.5 rad/s roll); this bound names the kicks that change the motion, not the mJ ones
+#: J, the largest kinetic-energy change of an outcome's stop impulses (they stop toes slower than
+#: STICK_SPEED; plastic, so they only dissipate, ~1e-8 J nominally). Set when the onset was still a
+#: kick (0.5-10 mJ through the rear toes' nearly redundant sideways rows, 4.9 J on the tripedal
+#: fore-aft gait); it now names a stop that would take out more than a trace of the motion.
 SETTLE_ENERGY_MAX = 1e-2
 #: Marks a branch whose outcome the stick preference chose among several consistent ones.
 PREFERRED = "stick-preferred"
@@ -178,7 +190,38 @@ def mode_labels(name: str) -> tuple[dict[str, str], tuple[str, ...]]:
 
 
 def _split(labels):
-    return (tuple(l for l, s in labels.items() if s == STICK), tuple(l for l, s in labels.items() if s == SLIP))
+    """(sticking toes, sliding toes: slip and slip0)."""
+    return (tuple(l for l, s in labels.items() if s == STICK),
+            tuple(l for l, s in labels.items() if s in (SLIP, SLIP0)))
+
+
+def _from_rest(labels):
+    return tuple(l for l, s in labels.items() if s == SLIP0)
+
+
+def _coulomb_function(h, stick, slip, biased=()):
+    key = ("coulomb", tuple(sorted(stick)), tuple(sorted(slip))) + ((tuple(sorted(biased)),) if biased else ())
+    return h._cached(key, lambda: cd.coulomb_dynamics_function(h.pin_model, stick, slip, solver=_solver(h, stick),
+                                                               biased_legs=biased))
+
+
+def onset_directions(h, x, p, labels: Mapping[str, str], stance, ctrl=None):
+    """{leg: sigma} of the toes sliding from rest (``slip0``): sigma = -lambda_t,stick / |lambda_t,stick|,
+    the unit direction against each one's sticking force in the labelling where all of them stick
+    (the coupled onset rule of robots.contact.force), the other toes as labelled."""
+    q, v = h.split(x)
+    ctrl = ctrl if ctrl is not None else h.controller(q, v, stance, p)
+    rest = _from_rest(labels)
+    held = {l: (STICK if l in rest else s) for l, s in labels.items()}
+    stick, slip = _split(held)
+    _, lam, _ = _coulomb_function(h, stick, slip)(q, v, ctrl.tau, h.parameter(p, "friction"), SLIP_REGULARISATION)
+    contact = _contact_legs(h, held)
+    out = {}
+    for leg in rest:
+        j = contact.index(leg)
+        lt = lam[3 * j:3 * j + 2]
+        out[leg] = -lt / ca.sqrt(ca.sumsqr(lt))
+    return out
 
 
 def dynamics(h, x, p, labels: Mapping[str, str], stance):
@@ -186,9 +229,12 @@ def dynamics(h, x, p, labels: Mapping[str, str], stance):
     q, v = h.split(x)
     ctrl = h.controller(q, v, stance, p)
     stick, slip = _split(labels)
-    fn = h._cached(("coulomb", tuple(sorted(stick)), tuple(sorted(slip))), lambda: cd.coulomb_dynamics_function(
-        h.pin_model, stick, slip, solver=_solver(h, stick)))
-    a, lam, _ = fn(q, v, ctrl.tau, h.parameter(p, "friction"), SLIP_REGULARISATION)
+    rest = [l for l in h.legs if labels.get(l) == SLIP0]
+    args = [q, v, ctrl.tau, h.parameter(p, "friction"), SLIP_REGULARISATION]
+    if rest:
+        sigma = onset_directions(h, x, p, labels, stance, ctrl)
+        args.append(ca.vertcat(*[ONSET_BLEND * sigma[l] for l in rest]))
+    a, lam, _ = _coulomb_function(h, stick, slip, tuple(rest))(*args)
     return a, lam, ctrl
 
 
@@ -303,51 +349,6 @@ def _impact_solve(h, x, p, stick, slide, slide0=(), fixed=None, post=None):
     return v + minv_wt @ reduced, ca.vertcat(*impulses)
 
 
-def _targeted_velocity(h, x, rows_target, stick_for_rank):
-    """x with v changed by the least-kinetic-energy impulse through the given toe rows so that
-    each listed toe row velocity takes its target: [(leg, axes, target 3-vector)]."""
-    q, v = h.split(x)
-    tree = cd.joint_tree(h.pin_model)
-    kin = cd.point_kinematics_sx(tree, cd._point_frames(h.pin_model, toe_frame_ids(h.pin_model, list(h.legs))), q, v)
-    rows, targets = [], []
-    for leg, axes, target in rows_target:
-        jac = kin[h.legs.index(leg)][2]
-        for k in axes:
-            rows.append(jac[k, :]); targets.append(target[k])
-    A = ca.vertcat(*rows)
-    minv_at = cd.sp.ldl_solve(cd.crba_sx(tree, q), A.T)
-    proximal = _solver(h, stick_for_rank) == "proximal" if stick_for_rank else False
-    delta = cd._delassus_solve(A @ minv_at, ca.vertcat(*targets) - A @ v, proximal, 1e-10, 16)
-    return ca.vertcat(q, v + minv_at @ delta)
-
-
-def _onset_kick(h, x, p, labels, stance, onsets):
-    """The slip-onset reset: each toe of ``onsets`` (sticking in ``labels``) is given the slip
-    velocity ONSET_SPEED s, s = -lambda_t,stick / |lambda_t,stick| (its sticking force in
-    ``labels``) by the least-kinetic-energy impulse that keeps every other contact toe on its
-    constraint: sticking toes at rest, slipping toes on the ground (their normal row; their
-    tangential velocity moves with the kick, and one it leaves at rest is captured or slides
-    on from rest by the force level at the reset state, :meth:`_Event._settle`). Holding the
-    slipping toes' whole velocity instead (tried Dec 22 2026) adds their sideways rows, nearly
-    redundant with the onset toe's for the two rear toes, and made kicks of 5 mJ where this one
-    is ~1e-7 J."""
-    _, lam, _ = dynamics(h, x, p, labels, stance)
-    contact = _contact_legs(h, labels)
-    rows = []
-    for leg in contact:
-        j = contact.index(leg)
-        if leg in onsets:
-            lt = lam[3 * j:3 * j + 2]
-            s = -lt / ca.sqrt(ca.sumsqr(lt))
-            rows.append((leg, (0, 1, 2), ca.vertcat(ONSET_SPEED * s[0], ONSET_SPEED * s[1], 0.0)))
-        elif labels[leg] == STICK:
-            rows.append((leg, (0, 1, 2), ca.DM.zeros(3)))
-        else:
-            rows.append((leg, (2,), ca.DM.zeros(3)))
-    stick = tuple(l for l in contact if labels[l] == STICK and l not in onsets)
-    return _targeted_velocity(h, x, rows, stick)
-
-
 def _capture(h, x, p, labels, leg):
     """The slip -> stick capture impulse of ``leg`` (plastic: the toe stops, sticking toes stay,
     slipping toes keep zero normal speed and take friction along their slip)."""
@@ -388,12 +389,13 @@ def _tangential(J, legs_all, legs):
     return np.vstack([J[3 * legs_all.index(l) + k] for l in legs for k in (0, 1)]) if legs else np.zeros((0, J.shape[1]))
 
 
-def force_level(h, x, p, candidates, stance, where: str) -> tuple[dict[str, str], bool]:
+def force_level(h, x, p, candidates, stance, where: str, slide_only=()) -> tuple[dict[str, str], bool]:
     """(labels, preferred): the consistent contact set at state x among the toes ``candidates``
     (on the ground with zero normal speed), leg -> stick/slip for the toes that stay (the others
     leave); ``preferred`` when several distinct accelerations were consistent and the stick
-    preference (:func:`robots.contact._core.stick_preferred`) picked one. Raises
-    OutcomeUndefined (Painleve: none, or several that the preference does not decide)."""
+    preference (:func:`robots.contact._core.stick_preferred`) picked one. Toes of ``slide_only``
+    (their stick -> slip guard fired) may slide or leave, not stick. Raises OutcomeUndefined
+    (Painleve: none, or several that the preference does not decide)."""
     if not candidates:
         return {}, False
     M, b, tau, J, drift, _, vel = _terms(h, stance)(x, p)
@@ -404,7 +406,8 @@ def force_level(h, x, p, candidates, stance, where: str) -> tuple[dict[str, str]
     res = contact_forces(M, b.reshape(-1), tau.reshape(-1), _rows(J, legs, cand, 2), _tangential(J, legs, cand),
                          np.array([d[3 * legs.index(l) + 2] for l in cand]),
                          np.array([d[3 * legs.index(l) + k] for l in cand for k in (0, 1)]),
-                         v, float(h.parameter(p, "friction")), slip_speed_tol=STICK_SPEED, tol=SOLVE_TOL)
+                         v, float(h.parameter(p, "friction")), slip_speed_tol=STICK_SPEED, tol=SOLVE_TOL,
+                         slide_only=tuple(cand.index(l) for l in slide_only if l in cand))
     labels, preferred = res.labels, False
     if res.kind == "non_unique" and (j := stick_preferred(res.solutions)) is not None:
         labels, preferred = res.solutions[j].labels, True
@@ -417,7 +420,7 @@ def force_level(h, x, p, candidates, stance, where: str) -> tuple[dict[str, str]
 
 
 def _resting_slides(h, x, p, labels, stance):
-    """Toes labelled slip whose tangential speed is at rest (they need the onset kick)."""
+    """Toes labelled slip whose tangential speed is at rest (they start to slide from rest)."""
     vel = _terms(h, stance)(x, p)[6].reshape(-1)
     legs = list(h.legs)
     return tuple(l for l in legs if labels.get(l) == SLIP
@@ -488,7 +491,7 @@ class _Event:
         return self.stance
 
     def base_reset(self, impact):
-        """The symbolic reset before any onset kick, for the impact labelling ``impact``."""
+        """The symbolic reset of the event itself (the impact, the capture), for the impact labelling ``impact``."""
         h, labels, leg = self.h, self.labels, self.leg
         if self.kind == "touchdown":
             stick = tuple(l for l, lab in impact if lab == "stick")
@@ -498,25 +501,47 @@ class _Event:
             if not stick and not slide and not slide0 and not post:
                 return lambda x, p: x
             return lambda x, p: _impact(h, x, p, stick, slide, slide0, post)
-        if self.kind == "slip":
-            return lambda x, p: _onset_kick(h, x, p, labels, self.stance, (leg,))
-        if self.kind == "stick":
+        if self.kind in ("stick", "reverse"):
             return lambda x, p: _capture(h, x, p, labels, leg)
         return lambda x, p: x
 
     def base_labels(self, impact):
         """The contact labels right after the base reset (the onset toe slips, the captured toe
-        sticks, the leaving toe flies); for a touchdown, the impact's stick/slide toes."""
+        sticks, the leaving toe flies); for a touchdown, the impact's stick/slide toes. The force
+        level decides from them; :meth:`_refined` writes its slides as slip or slip0."""
         labels = dict(self.labels)
         if self.kind == "touchdown":
             return {l: (STICK if lab == "stick" else SLIP) for l, lab in impact if lab != "leave"}
         if self.kind == "liftoff":
             labels.pop(self.leg)
-        elif self.kind == "slip":
+        elif self.kind in ("slip", "slid"):
             labels[self.leg] = SLIP
-        elif self.kind == "stick":
+        elif self.kind in ("stick", "reverse"):
             labels[self.leg] = STICK
         return labels
+
+    def _slide_only(self):
+        """The toe whose stick -> slip guard fired may not stick again at the event (the guard's
+        crossing, not the force level at the cone boundary, decides)."""
+        return (self.leg,) if self.kind == "slip" else ()
+
+    def _refined(self, x, p, labels, stance):
+        """(labels with slip0, onset toes) from the force level's stick/slip ``labels`` at x: a
+        sliding toe at rest (slower than STICK_SPEED) starts to slide from rest (an onset: the reset
+        stops it, then it slides by the slip0 law); one that slid from rest before the event and is
+        still slower than ONSET_SPEED goes on by it (the toe of a ``slid`` event leaves it);
+        every other sliding toe slips."""
+        onsets = _resting_slides(self.h, x, p, labels, stance)
+        vel = _terms(self.h, stance)(x, p)[6].reshape(-1)
+        legs = list(self.h.legs)
+        out = {}
+        for leg, lab in labels.items():
+            if lab == SLIP and (leg in onsets or (
+                    self.labels.get(leg) == SLIP0 and not (self.kind == "slid" and leg == self.leg)
+                    and np.hypot(vel[3 * legs.index(leg)], vel[3 * legs.index(leg) + 1]) < ONSET_SPEED)):
+                lab = SLIP0
+            out[leg] = lab
+        return out, onsets
 
     def choose(self, x, p) -> str:
         h = self.h
@@ -535,11 +560,11 @@ class _Event:
                                 and abs(vel[3 * h.legs.index(l) + 2]) <= GRAZING_SPEED)
         where = f"{self.mode}.{self.name}"
         stance = self.next_stance()
-        labels, preferred = force_level(h, x1, p, candidates, stance, where)
+        labels, preferred = force_level(h, x1, p, candidates, stance, where, self._slide_only())
         preferred = preferred or impact_preferred
         # toes that start to slide from rest (one or several: force.py's onset rule couples them,
-        # each sliding along its sticking force with every onset toe sticking, as _onset_kick does)
-        onsets = _resting_slides(h, x1, p, labels, stance)
+        # each sliding along its sticking force with every onset toe sticking, as the slip0 law does)
+        labels, onsets = self._refined(x1, p, labels, stance)
         def branch_name(labels, onsets, preferred):
             name = self.name + ("" if impact is None else f" [{_impact_code(impact)}]")
             name += f" -> {mode_name(labels, stance, h.legs)}"
@@ -552,22 +577,19 @@ class _Event:
 
     def _settle(self, x, x1, p, labels, onsets, stance, branch_name, preferred):
         """The branch name whose reset state the force level confirms. The reset stops the toes
-        that stick (exactly, a plastic impulse: zero for toes already at rest) and kicks the
-        onset toes; these impulses move the velocity of the slipping toes (a stop keeps only their
-        normal rows) and the controller's torques through its damping terms (measured: a 2 mm/s
-        kick moved them by 0.8 N m and put a sticking toe at 1.035 of its cone; stopping RB at
-        0.3 mm/s after an impact left LF sliding at 0.73 mm/s). So the reset state is itself a
-        state after a reset, and the force level picks its consistent contact set again (the
-        module's rule, over the same toes: a slipping toe left at rest is captured or slides on
-        from rest, a sticking toe pushed out of its cone slides, a toe that would be pulled
-        leaves; the set is solved, not patched a toe at a time). The outcome is the fixed point
-        of "reset, then force level": where the force level at the reset state returns the
-        labels it was reset with and no toe at rest must slide. Toes that were kicked stay kicked
-        (their reset starts from the same state). A cycle between outcomes, or no fixed point in
-        a few passes, is named; so is a reset that would change the kinetic energy by more than
-        SETTLE_ENERGY_MAX (its impulses stop toes slower than 1 mm/s and kick toes to 2 mm/s, ~1e-7
-        J; through nearly redundant rows, two sticking toes at almost the same place in the
-        sagittal projection, they can be huge: measured 1.4 J, a 7.5 rad/s roll, on the tripedal
+        at rest (exactly, a plastic impulse: zero for toes already at rest), whether they stick or
+        start to slide from rest; the impulse moves the velocity of the slipping toes (it keeps only
+        their normal rows) and the controller's torques through its damping terms (measured:
+        stopping RB at 0.3 mm/s after an impact left LF sliding at 0.73 mm/s). So the reset state
+        is itself a state after a reset, and the force level picks its consistent contact set
+        again (the module's rule, over the same toes: a slipping toe left at rest is captured or
+        slides on from rest, a sticking toe pushed out of its cone slides, a toe that would be
+        pulled leaves; the set is solved, not patched a toe at a time). The outcome is the fixed
+        point of "reset, then force level": where the force level at the reset state returns the
+        labels it was reset with and the same toes sliding from rest. A cycle between outcomes,
+        or no fixed point in a few passes, is named; so is a reset that would change the kinetic
+        energy by more than SETTLE_ENERGY_MAX (its impulses stop toes slower than 1 mm/s, ~1e-8 J;
+        when the onset was a kick, through nearly redundant rows it reached 1.4 J on the tripedal
         fore-aft gait at mu = 3)."""
         h = self.h
         M = _terms(h, stance)(x1, p)[0]      # the resets change velocities only: one mass matrix
@@ -581,13 +603,14 @@ class _Event:
             after = reset(name)
             if abs(energy(after) - e1) > SETTLE_ENERGY_MAX:
                 raise OutcomeUndefined(f"{where}: the reset of {name!r} would change the kinetic energy by "
-                                       f"{energy(after) - e1:.3g} J (its stop and kick impulses should be ~1e-7 J; "
+                                       f"{energy(after) - e1:.3g} J (its stop impulses should be ~1e-8 J; "
                                        f"nearly redundant contact rows)")
-            new, again = force_level(h, after, p, tuple(labels), stance, f"the reset of {where}")
-            rest = _resting_slides(h, after, p, new, stance)
-            if new == labels and not rest:
+            new, again = force_level(h, after, p, tuple(labels), stance, f"the reset of {where}",
+                                     self._slide_only())
+            new, rest = self._refined(after, p, new, stance)
+            if new == labels and rest == onsets:
                 return name
-            onsets = tuple(l for l in h.legs if (l in onsets and new.get(l) == SLIP) or l in rest)
+            onsets = rest
             labels, preferred = new, preferred or again
             name = branch_name(labels, onsets, preferred)
             if name in seen:
@@ -660,19 +683,19 @@ class _Event:
             raise KeyError(f"branch {name!r} is not an outcome of {self.name!r}")
         h = self.h
         base = self.base_reset(impact)
-        labels, stance = mode_labels(next_mode)
+        labels, _ = mode_labels(next_mode)
         pre = {l: (STICK if l in onsets else lab) for l, lab in labels.items()}
         stick, slip = _split(pre)
 
         def settle(x, p):
-            # toes at rest (slower than STICK_SPEED) that stick are stopped exactly; those that
-            # start to slide get the onset kick (the module docstring's rules)
+            # toes at rest (slower than STICK_SPEED) that stick, and those that start to slide
+            # from rest, are stopped exactly (a plastic impulse: it only dissipates); the onset
+            # toes then slide by the slip0 law (the module docstring's rules)
             x = base(x, p)
             if stick or slip:
                 x = _impact(h, x, p, stick, slip)
-            return _onset_kick(h, x, p, pre, stance, onsets) if onsets else x
-        reset = settle
-        return Guard(name, self.function, self.direction, next_mode=next_mode, reset=reset)
+            return x
+        return Guard(name, self.function, self.direction, next_mode=next_mode, reset=settle)
 
     def guard(self) -> Guard:
         return Guard(self.name, self.function, self.direction, choose=self.choose, branch=self.branch)
@@ -706,6 +729,16 @@ def _guards(h, labels, stance):
                     _, vel = h.toe_state(*h.split(x), [leg])
                     return vel[0]**2 + vel[1]**2 - STICK_SPEED**2
                 events.append(_Event(h, f"stick_{leg}", labels, stance, "stick", leg, slow, FALLING))
+            if labels[leg] == SLIP0:
+                def fast(x, p, leg=leg):
+                    _, vel = h.toe_state(*h.split(x), [leg])
+                    return vel[0]**2 + vel[1]**2 - ONSET_SPEED**2
+                def back(x, p, leg=leg):
+                    _, vel = h.toe_state(*h.split(x), [leg])
+                    sigma = onset_directions(h, x, p, labels, stance)[leg]
+                    return vel[0] * sigma[0] + vel[1] * sigma[1] + 0.5 * ONSET_BLEND
+                events.append(_Event(h, f"slid_{leg}", labels, stance, "slid", leg, fast, RISING))
+                events.append(_Event(h, f"reverse_{leg}", labels, stance, "reverse", leg, back, FALLING))
         else:
             events.append(_Event(h, f"touchdown_{leg}", labels, stance, "touchdown", leg,
                                  (lambda leg: lambda x, p: touchdown_clearance(
@@ -725,20 +758,21 @@ def _guards(h, labels, stance):
 
 def coulomb_hybrid_system(h) -> HybridSystem:
     """The robot's :class:`HybridSystem` on the rigid Coulomb ground: every (contact labelling,
-    controller stance set) a mode (3^n 2^n: 216 for three legs; their functions are built when
-    first visited)."""
+    controller stance set) a mode (4^n 2^n: 512 for three legs; their functions are built when
+    first visited). Modes with a toe sliding from rest keep CasADi's Jacobian of the vector field
+    (its slip direction comes from a second contact solve, which the implicit route does not cover)."""
     from robots.minitaur import derivatives
     from robots.minitaur.modes import state_variables
     legs = h.legs
     subsets = [c for k in range(len(legs) + 1) for c in itertools.combinations(legs, k)]
-    labellings = [dict(zip(legs, combo)) for combo in itertools.product((None, STICK, SLIP), repeat=len(legs))]
+    labellings = [dict(zip(legs, combo)) for combo in itertools.product((None, STICK, SLIP, SLIP0), repeat=len(legs))]
     modes = {}
     for raw in labellings:
         labels = {l: s for l, s in raw.items() if s is not None}
         for stance in subsets:
             name = mode_name(labels, stance, legs)
             jacobian = ((lambda lb, st: lambda x, p: vector_field_jacobians(h, x, p, lb, st))(labels, stance)
-                        if derivatives.covered(h, _split(labels)[0]) else None)
+                        if derivatives.covered(h, _split(labels)[0]) and not _from_rest(labels) else None)
             modes[name] = Mode(name, (lambda lb, st: lambda x, p: vector_field(h, x, p, lb, st))(labels, stance),
                                _guards(h, labels, stance), jacobian=jacobian)
     return HybridSystem("minitaur", states=state_variables(h),

@@ -92,7 +92,7 @@ def diagnostics(h: MinitaurRobot, trajectory, params: Mapping[str, float]) -> di
                 vel = np.asarray(vel)
                 for j, leg in enumerate(stance):
                     speed = float(np.hypot(vel[0, j], vel[1, j]))
-                    slides = (labels[leg] == "slip") if coulomb else (speed > SLIDING_RATIO * slip_speed)
+                    slides = (labels[leg] in ("slip", "slip0")) if coulomb else (speed > SLIDING_RATIO * slip_speed)
                     if slides:
                         span = open_slides.setdefault(leg, {"leg": leg, "start": float(t), "max_speed_m_s": 0.0})
                         span["end"] = float(t)

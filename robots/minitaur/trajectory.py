@@ -95,7 +95,7 @@ def trajectory_rows(h, traj, p) -> tuple[list[str], list[list]]:
             labels = _mode_labels(h, seg.mode)
             for j, leg in enumerate(h.legs):
                 f = out["lambda"].get(leg, np.zeros(3))
-                label = (labels.get(leg, "flight") if labels is not None
+                label = ({"slip0": "slip"}.get(labels.get(leg), labels.get(leg, "flight")) if labels is not None
                          else contact_label(leg in on_ground, toe_v[:, j], slip_speed))
                 row += [q[7 + 2 * j], q[8 + 2 * j], v[6 + 2 * j], v[7 + 2 * j], f[0], f[1], f[2],
                         out["leg_force"][leg], *out["currents"][leg], label, *toe_p[:, j], *toe_v[:, j]]

@@ -74,3 +74,29 @@ def test_stick_preference_picks_only_a_dominant_sticking_set():
     # a continuum of motions, or a single solution: nothing to pick
     assert stick_preferred(sols((STICK,), (SLIDE,), continuum=True)) is None
     assert stick_preferred(sols((STICK,))) is None
+
+
+def test_a_toe_whose_stick_slip_guard_fired_slides_at_the_cone_boundary():
+    """The sticking box pushed so that its sticking force lies exactly on the cone (mu =
+    |lambda_t| / lambda_n): "stick" holds to the tolerance and the onset test (outside the cone)
+    does not, so the force level alone keeps it sticking and the stick -> slip guard would fire
+    again at once (measured on the robot: 840 identity events). With ``slide_only`` (the guard
+    fired) the toe slides along its sticking force with the full friction, which at the boundary
+    is the sticking force itself: the acceleration is continuous. Catches slide_only ignored, or
+    the onset test applied to it."""
+    model, f, q = _box()
+    v = np.zeros(6)
+    t = contact_terms(model, model.createData(), q, v, [f])
+    push = np.array([5.0, 0.0, 0.0, 0.0, 0.0, 0.0])
+    stuck = contact_forces(t.M, t.h, push, t.J_n, t.J_t, t.drift_n, t.drift_t, v, 0.6)
+    mu = float(np.hypot(*stuck.lam_t[0]) / stuck.lam_n[0])
+    at_cone = contact_forces(t.M, t.h, push, t.J_n, t.J_t, t.drift_n, t.drift_t, v, mu)
+    assert at_cone.labels == (STICK,)
+    fired = contact_forces(t.M, t.h, push, t.J_n, t.J_t, t.drift_n, t.drift_t, v, mu, slide_only=(0,))
+    assert fired.kind == "unique" and fired.labels == (SLIDE,)
+    np.testing.assert_allclose(fired.lam_t[0], stuck.lam_t[0], rtol=1e-12)
+    np.testing.assert_allclose(fired.a, stuck.a, rtol=1e-12, atol=1e-12)
+    # well inside the cone the guard cannot have fired: sliding, the toe would accelerate against
+    # its slip, and the pressed box cannot leave, so nothing is consistent (named, not picked)
+    inside = contact_forces(t.M, t.h, push, t.J_n, t.J_t, t.drift_n, t.drift_t, v, 2 * mu, slide_only=(0,))
+    assert inside.kind == "inconsistent"

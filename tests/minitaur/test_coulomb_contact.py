@@ -1,7 +1,8 @@
 """The rigid one-sided Coulomb ground (``contact = coulomb``, robots.minitaur.coulomb), checked on
 the first hop of the vertical gait dropped from its start pose (2 cm, at rest): the three toes
-land together, slide from rest, are captured, slip again, lift off; every kind of contact event
-happens in it.
+land together, slide from rest (slip0), take the plain slip law at ONSET_SPEED (slid), are
+captured (stick, and one turning back: reverse), slip again, lift off; every kind of contact
+event happens in it.
 
 Independent routes: Pinocchio's kinetic energy and toe velocities at the events, the momentum
 balances of the trajectory CSV (the same checks as tests/minitaur/test_trajectory_csv.py, from
@@ -76,7 +77,8 @@ def pinocchio_toe_velocities(h, state, legs):
 
 def test_mode_names_round_trip():
     legs = ("LF", "LB", "RB")
-    for labels, stance in [({}, ()), ({"LF": "stick"}, ()), ({}, ("LB",)), ({"LF": "slip", "RB": "stick"}, ("LF", "RB"))]:
+    for labels, stance in [({}, ()), ({"LF": "stick"}, ()), ({}, ("LB",)), ({"LF": "slip", "RB": "stick"}, ("LF", "RB")),
+                           ({"LB": "slip0"}, ("LB",))]:
         name = coulomb.mode_name(labels, stance, legs)
         assert coulomb.mode_labels(name) == (labels, stance)
         assert mode_sets(name) == (tuple(l for l in legs if l in labels), stance)
@@ -88,7 +90,7 @@ def test_every_kind_of_contact_event_happens(hop):
     rule never exercised because an earlier event ended the run)."""
     _, result, _, _, _ = hop
     guards = {e["guard"].split(" ")[0].split("_")[0] for e in result["events"]}
-    assert {"touchdown", "slip", "stick", "liftoff", "apex"} <= guards
+    assert {"touchdown", "slip", "stick", "slid", "reverse", "liftoff", "apex"} <= guards
 
 
 def test_sticking_toes_do_not_move_and_stay_in_the_cone(hop):
@@ -110,9 +112,15 @@ def test_sticking_toes_do_not_move_and_stay_in_the_cone(hop):
 
 
 def test_sliding_toes_carry_coulomb_friction(hop):
+    """From the CSV alone. Every sliding toe carries mu F_z. At slip speeds >= ONSET_SPEED the
+    friction is exactly against the slip; slower, a toe that started from rest (the slip0 law, s =
+    (u + eps sigma) / |u + eps sigma|) has its friction within asin(eps / (|u| - eps)) of against
+    the slip once |u| > 2 eps, and never along it. Catches: the bias left on above ONSET_SPEED,
+    a wrong magnitude, friction pushing the toe along its slip."""
     run, *_ = hop
     mu = run.params["friction"]
-    n = 0
+    eps = coulomb.ONSET_BLEND
+    n = slow = 0
     for r in run.rows:
         for leg in run.legs:
             if r[f"{leg}_contact"] != "slip":
@@ -122,10 +130,15 @@ def test_sliding_toes_carry_coulomb_friction(hop):
             speed = math.hypot(u[0], u[1])
             assert abs(u[2]) <= STICK_TOL and abs(float(r[f"{leg}_toe_z_m"])) <= 1e-8
             assert f[2] >= -PULL_TOL
-            assert speed >= 0.5 * coulomb.STICK_SPEED, (r["time_s"], leg, speed)
-            np.testing.assert_allclose(f[:2], -mu * f[2] * u[:2] / speed, rtol=SLIP_RTOL, atol=1e-9)
-            n += 1
-    assert n > 20
+            assert math.hypot(f[0], f[1]) == pytest.approx(mu * f[2], rel=SLIP_RTOL, abs=1e-9), (r["time_s"], leg)
+            if speed >= coulomb.ONSET_SPEED * (1 + 1e-6):
+                np.testing.assert_allclose(f[:2], -mu * f[2] * u[:2] / speed, rtol=SLIP_RTOL, atol=1e-9)
+                n += 1
+            elif speed > 2 * eps and f[2] > 1e-6:
+                cos = -float(f[:2] @ u[:2]) / (math.hypot(f[0], f[1]) * speed)
+                assert cos >= math.cos(math.asin(eps / (speed - eps))) - 1e-9, (r["time_s"], leg, speed, cos)
+                slow += 1
+    assert n > 20 and slow > 5
 
 
 def test_momentum_balances_between_events(hop):
@@ -207,23 +220,55 @@ def test_fixed_point_at_the_defaults_exits_3_naming_why(capsys):
     assert ("contact = coulomb" in line or "no periodic orbit" in line) and "Traceback" not in err
 
 
-def test_several_consistent_outcomes_the_stick_preference_and_the_kick_check():
+def numpy_force_level(h, x, p, legs, stance):
+    """robots.contact.force.contact_forces over the toes ``legs`` at state x (the NumPy route)."""
+    from robots.contact.force import contact_forces
+    M, b, tau, J, drift, _, _ = coulomb._terms(h, stance)(x, p)
+    all_legs = list(h.legs)
+    d = np.asarray(drift).reshape(-1)
+    J = np.asarray(J)
+    return contact_forces(np.asarray(M), np.asarray(b).reshape(-1), np.asarray(tau).reshape(-1),
+                          coulomb._rows(J, all_legs, legs, 2), coulomb._tangential(J, all_legs, legs),
+                          np.array([d[3 * all_legs.index(l) + 2] for l in legs]),
+                          np.array([d[3 * all_legs.index(l) + k] for l in legs for k in (0, 1)]),
+                          x[h.nq:], float(h.parameter(p, "friction")), slip_speed_tol=coulomb.STICK_SPEED,
+                          tol=coulomb.SOLVE_TOL)
+
+
+def assert_slides_from_rest_as_the_force_level_says(h, after, p, name, legs):
+    """The outcome's mode at its reset state has the forces of the NumPy force level at that
+    state (its labels; an onset toe along minus its sticking force with the full friction), and
+    the onset toes carry mu lambda_n."""
+    from robots.contact._core import stick_preferred
+    labels, stance = coulomb.mode_labels(name.split(" -> ")[1].split(" ")[0])
+    res = numpy_force_level(h, after, p, legs, stance)
+    sol = res.solutions[0] if res.kind == "unique" else res.solutions[stick_preferred(res.solutions)]
+    assert sol.labels == tuple({"stick": "stick", "slip": "slide", "slip0": "slide"}[labels[l]] for l in legs)
+    lam = coulomb._numeric_forces(h, labels, stance)(after, p)
+    # to 1e-6 of the largest force: the rear toes squeeze each other sideways (+-190 N) through rows
+    # redundant to the Delassus matrix's smallest singular value, so the two solves agree to ~1e-7
+    np.testing.assert_allclose(lam, np.column_stack([sol.lam_t, sol.lam_n]), rtol=0, atol=1e-6 * np.abs(lam).max())
+    mu = float(h.parameter(p, "friction"))
+    eps, eta = coulomb.ONSET_BLEND, coulomb.SLIP_REGULARISATION
+    for i, leg in enumerate(legs):
+        if labels[leg] == "slip0":      # at rest |s| = eps / sqrt(eps^2 + eta^2) = 1 - 1.25e-7
+            assert np.hypot(*lam[i, :2]) == pytest.approx(mu * lam[i, 2] * eps / np.hypot(eps, eta), rel=1e-9)
+    assert coulomb._violations(h, after, p, labels, stance) == []
+
+
+def test_several_consistent_outcomes_the_stick_preference_and_the_slide_from_rest():
     """A state met in a run (tests/minitaur/data): a sliding RB toe is captured, and then rigid
     Coulomb friction has two consistent force levels, LB sticking or LB sliding (RB slides from
     rest in both). Both are checked against Coulomb's law here, independently of the solver's own
-    checks; the stick preference takes the one with LB sticking. That outcome needs RB's slip
-    onset kick, and at the kicked state LB's sticking force is outside its cone (the kick moves
-    the controller's damping torques): LB then starts to slide in the same reset, a coupled onset
-    (each toe along its sticking force with both sticking, the rule of robots.contact.force).
-    Checked against Pinocchio's toe velocities after the reset (LF at rest, LB and RB sliding at
-    the onset speed along those directions, every toe on the ground) and against the forces of
-    the outcome's mode (no toe pulled, LF inside its cone). Before the coupled onset the event
-    was a named stop; before the kicked-state check the run went on with LB beyond its cone."""
+    checks; the stick preference takes the one with LB sticking. RB then slides from rest (slip0,
+    no impulse): checked against Pinocchio's toe velocities after the reset (every toe at rest and
+    on the ground), the kinetic energy (the capture only dissipates) and the outcome mode's forces
+    against the NumPy force level at the reset state. Until Dec 22 2026 the outcome needed RB's
+    onset kick, whose reset state put LB outside its cone (a coupled onset LB+RB)."""
     import json
     from pathlib import Path
 
     from robots.contact._core import stick_preferred
-    from robots.contact.force import contact_forces
 
     data = json.loads((Path(__file__).parent / "data" / "coulomb_nonunique_capture.json").read_text())
     model = get_model("minitaur", contact="coulomb")
@@ -235,14 +280,11 @@ def test_several_consistent_outcomes_the_stick_preference_and_the_kick_check():
     impl = event.choose.__self__
     x1 = coulomb._numeric_reset(h, ("base", impl.mode, impl.name, None), impl.base_reset(None))(x, p)
     stance = impl.next_stance()
-    M, b, tau, J, drift, _, vel = coulomb._terms(h, stance)(x1, p)
+    _, _, _, J, drift, _, vel = coulomb._terms(h, stance)(x1, p)
     legs = list(h.legs)
     d = np.asarray(drift).reshape(-1)
     J = np.asarray(J)
-    res = contact_forces(np.asarray(M), np.asarray(b).reshape(-1), np.asarray(tau).reshape(-1),
-                         coulomb._rows(J, legs, legs, 2), coulomb._tangential(J, legs, legs), d[2::3],
-                         np.array([d[3 * i + k] for i in range(len(legs)) for k in (0, 1)]),
-                         x1[h.nq:], mu, slip_speed_tol=coulomb.STICK_SPEED, tol=coulomb.SOLVE_TOL)
+    res = numpy_force_level(h, x1, p, legs, stance)
     assert res.kind == "non_unique"
     assert sorted(s.labels for s in res.solutions) == [("stick", "slide", "slide"), ("stick", "stick", "slide")]
     u = np.asarray(vel).reshape(-1, 3)
@@ -259,24 +301,12 @@ def test_several_consistent_outcomes_the_stick_preference_and_the_kick_check():
                 assert float(s.lam_t[i] @ acc[i, :2]) <= 1e-9
     assert res.solutions[stick_preferred(res.solutions)].labels == ("stick", "stick", "slide")
     name = event.choose(x, p)
-    assert name == "stick_RB -> LF:stick+LB:slip+RB:slip/LF onset LB+RB stick-preferred"
-    reset = lambda n: coulomb._numeric_reset(h, ("branch", impl.mode, n), impl.branch(n).reset)(x, p)
-    held = reset("stick_RB -> LF:stick+LB:stick+RB:stick/LF")    # the state the onsets start from
-    lam_stick = coulomb._numeric_forces(h, {l: coulomb.STICK for l in legs}, stance)(held, p)
-    after = reset(name)
+    assert name == "stick_RB -> LF:stick+LB:stick+RB:slip0/LF onset RB stick-preferred"
+    after = coulomb._numeric_reset(h, ("branch", impl.mode, name), impl.branch(name).reset)(x, p)
     toes = pinocchio_toe_velocities(h, after, legs)
-    u = np.array([toes[leg] for leg in legs])
-    assert np.abs(u[0]).max() < 1e-9 and np.abs(u[:, 2]).max() < 1e-9
-    for i in (1, 2):        # LB, RB: the onset speed, along minus their sticking force
-        assert np.hypot(*u[i, :2]) == pytest.approx(coulomb.ONSET_SPEED, rel=1e-9)
-        s_i = -lam_stick[i, :2] / np.hypot(*lam_stick[i, :2])
-        assert u[i, :2] / np.hypot(*u[i, :2]) == pytest.approx(s_i, abs=1e-9)
-    labels, stance_after = coulomb.mode_labels(name.split(" -> ")[1].split(" ")[0])
-    assert coulomb._violations(h, after, p, labels, stance_after) == []
-    # the kick of RB alone leaves LB sticking outside its cone (what the coupled onset settles)
-    alone = reset("stick_RB -> LF:stick+LB:stick+RB:slip/LF onset RB stick-preferred")
-    assert [(leg, kind) for leg, kind, _ in coulomb._violations(
-        h, alone, p, {"LF": coulomb.STICK, "LB": coulomb.STICK, "RB": coulomb.SLIP}, stance_after)] == [("LB", "outside")]
+    assert max(np.abs(toes[leg]).max() for leg in legs) < 1e-9
+    assert kinetic_energy(h, after) <= kinetic_energy(h, x)
+    assert_slides_from_rest_as_the_force_level_says(h, after, p, name, legs)
 
 
 @pytest.mark.slow
@@ -302,6 +332,7 @@ def test_coulomb_map_jacobian_matches_finite_differences_and_saltation():
     traj = first_return(model.system, model.section, z, p, t_max=2.0, max_events=80)
     assert not any(e.simultaneous for e in traj.events)
     kinds = {e.guard.split(" ")[0].split("_")[0] for e in traj.events}
+    print(sorted(kinds), sum("slip0" in e.mode for e in traj.events), "events in slip0 modes")
     assert {"touchdown", "slip", "stick", "liftoff", "stance", "swing"} <= kinds
     pmap = poincare_map(model.system, model.section, traj.sequence(), integrator_options=ROBOT_INTEGRATOR)
     T = traj.durations()
@@ -312,22 +343,18 @@ def test_coulomb_map_jacobian_matches_finite_differences_and_saltation():
     assert relative_error(value.jacobian, saltation_jacobian(pmap, z, p, T)) < 1e-8
 
 
-def test_a_kick_that_slows_other_toes_is_settled_by_the_force_level_or_named():
+def test_a_toe_sliding_from_rest_beside_sliding_toes_needs_no_impulse():
     """A stored state (``data/coulomb_slowed_slides.json``: the mu = 3 orbit pushed 0.94 N s
     backwards, at RB's touchdown): the impact makes LB slide from rest while LF and RB slide on.
-    LB's slip-onset kick gives LB the onset speed along minus its sticking force, keeps every
-    toe on the ground and LF, RB only on their normal rows, so it moves their tangential
-    velocities: it leaves them at 0.12 and 0.46 mm/s, below the 1 mm/s capture speed (checked
-    with Pinocchio's toe velocities). Left so, their capture guards would start on their firing
-    side and never fire (measured: the run stalled, 200000 steps of 2e-10 s in the slip
-    direction's regularisation). The force level at the kicked state takes them as at rest, and
-    RB must start to slide from rest too: the coupled onset LB+RB, whose kick, through the rear
-    toes' nearly redundant sideways rows, would change the kinetic energy by 10.5 mJ (the
-    nominal kick is ~1e-7 J), above SETTLE_ENERGY_MAX: a named failure, not a silent kick."""
+    Outcome: LB slides from rest (slip0), LF and RB slip. Checked: after the reset LB is at rest
+    and LF, RB slide faster than the capture speed (their capture guards start on their
+    non-firing side), every toe on the ground (Pinocchio's toe velocities); the impact
+    dissipates; the outcome mode's forces are the NumPy force level's at the reset state. Until
+    Dec 22 2026 LB got an onset kick to 2 mm/s, which left LF and RB at 0.12 and 0.46 mm/s, made
+    RB slide from rest too, and the coupled kick LB+RB would have changed the kinetic energy by
+    10.5 mJ through the rear toes' nearly redundant sideways rows: a named failure."""
     import json
     from pathlib import Path
-
-    from stability.system import OutcomeUndefined
 
     data = json.loads((Path(__file__).parent / "data" / "coulomb_slowed_slides.json").read_text())
     model = get_model("minitaur", contact="coulomb")
@@ -336,19 +363,15 @@ def test_a_kick_that_slows_other_toes_is_settled_by_the_force_level_or_named():
     h = hybrid_of(model).robot
     event = next(g for g in model.system.modes[data["mode"]].guards if g.name == data["guard"])
     impl = event.choose.__self__
-    reset = lambda n: coulomb._numeric_reset(h, ("branch", impl.mode, n), impl.branch(n).reset)(x, p)
-    base = "touchdown_RB [LF=slide,LB=slide0,RB=slide] -> "
-    before = reset(base + "LF:slip+LB:stick+RB:slip/LF+RB")
-    kicked = reset(base + "LF:slip+LB:slip+RB:slip/LF+RB onset LB")
-    u0, u = (pinocchio_toe_velocities(h, state, ("LF", "LB", "RB")) for state in (before, kicked))
-    assert np.abs(u0["LB"]).max() < 1e-9                                 # LB at rest before its kick
-    assert min(np.hypot(*u0[leg][:2]) for leg in ("LF", "RB")) > coulomb.STICK_SPEED
-    assert np.hypot(*u["LB"][:2]) == pytest.approx(coulomb.ONSET_SPEED, rel=1e-9)
+    name = event.choose(x, p)
+    assert name == "touchdown_RB [LF=slide,LB=slide0,RB=slide] -> LF:slip+LB:slip0+RB:slip/LF+RB onset LB"
+    after = coulomb._numeric_reset(h, ("branch", impl.mode, name), impl.branch(name).reset)(x, p)
+    u = pinocchio_toe_velocities(h, after, ("LF", "LB", "RB"))
+    assert np.abs(u["LB"]).max() < 1e-9
+    assert min(np.hypot(*u[leg][:2]) for leg in ("LF", "RB")) > coulomb.STICK_SPEED
     assert max(abs(u[leg][2]) for leg in ("LF", "LB", "RB")) < 1e-9      # every toe on the ground
-    assert 1e3 * np.hypot(*u["LF"][:2]) == pytest.approx(0.124, abs=5e-4)
-    assert 1e3 * np.hypot(*u["RB"][:2]) == pytest.approx(0.462, abs=5e-4)
-    with pytest.raises(OutcomeUndefined, match=r"onset LB\+RB' would change the kinetic energy by 0\.01\d+ J"):
-        event.choose(x, p)
+    assert kinetic_energy(h, after) < kinetic_energy(h, x)
+    assert_slides_from_rest_as_the_force_level_says(h, after, p, name, ["LF", "LB", "RB"])
 
 
 def test_nearly_coincident_front_toes_have_one_motion():

@@ -584,6 +584,59 @@ def test_contact_forces_labelling_is_reproduced():
     assert np.all(worst < 1e-9), worst
 
 
+def test_slides_from_rest_are_reproduced_with_the_onset_bias():
+    """The slip-from-rest law (robots.minitaur.coulomb, label slip0): a toe at rest slides along
+    (u_t + bias) / |u_t + bias| with bias = ONSET_BLEND sigma. At standing states where
+    contact_forces' unique labelling has a slide at zero speed (an onset: s = sigma, minus the
+    sticking force's direction), coulomb_dynamics_function with those toes biased by eps times
+    contact_forces' own slip direction gives its a and forces, and the toe accelerates along
+    sigma. Catches the bias added with the wrong sign, to the wrong toe, or not at all (s = 0:
+    no friction), and the bias input misordered between toes."""
+    from robots.minitaur.coulomb import ONSET_BLEND
+    data = MODEL.createData()
+    rng = np.random.default_rng(92)
+    worst, seen = np.zeros(2), 0
+    for n in range(60):
+        q = contact_states.standing_configuration(MODEL, FRAMES, rng)
+        targets = {(i, 2): 0.0 for i in range(3)}
+        for i in range(3):
+            for axis in (0, 1):
+                targets[(i, axis)] = rng.normal(0.0, 0.3) if (n + i) % 3 == 1 else 0.0
+        v = contact_states.impose_toe_velocities(MODEL, FRAMES, q, rng.normal(0.0, 0.5, NV), targets)
+        tau = contact_states.random_torques(MODEL, rng) * 3.0
+        terms = contact_terms(MODEL, data, q, v, FRAMES)
+        mu = [0.2, 0.1, 0.4][n % 3]
+        result = contact_forces(terms.M, terms.h, tau, terms.J_n, terms.J_t, terms.drift_n, terms.drift_t, v, mu)
+        speed = np.linalg.norm((terms.J_t @ v).reshape(-1, 2), axis=1)
+        if result.kind != "unique":
+            continue
+        onset = [i for i, lab in enumerate(result.labels) if lab == SLIDE and speed[i] <= 1e-9]
+        if not onset:
+            continue
+        seen += 1
+        stick, slip = _legs_of(result.labels, STICK), _legs_of(result.labels, SLIDE)
+        biased = [LEGS[i] for i in onset]
+        fn = cd.coulomb_dynamics_function(MODEL, list(stick), list(reversed(slip)), biased_legs=list(reversed(biased)))
+        bias = np.concatenate([ONSET_BLEND * result.solutions[0].slip_directions[i] for i in onset])
+        a, lam, toe_acc = evaluate(fn, q, v, tau, mu, 1e-13, bias)
+        rows = [i for i, lab in enumerate(result.labels) if lab != LEAVE]
+        reference = np.column_stack([result.lam_t, result.lam_n])[rows]
+        worst = np.maximum(worst, [rel_err(a, result.a), rel_err(lam, reference)])
+        acc = toe_acc.reshape(-1, 3)
+        for i in onset:
+            assert float(result.solutions[0].slip_directions[i] @ acc[i, :2]) >= -1e-9
+    print(f"\nslides from rest reproduced at {seen} states; max rel err a {worst[0]:.1e}, lambda {worst[1]:.1e}")
+    assert seen >= 5, seen
+    assert np.all(worst < 1e-9), worst
+
+
+def test_the_onset_bias_must_be_a_slipping_toe():
+    with pytest.raises(ValueError, match="biased_legs"):
+        cd.coulomb_dynamics_function(MODEL, ["LF"], ["LB"], biased_legs=["LF"])
+    with pytest.raises(ValueError, match="biased_legs"):
+        cd.coulomb_dynamics_function(MODEL, ["LF"], ["LB"], biased_legs=["RB"])
+
+
 # ----------------------------------------------------------------------------------------------
 # 7. Bad input, and the leg-set and solver options
 
