@@ -202,10 +202,11 @@ def test_fixed_point_at_the_defaults_exits_3_naming_why(capsys):
     which of the two the rigid ground gives depends on the integration error there (measured:
     the compiled DOP853 stepper at the settling tolerance 1e-8 falls on a knee in hop 3; SciPy's
     at 1e-8 and both at 1e-10 meet the Zeno execution at t = 0.0887 s), so either is accepted
-    and both are named. Since the force level settles every reset state (Dec 22 2026) the
-    settling run makes 6 hops and stops on a slip-onset kick that would change the kinetic
-    energy by 10 mJ (a named outcome failure, also accepted); should it reach its 20 returns,
-    Newton's failure on the non-periodic motion is the named reason (as at S = 6.5 mm)."""
+    and both are named. From Dec 22 2026 (the force level settles every reset state) the
+    settling run made 6 hops and stopped on a slip-onset kick that would change the kinetic
+    energy by 10 mJ (a named outcome failure, still accepted); since the onset needs no kick
+    (the slip0 law) it pronks its 20 returns and the named reason is Newton's failure on the
+    motion, which repeats every three hops rather than every hop (README, "The ground")."""
     from studies.cli import main
     assert main(["fixed-point", "minitaur"]) == 3
     out, err = capsys.readouterr()
