@@ -136,6 +136,7 @@ def contact_forces(
     slip_speed_tol: float = 1e-9,
     tol: float = 1e-9,
     slide_only=(),
+    slide_directions=None,
 ) -> ForceResult:
     """The force-level contact set of the module docstring.
 
@@ -144,6 +145,10 @@ def contact_forces(
     lies on the cone, so "stick" holds to the tolerance and the onset test "outside the cone" does
     not; the guard's crossing decides instead. Such a toe slides along its sticking force (the
     onset rule, admissible if it then accelerates along it, to the tolerance) or leaves.
+
+    ``slide_directions``: {index: unit 2-vector} of toes that are sliding by a law of their own
+    whatever their speed (a toe that started to slide from rest, robots.minitaur.coulomb's slip0):
+    each slides along the given direction (friction against it) or leaves, as a sliding toe.
 
     ``M`` (nv x nv), ``h`` (nv) bias, ``tau`` (nv) generalised torques (zeros on the free
     flyer), ``J_n`` (k x nv), ``J_t`` (2k x nv, rows x_i, y_i per toe), ``drift_n`` (k) and
@@ -161,6 +166,8 @@ def contact_forces(
     u = (J @ v).reshape(k, 3)
     speed = np.linalg.norm(u[:, 1:], axis=1)
     sliding = speed > slip_speed_tol
+    given = {int(i): np.asarray(d, dtype=float) / np.linalg.norm(d) for i, d in (slide_directions or {}).items()}
+    sliding[list(given)] = True
     if np.any(sliding & np.isinf(mu)):
         raise ValueError(f"toes {np.flatnonzero(sliding & np.isinf(mu)).tolist()} slide (|J_t v| = {speed[sliding]}) with mu = inf")
     c_scale = max(float(np.max(np.abs(c))), 1e-300)
@@ -178,7 +185,7 @@ def contact_forces(
             options.append((LEAVE, STICK, SLIDE))
     kept = []
     for labels in itertools.product(*options):
-        sol = _solve_labelling(problem, labels, u, sliding, c_scale, g_norm, tol, slide_only)
+        sol = _solve_labelling(problem, labels, u, sliding, c_scale, g_norm, tol, slide_only, given)
         if sol is not None:
             kept.append(sol)
     solutions = _group(problem, kept, a_free, mu)
@@ -195,13 +202,13 @@ def _force_scale(lam, c_scale, g_norm):
     return max(float(np.max(np.abs(lam))) if lam.size else 0.0, c_scale / g_norm, 1e-300)
 
 
-def _solve_labelling(problem, labels, u, sliding, c_scale, g_norm, tol, slide_only=()):
+def _solve_labelling(problem, labels, u, sliding, c_scale, g_norm, tol, slide_only=(), given=None):
     k, mu = problem.k, problem.mu
     directions: list = [None] * k
     onset = [i for i, lab in enumerate(labels) if lab == SLIDE and mu[i] > 0 and not sliding[i]]
     for i, lab in enumerate(labels):
         if lab == SLIDE and mu[i] > 0 and sliding[i]:
-            directions[i] = u[i, 1:] / np.linalg.norm(u[i, 1:])
+            directions[i] = given[i] if given and i in given else u[i, 1:] / np.linalg.norm(u[i, 1:])
     if onset:
         stick_labels = tuple(STICK if i in onset else lab for i, lab in enumerate(labels))
         stick = problem.solve(stick_labels, directions)

@@ -41,8 +41,9 @@ differences check it like every other event):
 * ``stick_<leg>`` (slipping toe): |u_t|^2 - STICK_SPEED^2 [m^2/s^2], FALLING; reset = the
   capture impulse below;
 * ``slid_<leg>`` (``slip0`` toe): |u_t|^2 - ONSET_SPEED^2, RISING; no reset (the toe takes the
-  plain slip law); ``reverse_<leg>`` (``slip0`` toe): u_t . sigma + ONSET_BLEND / 2 [m/s],
-  FALLING (the toe turned back against the direction it started along); reset = the capture;
+  plain slip law); ``reverse_<leg>`` (``slip0`` toe): |u_t + ONSET_BLEND sigma|^2 -
+  (ONSET_BLEND / 2)^2 [m^2/s^2], FALLING (the toe turned back against the direction it started
+  along, towards the law's singular point); reset = the capture;
 * ``stance_<leg>`` / ``swing_<leg>`` (the controller, sensed leg compression with hysteresis,
   as for the compliant ground: it never reads the contact state); the forces jump with the
   torques, so the force level is solved again there too;
@@ -64,8 +65,10 @@ Rules where rigid Coulomb friction is silent (stated, since the law is not uniqu
   within ONSET_BLEND / |u_t| (0.1 rad at ONSET_SPEED) once it moves, a smooth function of the
   state throughout. At |u_t| = ONSET_SPEED (2 mm/s) the toe takes the plain law (``slid_<leg>``:
   a guarded switch with saltation; the friction turns by at most 0.1 rad there); should it turn
-  back against sigma (u_t . sigma = -ONSET_BLEND / 2) it is captured (``reverse_<leg>``), and the
-  force level decides again. No impulse is involved: until Dec 22 2026 the onset was an impulsive
+  back against sigma, so that u_t + ONSET_BLEND sigma, the law's singular point, comes within
+  ONSET_BLEND / 2 of zero, it is captured (``reverse_<leg>``), and the force level decides again. At the other toes' events (touchdowns excepted: their impact
+  decides anew) a slip0 toe is moving, however slowly, so the force level lets it slide on along
+  the direction its law gives at the event, or leave, but not stick (``_Event._continuing``). No impulse is involved: until Dec 22 2026 the onset was an impulsive
   "kick" to 2 mm/s along sigma, which through the two rear toes' nearly redundant sideways rows
   (Delassus singular value 2.45e-4, an effective mass of ~1750 kg) put 3-10 mJ into the robot and
   stopped the default run at its 6th hop; a toe sliding from rest now starts with zero slip
@@ -389,13 +392,14 @@ def _tangential(J, legs_all, legs):
     return np.vstack([J[3 * legs_all.index(l) + k] for l in legs for k in (0, 1)]) if legs else np.zeros((0, J.shape[1]))
 
 
-def force_level(h, x, p, candidates, stance, where: str, slide_only=()) -> tuple[dict[str, str], bool]:
+def force_level(h, x, p, candidates, stance, where: str, slide_only=(), directions=None) -> tuple[dict[str, str], bool]:
     """(labels, preferred): the consistent contact set at state x among the toes ``candidates``
     (on the ground with zero normal speed), leg -> stick/slip for the toes that stay (the others
     leave); ``preferred`` when several distinct accelerations were consistent and the stick
     preference (:func:`robots.contact._core.stick_preferred`) picked one. Toes of ``slide_only``
-    (their stick -> slip guard fired) may slide or leave, not stick. Raises OutcomeUndefined
-    (Painleve: none, or several that the preference does not decide)."""
+    (their stick -> slip guard fired) may slide or leave, not stick; toes of ``directions``
+    ({leg: unit 2-vector}, toes sliding from rest) slide along theirs or leave, whatever their
+    speed. Raises OutcomeUndefined (Painleve: none, or several that the preference does not decide)."""
     if not candidates:
         return {}, False
     M, b, tau, J, drift, _, vel = _terms(h, stance)(x, p)
@@ -407,7 +411,8 @@ def force_level(h, x, p, candidates, stance, where: str, slide_only=()) -> tuple
                          np.array([d[3 * legs.index(l) + 2] for l in cand]),
                          np.array([d[3 * legs.index(l) + k] for l in cand for k in (0, 1)]),
                          v, float(h.parameter(p, "friction")), slip_speed_tol=STICK_SPEED, tol=SOLVE_TOL,
-                         slide_only=tuple(cand.index(l) for l in slide_only if l in cand))
+                         slide_only=tuple(cand.index(l) for l in slide_only if l in cand),
+                         slide_directions={cand.index(l): d for l, d in (directions or {}).items() if l in cand})
     labels, preferred = res.labels, False
     if res.kind == "non_unique" and (j := stick_preferred(res.solutions)) is not None:
         labels, preferred = res.solutions[j].labels, True
@@ -482,6 +487,7 @@ class _Event:
         self.h, self.name, self.labels, self.stance = h, name, dict(labels), tuple(stance)
         self.kind, self.leg, self.function, self.direction = kind, leg, function, direction
         self.mode = mode_name(labels, stance, h.legs)
+        self._directions = {}     # set by choose: the slip0 toes this event leaves sliding (_continuing)
 
     def next_stance(self):
         if self.kind == "stance":
@@ -525,20 +531,59 @@ class _Event:
         crossing, not the force level at the cone boundary, decides)."""
         return (self.leg,) if self.kind == "slip" else ()
 
+    def _continuing(self, x, p):
+        """{leg: slip direction} of the toes sliding from rest (slip0) that this event leaves
+        sliding by their law: at every event but a touchdown (whose impact decides anew) and
+        except the event's own toe, a slip0 toe is moving, however slowly, so it cannot stick
+        without an impulse (its capture and reverse guards give that); it slides on along the
+        direction its law gives at the event in the mode before it (read from that mode's
+        friction force), or leaves. Treating such a toe as at rest instead (slower than
+        STICK_SPEED) stopped it at the neighbour's event and started it again from rest (measured
+        Dec 22 2026: the two rear toes took turns, 713 stick-preferred events in 0.3 s at mu = 1.0,
+        and Painleve inconsistencies at mu 0.6 and 3.0)."""
+        if self.kind == "touchdown":
+            return {}
+        legs = [l for l in _contact_legs(self.h, self.labels) if self.labels[l] == SLIP0
+                and not (l == self.leg and self.kind in ("slid", "reverse", "stick", "liftoff"))]
+        if not legs:
+            return {}
+        lam = _numeric_forces(self.h, self.labels, self.stance)(x, p)
+        contact = _contact_legs(self.h, self.labels)
+        return {l: -lam[contact.index(l), :2] / np.hypot(*lam[contact.index(l), :2]) for l in legs}
+
+    def _outcome_directions(self, x, p, labels, stance) -> bool:
+        """Whether the outcome mode (``labels``, ``stance``) gives its continuing slip0 toes other
+        directions at x than the force level was given (their sigma comes from the sticking solve
+        of the outcome's own labelling, which may differ from the mode before the event; measured:
+        judged with the old directions, a sticking toe ended 3 % outside its cone); if so they are
+        updated, and the force level judges the outcome again."""
+        legs = [l for l in self._directions if labels.get(l) in (SLIP, SLIP0)]   # slip: an impulse sped it up
+        if not legs:
+            return False
+        lam = _numeric_forces(self.h, labels, stance)(x, p)
+        contact = _contact_legs(self.h, labels)
+        turned = False
+        for l in legs:
+            d = -lam[contact.index(l), :2] / np.hypot(*lam[contact.index(l), :2])
+            if np.abs(d - self._directions[l]).max() > 1e-12:
+                self._directions[l], turned = d, True
+        return turned
+
     def _refined(self, x, p, labels, stance):
         """(labels with slip0, onset toes) from the force level's stick/slip ``labels`` at x: a
         sliding toe at rest (slower than STICK_SPEED) starts to slide from rest (an onset: the reset
         stops it, then it slides by the slip0 law); one that slid from rest before the event and is
         still slower than ONSET_SPEED goes on by it (the toe of a ``slid`` event leaves it);
         every other sliding toe slips."""
-        onsets = _resting_slides(self.h, x, p, labels, stance)
+        continuing = self._directions
+        onsets = tuple(l for l in _resting_slides(self.h, x, p, labels, stance) if l not in continuing)
         vel = _terms(self.h, stance)(x, p)[6].reshape(-1)
         legs = list(self.h.legs)
         out = {}
         for leg, lab in labels.items():
-            if lab == SLIP and (leg in onsets or (
-                    self.labels.get(leg) == SLIP0 and not (self.kind == "slid" and leg == self.leg)
-                    and np.hypot(vel[3 * legs.index(leg)], vel[3 * legs.index(leg) + 1]) < ONSET_SPEED)):
+            slow = np.hypot(vel[3 * legs.index(leg)], vel[3 * legs.index(leg) + 1]) < ONSET_SPEED
+            if lab == SLIP and (leg in onsets or (slow and (leg in continuing or (
+                    self.labels.get(leg) == SLIP0 and not (self.kind == "slid" and leg == self.leg))))):
                 lab = SLIP0
             out[leg] = lab
         return out, onsets
@@ -560,7 +605,8 @@ class _Event:
                                 and abs(vel[3 * h.legs.index(l) + 2]) <= GRAZING_SPEED)
         where = f"{self.mode}.{self.name}"
         stance = self.next_stance()
-        labels, preferred = force_level(h, x1, p, candidates, stance, where, self._slide_only())
+        self._directions = self._continuing(x, p)
+        labels, preferred = force_level(h, x1, p, candidates, stance, where, self._slide_only(), self._directions)
         preferred = preferred or impact_preferred
         # toes that start to slide from rest (one or several: force.py's onset rule couples them,
         # each sliding along its sticking force with every onset toe sticking, as the slip0 law does)
@@ -606,10 +652,13 @@ class _Event:
                                        f"{energy(after) - e1:.3g} J (its stop impulses should be ~1e-8 J; "
                                        f"nearly redundant contact rows)")
             new, again = force_level(h, after, p, tuple(labels), stance, f"the reset of {where}",
-                                     self._slide_only())
+                                     self._slide_only(), self._directions)
             new, rest = self._refined(after, p, new, stance)
-            if new == labels and rest == onsets:
+            turned = self._outcome_directions(after, p, new, stance)
+            if new == labels and rest == onsets and not turned:
                 return name
+            if turned and new == labels and rest == onsets:
+                continue     # the same outcome, judged again with its own slip0 directions
             onsets = rest
             labels, preferred = new, preferred or again
             name = branch_name(labels, onsets, preferred)
@@ -736,7 +785,8 @@ def _guards(h, labels, stance):
                 def back(x, p, leg=leg):
                     _, vel = h.toe_state(*h.split(x), [leg])
                     sigma = onset_directions(h, x, p, labels, stance)[leg]
-                    return vel[0] * sigma[0] + vel[1] * sigma[1] + 0.5 * ONSET_BLEND
+                    biased = vel[0:2] + ONSET_BLEND * sigma
+                    return biased[0]**2 + biased[1]**2 - (0.5 * ONSET_BLEND)**2
                 events.append(_Event(h, f"slid_{leg}", labels, stance, "slid", leg, fast, RISING))
                 events.append(_Event(h, f"reverse_{leg}", labels, stance, "reverse", leg, back, FALLING))
         else:

@@ -100,3 +100,22 @@ def test_a_toe_whose_stick_slip_guard_fired_slides_at_the_cone_boundary():
     # its slip, and the pressed box cannot leave, so nothing is consistent (named, not picked)
     inside = contact_forces(t.M, t.h, push, t.J_n, t.J_t, t.drift_n, t.drift_t, v, 2 * mu, slide_only=(0,))
     assert inside.kind == "inconsistent"
+
+
+def test_a_toe_sliding_by_its_own_law_slides_along_the_given_direction_at_any_speed():
+    """``slide_directions``: a toe that slides by a law of its own (the slip-from-rest law of
+    robots.minitaur.coulomb) slides along the given direction even at zero speed, where the
+    plain rule would call it at rest and let it stick. The box at rest, pushed inside its cone:
+    it would stick; given the direction (0.6, -0.8) it slides with lambda_n = m g and
+    lambda_t = -mu m g (0.6, -0.8) (the closed form of the sliding box). Catches the direction
+    ignored (stick, or the onset rule's direction) or its sign flipped."""
+    model, f, q = _box()
+    v = np.zeros(6)
+    t = contact_terms(model, model.createData(), q, v, [f])
+    push = np.array([5.0, 0.0, 0.0, 0.0, 0.0, 0.0])
+    assert contact_forces(t.M, t.h, push, t.J_n, t.J_t, t.drift_n, t.drift_t, v, 0.6).labels == (STICK,)
+    r = contact_forces(t.M, t.h, push, t.J_n, t.J_t, t.drift_n, t.drift_t, v, 0.6,
+                       slide_directions={0: np.array([0.6, -0.8]) * 2.0})
+    assert r.kind == "unique" and r.labels == (SLIDE,)
+    np.testing.assert_allclose(r.lam_n, [3.0 * G0], rtol=1e-13)
+    np.testing.assert_allclose(r.lam_t[0], -0.6 * 3.0 * G0 * np.array([0.6, -0.8]), rtol=1e-13)

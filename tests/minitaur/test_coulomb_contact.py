@@ -205,8 +205,9 @@ def test_fixed_point_at_the_defaults_exits_3_naming_why(capsys):
     and both are named. From Dec 22 2026 (the force level settles every reset state) the
     settling run made 6 hops and stopped on a slip-onset kick that would change the kinetic
     energy by 10 mJ (a named outcome failure, still accepted); since the onset needs no kick
-    (the slip0 law) it pronks its 20 returns and the named reason is Newton's failure on the
-    motion, which repeats every three hops rather than every hop (README, "The ground")."""
+    (the slip0 law) it pronks its 20 returns and the named reason is Newton's on the motion,
+    which repeats every three hops rather than every hop (README, "The ground"): its line search
+    fails, or a trial point leaves the seeded mode sequence's domain (the map names the segment)."""
     from studies.cli import main
     assert main(["fixed-point", "minitaur"]) == 3
     out, err = capsys.readouterr()
@@ -217,7 +218,7 @@ def test_fixed_point_at_the_defaults_exits_3_naming_why(capsys):
     undefined = re.search(r"stopped after (\d+) of 20 returns: event \S+: .* (would change the kinetic energy|"
                           r"is consistent|does not decide)", line)
     assert (fell and int(fell.group(1)) < 20) or zeno or undefined or line.startswith(
-        "tripedal: no periodic orbit: Newton"), line
+        "tripedal: no periodic orbit: "), line
     assert ("contact = coulomb" in line or "no periodic orbit" in line) and "Traceback" not in err
 
 
