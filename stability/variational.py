@@ -331,6 +331,14 @@ class VariationalMap:
         return dT, theta_e + np.outer(f_e, dT)
 
     def _integrated_segment(self, mf, tf, x, theta, p, Tg, n_par, tr):
+        try:
+            return self._event_of_segment(mf, tf, x, theta, p, Tg, n_par, tr)
+        except MapError as exc:
+            if str(exc).startswith("event "):
+                raise
+            raise MapError(f"event {tr.mode}[{tr.guard}]: {exc}") from None   # name the segment
+
+    def _event_of_segment(self, mf, tf, x, theta, p, Tg, n_par, tr):
         x_g, theta_g = self._integrate(mf, x, theta, p, float(Tg), n_par)
         delta, x_e = 0.0, x_g
         history = []

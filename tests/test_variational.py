@@ -179,6 +179,21 @@ def test_bad_options_and_unreachable_events_are_named():
         vm([0.0], [7.0, 0.0, 1.0], traj.durations())
 
 
+def test_an_integration_that_cannot_go_on_names_its_segment():
+    """y' = 1 / (0.5 - c)^3 beside a clock c' = 1 blows up at c = 0.5, before the lap at c = 1: the
+    step size underflows there. The map's error names the segment (mode and guard), as the event
+    Newton's errors do; the robot's failed Newton trial points said only "step size underflow at
+    t = 0.0373 s". Catches the segment's name dropped."""
+    run = Mode("run", lambda x, p: ca.vertcat(1.0 + 0 * x[0], 1.0 / (0.5 - x[0]) ** 3), (
+        Guard("lap", lambda x, p: x[0] - 1.0, RISING, next_mode="run",
+              reset=lambda x, p: ca.vertcat(x[0] - 1.0, x[1])),))
+    system = HybridSystem("blowup", (Variable("c", "s"), Variable("y")), (Variable("L", "1/s"),), {"run": run})
+    section = Section("run", "lap", (Variable("y"),), lambda z, p: ca.vertcat(0.0, z[0]), lambda x, p: x[1])
+    vm = VariationalMap(system, section, ModeSequence((Transition("run", "lap"),)))
+    with pytest.raises(MapError, match=r"event run\[lap\]: (step size underflow|integration stalled)"):
+        vm([0.0], [1.0], [1.0])
+
+
 def stiff_decay(L: float) -> tuple[HybridSystem, Section]:
     """z' = -L z beside a clock c' = 1; a lap (c = 1, reset to 0) is the map of z, whose Jacobian
     is exp(-L) in closed form. At z = 0 the state sits exactly on the slow manifold."""
