@@ -254,32 +254,30 @@ def test_mujoco_stiff_contact_reproduces_the_rigid_coulomb_orbit():
 
 @pytest.mark.slow
 def test_mujoco_stiff_contact_against_the_rigid_coulomb_pronk_at_the_default_friction():
-    """Issue 11's target at the default mu = 0.8 (S = 6.5 mm), where the rigid Coulomb ground
-    pronks 20 hops from the start pose without an orbit (README, "The ground"): MuJoCo stiffened
-    toward rigid (solref 0.5 ms, timestep 0.25 ms) pronks them too, from the same start under
-    the same controller. Measured Dec 22 2026 (after the reset-state settlement of
-    robots/minitaur/coulomb.py): no fall in either; the same touchdown order in 18 of 20 hops
-    (LB+LF+RB together in the first, then RB, LF, LB; in hop 3 tripedal's LB lands after the
-    apex, in hop 4 its LF before RB) and in all of hops 11-20; apex heights within 3.1 mm hop by
-    hop (the issue's 5 mm met) and their means over hops 11-20 within 0.6 mm (0.1834 vs 0.1840
-    m); mean periods within 1.0 % (0.2487 vs 0.2463 s), both drifting backwards (-0.133 vs -0.131
-    m/s). Hop by hop the periods differ by up to 6.5 % (the issue's 3 % is not met): MuJoCo
-    settles on a period-2 pattern (0.2523 / 0.2403 s, the same at solref 1, 0.5 and 0.25 ms),
-    the rigid model on none by hop 20 (nearly period 3: 0.256, 0.247, 0.241 s). A model that
-    fell, reordered the settled touchdowns or drifted in height or period by a fraction of the
-    means' agreement would fail. About 190 s."""
+    """Issue 11's target at the default mu = 0.8 (S = 6.5 mm): MuJoCo stiffened toward rigid
+    (solref 0.5 ms, timestep 0.25 ms) against the rigid Coulomb ground, from the same start under
+    the same controller. Measured Dec 22 2026 after the slide from rest stopped needing an
+    impulse (robots/minitaur/coulomb.py, slip0): no fall in either; the same touchdown order in
+    all 20 hops; apex heights within 1.1 mm hop by hop (0.20 mm over hops 11-20), periods within
+    1.09 % (0.32 %), both settling on the same period-2 pronk (0.2531 / 0.2404 s against 0.2524 /
+    0.2403 s, apex 0.1830 / 0.1848 against 0.1832 / 0.1849 m), both drifting backwards (-0.125 m/s).
+    Under the onset kick (until that day) the periods differed by up to 6.5 %, the touchdown order
+    in 2 hops, and the rigid model was near period 3. A model that fell, reordered a touchdown,
+    drifted in height or period, or lost the period-2 pattern would fail. About 190 s."""
     model = get_model("minitaur")
     params = model.resolve({"friction": 0.8, "stance_compression": 0.0065})
     result = run_crosscheck(model, params, 20, solref=(0.0005, 1.0), timestep_s=0.00025)
     assert result["hops_reached"] == {"tripedal": 20, "mujoco": 20}
     assert result["falls"] == {"tripedal": None, "mujoco": None}
-    assert result["touchdown_order_agrees"] >= 18 and result["settled"]["touchdown_order_agrees"] == 10
-    assert result["apex_height_max_abs_diff_m"] < 0.005
-    mean = result["settled"]["mean"]
-    assert abs(mean["apex_height_m"]["tripedal"] - mean["apex_height_m"]["engine"]) < 1e-3
-    assert abs(mean["period_s"]["tripedal"] / mean["period_s"]["engine"] - 1) < 0.03
+    assert result["touchdown_order_agrees"] == 20
+    assert result["apex_height_max_abs_diff_m"] < 0.002 and result["period_max_rel_diff"] < 0.02
+    assert result["settled"]["apex_height_max_abs_diff_m"] < 5e-4 and result["settled"]["period_max_rel_diff"] < 0.01
+    mean = result["mean"]
+    assert abs(mean["period_s"]["tripedal"] / mean["period_s"]["engine"] - 1) < 0.005
     assert mean["fore_aft_speed_m_s"]["tripedal"] < -0.05 and mean["fore_aft_speed_m_s"]["engine"] < -0.05
-    mujoco_periods = [h["mujoco"]["period_s"] for h in result["per_hop"][10:]]
-    assert max(abs(a - b) for a, b in zip(mujoco_periods[2:], mujoco_periods[:-2])) < 2e-3   # period 2
+    for engine in ("tripedal", "mujoco"):      # both settle on period 2
+        periods = [h[engine]["period_s"] for h in result["per_hop"][10:]]
+        assert max(abs(a - b) for a, b in zip(periods[2:], periods[:-2])) < 2e-3, engine
+        assert abs(periods[-1] - periods[-2]) > 5e-3, engine
     contact = result["tripedal"]["contact"]
     assert contact["max_friction_utilisation"] <= 1 + 1e-9 and contact["min_normal_force_N"] >= -1e-9
