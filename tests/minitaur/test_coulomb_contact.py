@@ -408,39 +408,40 @@ def test_nearly_coincident_front_toes_have_one_motion():
 
 
 @pytest.mark.slow
-def test_the_period_three_pronk_at_the_default_friction():
-    """The README's period-3 orbit of the vertical gait at the default mu = 0.8 (S = 6.5 mm):
-    Newton on P^3 from a stored apex of the 150-hop run (``data/coulomb_period3_seed.json``, the
-    148th, 4.3e-8 from the orbit; `tripedal fixed-point ... --returns 3 --settle 148` gets there
-    by simulating). Measured Dec 22 2026: 9 iterations, residual 7.0e-12; multipliers of P^3
-    -0.73103, -0.10257, 0.0111 (pair); a 25-period simulation off the orbit decays by -0.73100
-    per period (an independent route: no Jacobian); the saltation product 5.7e-7 (multipliers
-    1.3e-8), map vs simulation 1.1e-9; central differences leave the mode sequence's domain
-    (piecewise smooth there), which the report must say; admissible: no pull beyond -3e-13 N, no
-    friction beyond the cone to 4e-15. A wrong reset, a lost event or an unstable orbit would
-    fail. About 17 minutes."""
+def test_the_period_one_pronk_at_mu_3_on_the_default_threshold():
+    """The README's stable period-1 orbit of the vertical gait on the rigid Coulomb ground at the
+    default threshold S = 3 mm and mu = 3.0 (`tripedal fixed-point minitaur --set friction=3.0`
+    finds it from the start pose in 16 Newton iterations; stored: ``data/coulomb_mu3_orbit.json``).
+    Newton from the stored orbit point moved by 1e-6 in every coordinate. Measured Dec 22 2026:
+    residual 7.5e-12; multipliers 0.24768 +- 0.63787i (|.| 0.68427), 0.11807 (pair), 0.0584;
+    period 0.25836 s; a 25-hop simulation off the orbit decays by 0.24782 + 0.63788i a hop (an
+    independent route: no Jacobian); central differences 8.2e-7, the saltation product 2.0e-6,
+    map vs simulation 2.1e-9; admissible (normal forces >= 2.7 N, friction within the cone to
+    2e-13), 29 contact events a hop. A wrong slip0 law, reset or event, or an unstable orbit,
+    would fail. About 6 minutes."""
     import json
     from pathlib import Path
 
     from studies.jobs.orbit import find_orbit, orbit_report
 
-    data = json.loads((Path(__file__).parent / "data" / "coulomb_period3_seed.json").read_text())
+    data = json.loads((Path(__file__).parent / "data" / "coulomb_mu3_orbit.json").read_text())
     model = get_model("minitaur", contact="coulomb")
     params = model.resolve(data["parameters"])
-    z0 = np.array([data["z"][k] for k in model.section.coordinate_names])
-    fp = find_orbit(model, params, guess=z0, returns=3)
-    assert fp.returns == 3 and fp.checks["residual"] < 1e-10
-    assert np.abs(fp.z - z0).max() < 1e-6
+    z_star = np.array([data["z"][k] for k in model.section.coordinate_names])
+    fp = find_orbit(model, params, guess=z_star + 1e-6, returns=1)
+    assert fp.returns == 1 and fp.checks["residual"] < 1e-10
+    assert np.abs(fp.z - z_star).max() < 1e-8
     lead = fp.multipliers[0].value
-    assert abs(lead.imag) < 1e-12 and lead.real == pytest.approx(-0.73103, abs=5e-5)
-    assert abs(fp.multipliers[1].value) == pytest.approx(0.10257, abs=5e-5)
+    assert abs(lead) == pytest.approx(0.68427, abs=5e-5) and abs(lead.imag) == pytest.approx(0.63787, abs=5e-5)
+    assert abs(fp.multipliers[2].value) == pytest.approx(0.11807, abs=5e-5)
     decay = complex(fp.checks["decay"]["slowest_component_ratio_median_hops_1_15"])
-    assert abs(decay.imag) < 1e-12 and decay.real == pytest.approx(lead.real, abs=1e-3)
+    assert min(abs(decay - lead), abs(decay - lead.conjugate())) < 1e-3
+    assert fp.checks["jacobian_fd_max_rel_err"] < 1e-5 and fp.checks["multipliers_fd_max_abs_diff"] < 1e-5
     assert fp.checks["jacobian_saltation_max_rel_err"] < 1e-5
-    assert fp.checks["multipliers_saltation_max_abs_diff"] < 1e-6
+    assert fp.checks["multipliers_saltation_max_abs_diff"] < 1e-5
     assert fp.checks["map_vs_simulation_max_abs_err"] < 1e-7
-    assert fp.period == pytest.approx(0.74316, abs=1e-5)
+    assert fp.period == pytest.approx(0.25836, abs=1e-5)
     report = orbit_report(model, params, fp)
     contact = report["physics"]["contact"]
-    assert contact["admissible"] and contact["min_normal_force_N"] > -1e-9
+    assert contact["admissible"] and contact["min_normal_force_N"] > 1.0
     assert contact["max_friction_utilisation"] < 1 + 1e-9
