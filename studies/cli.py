@@ -34,7 +34,7 @@ examples:
   tripedal fixed-point minitaur       (rigid Coulomb ground, the default: the vertical gait falls, exit 3)
   tripedal fixed-point minitaur --contact pinned --set kst=6.5 --json     (the paper's rigid model)
   tripedal fixed-point minitaur --contact compliant --set stance_compression=0.0065 --returns 3
-  tripedal fixed-point minitaur --set stance_compression=0.0065 --returns 3 --settle 148   (period-3 pronk, mu 0.8)
+  tripedal fixed-point minitaur --set friction=3   (stable period-1 pronk on the rigid Coulomb ground, S = 3 mm)
   tripedal simulate minitaur --gait tripedal-vertical --set friction=1.5 --hops 10 --out out/robot
   tripedal anchor --gait tripedal-vertical --contact pinned --vary kst=5.5:7.5:5 --out out/anchor
   tripedal continuation hopper --set kt=2 --set c=11.9 --parameter kt --to 7.5
