@@ -418,7 +418,8 @@ def test_the_period_one_pronk_at_mu_3_on_the_default_threshold():
     independent route: no Jacobian); central differences 8.2e-7, the saltation product 2.0e-6
     (2.1e-5 in this test's first run), map vs simulation 2.1e-9; admissible (normal forces >= 2.7 N, friction within the cone to
     2e-13), 29 contact events a hop. A wrong slip0 law, reset or event, or an unstable orbit,
-    would fail. About 6 minutes."""
+    would fail. About 15 minutes on a loaded machine (its run: FD 4.2e-6, saltation 2.1e-5,
+    multipliers 2.7e-5, residual 9.2e-12)."""
     import json
     from pathlib import Path
 
