@@ -440,6 +440,14 @@ def _numeric_reset(h, key, build):
     return lambda x, p: np.asarray(fn(x, p), dtype=float).reshape(-1)
 
 
+def _slip_directions(h, x, p, labels, stance, legs):
+    """{leg: the unit slip direction s} of sliding toes ``legs`` in the mode (``labels``,
+    ``stance``) at x, read from the mode's friction force lambda_t = -mu lambda_n s."""
+    lam = _numeric_forces(h, labels, stance)(x, p)
+    contact = _contact_legs(h, labels)
+    return {l: -lam[contact.index(l), :2] / np.hypot(*lam[contact.index(l), :2]) for l in legs}
+
+
 def _numeric_forces(h, labels, stance):
     """Numeric (x, p) -> the contact forces [N] of the mode (``labels``, ``stance``), one row
     (x, y, z; world; on the robot) per contact toe in model leg order."""
@@ -487,7 +495,6 @@ class _Event:
         self.h, self.name, self.labels, self.stance = h, name, dict(labels), tuple(stance)
         self.kind, self.leg, self.function, self.direction = kind, leg, function, direction
         self.mode = mode_name(labels, stance, h.legs)
-        self._directions = {}     # set by choose: the slip0 toes this event leaves sliding (_continuing)
 
     def next_stance(self):
         if self.kind == "stance":
@@ -547,35 +554,26 @@ class _Event:
                 and not (l == self.leg and self.kind in ("slid", "reverse", "stick", "liftoff"))]
         if not legs:
             return {}
-        lam = _numeric_forces(self.h, self.labels, self.stance)(x, p)
-        contact = _contact_legs(self.h, self.labels)
-        return {l: -lam[contact.index(l), :2] / np.hypot(*lam[contact.index(l), :2]) for l in legs}
+        return _slip_directions(self.h, x, p, self.labels, self.stance, legs)
 
-    def _outcome_directions(self, x, p, labels, stance) -> bool:
-        """Whether the outcome mode (``labels``, ``stance``) gives its continuing slip0 toes other
-        directions at x than the force level was given (their sigma comes from the sticking solve
-        of the outcome's own labelling, which may differ from the mode before the event; measured:
-        judged with the old directions, a sticking toe ended 3 % outside its cone); if so they are
-        updated, and the force level judges the outcome again."""
-        legs = [l for l in self._directions if labels.get(l) in (SLIP, SLIP0)]   # slip: an impulse sped it up
+    def _outcome_directions(self, x, p, labels, stance, directions):
+        """The continuing slip0 toes' ``directions`` as the outcome mode (``labels``, ``stance``)
+        gives them at x, or None if it gives the same (their sigma comes from the sticking solve of
+        the outcome's own labelling, which may differ from the mode before the event; measured:
+        judged with the old directions, a sticking toe ended 3 % outside its cone); the force
+        level then judges the outcome again with the new ones."""
+        legs = [l for l in directions if labels.get(l) in (SLIP, SLIP0)]   # slip: an impulse sped it up
         if not legs:
-            return False
-        lam = _numeric_forces(self.h, labels, stance)(x, p)
-        contact = _contact_legs(self.h, labels)
-        turned = False
-        for l in legs:
-            d = -lam[contact.index(l), :2] / np.hypot(*lam[contact.index(l), :2])
-            if np.abs(d - self._directions[l]).max() > 1e-12:
-                self._directions[l], turned = d, True
-        return turned
+            return None
+        new = {**directions, **_slip_directions(self.h, x, p, labels, stance, legs)}
+        return new if any(np.abs(new[l] - directions[l]).max() > 1e-12 for l in legs) else None
 
-    def _refined(self, x, p, labels, stance):
+    def _refined(self, x, p, labels, stance, continuing):
         """(labels with slip0, onset toes) from the force level's stick/slip ``labels`` at x: a
         sliding toe at rest (slower than STICK_SPEED) starts to slide from rest (an onset: the reset
         stops it, then it slides by the slip0 law); one that slid from rest before the event and is
         still slower than ONSET_SPEED goes on by it (the toe of a ``slid`` event leaves it);
         every other sliding toe slips."""
-        continuing = self._directions
         onsets = tuple(l for l in _resting_slides(self.h, x, p, labels, stance) if l not in continuing)
         vel = _terms(self.h, stance)(x, p)[6].reshape(-1)
         legs = list(self.h.legs)
@@ -605,12 +603,12 @@ class _Event:
                                 and abs(vel[3 * h.legs.index(l) + 2]) <= GRAZING_SPEED)
         where = f"{self.mode}.{self.name}"
         stance = self.next_stance()
-        self._directions = self._continuing(x, p)
-        labels, preferred = force_level(h, x1, p, candidates, stance, where, self._slide_only(), self._directions)
+        directions = self._continuing(x, p)
+        labels, preferred = force_level(h, x1, p, candidates, stance, where, self._slide_only(), directions)
         preferred = preferred or impact_preferred
         # toes that start to slide from rest (one or several: force.py's onset rule couples them,
         # each sliding along its sticking force with every onset toe sticking, as the slip0 law does)
-        labels, onsets = self._refined(x1, p, labels, stance)
+        labels, onsets = self._refined(x1, p, labels, stance, directions)
         def branch_name(labels, onsets, preferred):
             name = self.name + ("" if impact is None else f" [{_impact_code(impact)}]")
             name += f" -> {mode_name(labels, stance, h.legs)}"
@@ -619,9 +617,9 @@ class _Event:
 
         if not labels:
             return branch_name(labels, onsets, preferred)
-        return self._settle(x, x1, p, labels, onsets, stance, branch_name, preferred)
+        return self._settle(x, x1, p, labels, onsets, stance, branch_name, preferred, directions)
 
-    def _settle(self, x, x1, p, labels, onsets, stance, branch_name, preferred):
+    def _settle(self, x, x1, p, labels, onsets, stance, branch_name, preferred, directions):
         """The branch name whose reset state the force level confirms. The reset stops the toes
         at rest (exactly, a plastic impulse: zero for toes already at rest), whether they stick or
         start to slide from rest; the impulse moves the velocity of the slipping toes (it keeps only
@@ -652,12 +650,14 @@ class _Event:
                                        f"{energy(after) - e1:.3g} J (its stop impulses should be ~1e-8 J; "
                                        f"nearly redundant contact rows)")
             new, again = force_level(h, after, p, tuple(labels), stance, f"the reset of {where}",
-                                     self._slide_only(), self._directions)
-            new, rest = self._refined(after, p, new, stance)
-            turned = self._outcome_directions(after, p, new, stance)
-            if new == labels and rest == onsets and not turned:
-                return name
-            if turned and new == labels and rest == onsets:
+                                     self._slide_only(), directions)
+            new, rest = self._refined(after, p, new, stance, directions)
+            turned = self._outcome_directions(after, p, new, stance, directions)
+            if turned is not None:
+                directions = turned
+            if new == labels and rest == onsets:
+                if turned is None:
+                    return name
                 continue     # the same outcome, judged again with its own slip0 directions
             onsets = rest
             labels, preferred = new, preferred or again
