@@ -72,16 +72,30 @@ from robots.minitaur.pinocchio_model import leg_indices
 from stability.system import FALLING, RISING, Guard, HybridSystem, Mode, Variable
 
 #: The touchdown guard is the toe's height z plus a lift-off margin
-#:     1/2 LOOKAHEAD^2 max(z'', 0) clip(1 + z'/LANDING_SPEED, 0, 1).
+#:     1/2 LOOKAHEAD^2 s(z'') clip(1 + z'/LANDING_SPEED, 0, 1),   s(a) = (a + sqrt(a^2 + A^2)) / 2,
+#: s a smooth max(a, 0) of width A = LIFTOFF_ACCELERATION_WIDTH.
 #: A toe that has just lifted off sits at z = 0 with zero velocity (to round-off) and accelerates
 #: upward; a guard of the height alone would fire again at once on the sign of a round-off
 #: velocity (the engine fires a guard that is on zero and moving its way), chattering
 #: liftoff/touchdown at one instant. The margin (~5e-9 m per m/s^2 of z'') keeps the guard clear
-#: of zero there, and is exactly 0 whenever the toe moves down faster than LANDING_SPEED or
-#: accelerates downward, i.e. at every real landing: touchdown is located at z = 0 exactly, and
-#: toes that land together (coplanar toes) are found simultaneous.
+#: of zero there, and is 0 whenever the toe moves down faster than LANDING_SPEED, i.e. at every
+#: real landing: touchdown is located at z = 0 exactly, and toes that land together (coplanar
+#: toes) are found simultaneous. A toe that leaves with zero acceleration (its normal force and
+#: its free acceleration both zero: two toes of a symmetric pair whose forces vanish together,
+#: measured on the quadrupedal fore-aft gait, z'' = -4e-12 m/s^2) rises by its jerk alone; there
+#: a plain max(z'', 0) has zero slope, the guard's rate is the round-off of z', and two such toes
+#: fired their zero-impulse touchdowns in turn for ever at one instant (t = 0.18415 s, mu = 0.8).
+#: With s, the guard's rate there is 1/2 LOOKAHEAD^2 s'(0) z''' > 0: the toe is seen leaving. The
+#: margin left on a slow toe accelerating downward is at most 1/4 LOOKAHEAD^2 A = 2.5e-11 m (at
+#: z'' = 0) and A^2 LOOKAHEAD^2 / (8 |z''|) beyond (1.25e-13 m at z'' = -1 m/s^2).
 TOUCHDOWN_LOOKAHEAD = 1e-4   #: s
 LANDING_SPEED = 1e-3         #: m/s
+LIFTOFF_ACCELERATION_WIDTH = 1e-2   #: m/s^2, A of the margin's smooth max(z'', 0)
+
+
+def smooth_positive(a, width: float = LIFTOFF_ACCELERATION_WIDTH):
+    """(a + sqrt(a^2 + width^2)) / 2: a smooth max(a, 0) (CasADi expression or float)."""
+    return 0.5 * (a + (a * a + width * width) ** 0.5)
 
 
 def mode_name(stance: Sequence[str]) -> str:
@@ -178,7 +192,7 @@ def touchdown_clearance(h, x, p, leg, f):
     position, velocity = h.toe_state(*h.split(x), [leg])
     z_ddot = ca.jtimes(velocity[2], x, f)
     rising = ca.fmin(ca.fmax(1.0 + velocity[2] / LANDING_SPEED, 0.0), 1.0)
-    return position[2] + 0.5 * TOUCHDOWN_LOOKAHEAD**2 * ca.fmax(z_ddot, 0.0) * rising
+    return position[2] + 0.5 * TOUCHDOWN_LOOKAHEAD**2 * smooth_positive(z_ddot) * rising
 
 
 def _fmin(values):

@@ -407,6 +407,46 @@ def test_nearly_coincident_front_toes_have_one_motion():
     assert coulomb._violations(h, after, p, labels, stance) == []
 
 
+def test_toes_leaving_with_zero_acceleration_are_seen_rising():
+    """A stored state (``data/coulomb_front_pair_liftoff.json``: the quadrupedal fore-aft gait at
+    mu = 0.8, just after RF's liftoff in the first hop): the front pair LF, RF, both slipping,
+    lost their normal forces together and left at z = 0 with zero velocity and zero free
+    acceleration (to round-off), so they rise by their jerk alone. Until Dec 22 2026 the
+    touchdown guard's lift-off margin had a plain max(z'', 0), of zero slope there: the guards'
+    rates were round-off, and LF and RF fired zero-impulse touchdowns in turn for ever at that
+    instant (the run stopped on TooManyEvents). Checked: both touchdown guards start on zero and
+    rising; the flight from there has no touchdown (the controller's swing switches come first,
+    at +0.9 ms); the front toes are then above the ground and rising (Pinocchio's kinematics)."""
+    import json
+    from pathlib import Path
+
+    data = json.loads((Path(__file__).parent / "data" / "coulomb_front_pair_liftoff.json").read_text())
+    model = get_model("minitaur", gait=data["gait"], contact="coulomb")
+    params = model.resolve(data["parameters"])
+    p, x = model.vector(params), np.array(data["x"])
+    h = hybrid_of(model).robot
+    from stability.system import numeric
+    num = numeric(model.system)
+    mode = model.system.modes[data["mode"]]
+    f = num.vector_fields[data["mode"]](x, p)
+    values = dict(zip([g.name for g in mode.guards], num.mode_guards[data["mode"]](x, p)))
+    for leg in ("LF", "RF"):
+        name = f"touchdown_{leg}"
+        assert abs(values[name]) < 1e-9
+        assert float(num.guard_gradients[(data["mode"], name)](x, p) @ f) > 1e-9
+    traj = simulate(model.system, x, p, data["mode"], t_max=2e-3, max_events=10)
+    assert traj.events and not any(e.guard.startswith("touchdown") for e in traj.events)
+    assert traj.events[0].guard.startswith("swing_RF ") and traj.events[0].time > 5e-4   # t = 0 at the state
+    end = traj.events[0].state_before
+    data_pin = h.pin_model.createData()
+    pin.forwardKinematics(h.pin_model, data_pin, end[:h.nq], end[h.nq:])
+    pin.updateFramePlacements(h.pin_model, data_pin)
+    for leg in ("LF", "RF"):
+        fid = toe_frame_ids(h.pin_model, [leg])[0]
+        assert data_pin.oMf[fid].translation[2] > 0.0, leg
+        assert pin.getFrameVelocity(h.pin_model, data_pin, fid, pin.LOCAL_WORLD_ALIGNED).linear[2] > 0.0, leg
+
+
 @pytest.mark.slow
 def test_the_period_one_pronk_at_mu_3_on_the_default_threshold():
     """The README's stable period-1 orbit of the vertical gait on the rigid Coulomb ground at the

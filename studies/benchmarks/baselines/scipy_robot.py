@@ -53,7 +53,7 @@ import pinocchio as pin
 from scipy.integrate import solve_ivp
 
 from robots.minitaur.hybrid import build_hybrid
-from robots.minitaur.modes import LANDING_SPEED, TOUCHDOWN_LOOKAHEAD, mode_name
+from robots.minitaur.modes import LANDING_SPEED, TOUCHDOWN_LOOKAHEAD, mode_name, smooth_positive
 from robots.minitaur.pinocchio_model import leg_indices
 from robots.minitaur.robot import DEFAULT_GAIT
 from stability.system import FastFunction
@@ -252,7 +252,7 @@ class ScipyRobot:
                     pin.forwardKinematics(model, data, q, v, a)
                     with_acc = True
                 acc = pin.getFrameClassicalAcceleration(model, data, fid, pin.LOCAL_WORLD_ALIGNED).linear[2]
-                margin = 0.5 * TOUCHDOWN_LOOKAHEAD**2 * max(acc, 0.0) * rising
+                margin = 0.5 * TOUCHDOWN_LOOKAHEAD**2 * smooth_positive(acc) * rising
             out[f"touchdown_{leg}"] = z + margin
         for j, leg in enumerate(mode.stance):
             out[f"liftoff_force_{leg}"] = lam[3 * j + 2]
