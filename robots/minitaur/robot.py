@@ -66,10 +66,10 @@ from stability.system import FastFunction, _identifier
 DEFAULT_GAIT = "tripedal-vertical"
 TIP_OVER_LIMIT = math.radians(60.0)
 CONTACT_MODELS = ("pinned", "compliant", "coulomb")
-#: The ground of an unspecified build: rigid one-sided toes with Coulomb friction (issue 11). On it
-#: the vertical gait falls from its start pose (README, "The ground"), so its fixed-point search
-#: exits 3 with that reason; ``pinned`` is the idealisation the paper's model and every stored
-#: study of the pinned era stand on, and is asked for by name.
+#: The ground of an unspecified build: rigid one-sided toes with Coulomb friction (issue 11). What
+#: the gaits do on it, at which mu, is measured in the README ("The ground"); ``pinned`` is the
+#: idealisation the paper's model and every stored study of the pinned era stand on, and is asked
+#: for by name.
 DEFAULT_CONTACT = "coulomb"
 #: The bilateral no-slip idealisation, named where a study reproduces the paper's rigid model.
 IDEALISED_CONTACT = "pinned"
