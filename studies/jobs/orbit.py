@@ -69,6 +69,32 @@ def settle(model: Model, params: Mapping[str, float]) -> tuple[np.ndarray, float
     return zs, time.perf_counter() - t0
 
 
+#: The longest period the settling run is searched for when Newton fails (settled_period_hint).
+HINT_MAX_RETURNS = 4
+
+
+def settled_period_hint(points, returns: int = 1) -> str | None:
+    """What the settling run's section points say about the motion it settled to, when Newton on
+    P^returns failed from its last point: the k <= HINT_MAX_RETURNS with the smallest
+    d_k = max |z_n - z_(n-k)| over its last k returns n, if it is not ``returns`` and repeats at
+    least 5x more closely (then P^k is the map to try: a period-k motion, not a period-1 one).
+    None when no such k exists, or the run has too few returns to tell."""
+    z = np.asarray(points, dtype=float)
+    distances = {}
+    for k in range(1, HINT_MAX_RETURNS + 1):
+        if len(z) < 2 * k + 1:
+            break
+        distances[k] = float(max(np.abs(z[-1 - j] - z[-1 - j - k]).max() for j in range(k)))
+    if returns not in distances or len(distances) < 2:
+        return None
+    best = min(distances, key=lambda k: (distances[k], k))
+    if best == returns or distances[best] * 5.0 > distances[returns]:
+        return None
+    listed = ", ".join(f"k = {k}: {d:.2g}" for k, d in distances.items())
+    return (f"the settling run repeats every {best} returns (max |z_n - z_(n-k)| over its last k returns: {listed}); "
+            f"try --returns {best}")
+
+
 def find_orbit(model: Model, params: Mapping[str, float], guess=None, *, check: bool = True,
                returns: int = 1) -> FixedPoint:
     """The model's periodic orbit at ``params`` (see the module docstring); raises NoFixedPoint
@@ -91,6 +117,8 @@ def find_orbit(model: Model, params: Mapping[str, float], guess=None, *, check: 
     try:
         fp = fixed_point(model.system, model.section, p, z0, **opts)
     except NoFixedPoint as first:
+        if settled is not None and guess is None and (hint := settled_period_hint(settled, returns)):
+            raise NoFixedPoint(f"{first}; {hint}", first.residual) from None
         if guess is not None or policy.settle_returns > 0 or not policy.scan_fallback:
             raise
         found = find_all_orbits(model, params, check=check)
