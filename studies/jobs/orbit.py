@@ -77,7 +77,7 @@ def settled_period_hint(points, returns: int = 1) -> str | None:
     """What the settling run's section points say about the motion it settled to, when Newton on
     P^returns failed from its last point: the k <= HINT_MAX_RETURNS with the smallest
     d_k = max |z_n - z_(n-k)| over its last k returns n, if it is not ``returns`` and repeats at
-    least 5x more closely (then P^k is the map to try: a period-k motion, not a period-1 one).
+    least 3x more closely (then P^k is the map to try: a period-k motion, not a period-1 one).
     None when no such k exists, or the run has too few returns to tell."""
     z = np.asarray(points, dtype=float)
     distances = {}
@@ -88,7 +88,7 @@ def settled_period_hint(points, returns: int = 1) -> str | None:
     if returns not in distances or len(distances) < 2:
         return None
     best = min(distances, key=lambda k: (distances[k], k))
-    if best == returns or distances[best] * 5.0 > distances[returns]:
+    if best == returns or distances[best] * 3.0 > distances[returns]:
         return None
     listed = ", ".join(f"k = {k}: {d:.2g}" for k, d in distances.items())
     return (f"the settling run repeats every {best} returns (max |z_n - z_(n-k)| over its last k returns: {listed}); "
