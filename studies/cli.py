@@ -31,7 +31,9 @@ examples:
   tripedal figures --out out/figures --only kt1
   tripedal parameters hopper        (lists a model's parameters, units, defaults)
   tripedal info minitaur --gait tripedal-vertical
-  tripedal fixed-point minitaur       (rigid Coulomb ground, the default: the vertical gait falls, exit 3)
+  tripedal fixed-point minitaur       (rigid Coulomb ground, the default: no period-1 orbit at mu 0.8, exit 3;
+                                       the message names the settling run's period-3 pattern)
+  tripedal fixed-point minitaur --set friction=1.0 --returns 2   (a stable period-2 pronk)
   tripedal fixed-point minitaur --contact pinned --set kst=6.5 --json     (the paper's rigid model)
   tripedal fixed-point minitaur --contact compliant --set stance_compression=0.0065 --returns 3
   tripedal fixed-point minitaur --set friction=3   (stable period-1 pronk on the rigid Coulomb ground, S = 3 mm)
