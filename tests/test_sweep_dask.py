@@ -88,7 +88,7 @@ def test_cluster_sweep_equals_the_local_one(scheduler):
     assert [r.point for r in on_cluster] == list(range(grid.size))
     assert outcome(on_cluster) == outcome(sweep(chain_solve, grid, workers=1))
     assert outcome(sweep(chain_solve, grid, scheduler=scheduler, line_length=2)) == \
-           outcome(sweep(chain_solve, grid, workers=2, line_length=2))
+           outcome(sweep(chain_solve, grid, workers=2, line_length=2, mp_context="spawn"))  # no fork beside the cluster's threads
 
 
 def test_cluster_sweep_skips_done_points_and_seeds_from_them(scheduler):

@@ -44,11 +44,14 @@ def heavy_solve(values, previous):
 
 
 def test_the_engine_frees_each_point_once_yielded():
-    # 48 lines of 2 points on two worker processes; each line also comes back whole when it ends
+    # 48 lines of 2 points on two worker processes; each line also comes back whole when it ends.
+    # Spawned, not forked: earlier tests (the dask cluster's) leave threads in this process, and a
+    # forked worker can inherit one of their locks held and wait on it for ever (CI hung here once,
+    # Dec 24 2026: the worker in a futex wait right after the fork, the pool waiting on it).
     grid = Grid.from_axes([("a", np.arange(2.0)), ("b", np.arange(48.0))])
     tracemalloc.start()
     try:
-        arrived = sum(1 for _ in iter_sweep(heavy_solve, grid, workers=2))
+        arrived = sum(1 for _ in iter_sweep(heavy_solve, grid, workers=2, mp_context="spawn"))
         _, peak = tracemalloc.get_traced_memory()
     finally:
         tracemalloc.stop()
