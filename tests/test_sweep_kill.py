@@ -29,12 +29,16 @@ def complete_rows(out) -> int:
 
 
 def kill_once_rows_exist(out, at_rows: int, extra_s: float) -> int:
-    """Start the sweep, SIGKILL it (and its worker processes) once ``at_rows`` rows exist plus ``extra_s``."""
+    """Start the sweep, SIGKILL it (and its worker processes) once ``at_rows`` rows exist plus ``extra_s``,
+    and not before this run has written a row of its own: a resumed run whose target the previous
+    run had already passed was otherwise killed while still importing, before it recorded itself
+    in metadata.json (CI, Dec 24 2026: 2 runs recorded instead of 3)."""
+    target = max(at_rows, complete_rows(out) + 1)
     proc = subprocess.Popen(sweep_command(out), start_new_session=True,
                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
     try:
         deadline = time.monotonic() + 120
-        while complete_rows(out) < at_rows and proc.poll() is None and time.monotonic() < deadline:
+        while complete_rows(out) < target and proc.poll() is None and time.monotonic() < deadline:
             time.sleep(0.005)
         time.sleep(extra_s)
     finally:
