@@ -19,7 +19,6 @@ from __future__ import annotations
 
 import csv
 import math
-import re
 
 import numpy as np
 import pinocchio as pin
@@ -196,30 +195,19 @@ def test_the_robots_default_ground_is_coulomb():
 
 
 def test_fixed_point_at_the_defaults_exits_3_naming_why(capsys):
-    """On the default ground the vertical gait has no orbit from the start pose (README, "The
-    ground"): exit 3, the reason and the ground named on one line. The reason is a fall (a knee
-    or the trunk on the ground) or a Zeno execution of micro-impacts in the first landing:
-    which of the two the rigid ground gives depends on the integration error there (measured:
-    the compiled DOP853 stepper at the settling tolerance 1e-8 falls on a knee in hop 3; SciPy's
-    at 1e-8 and both at 1e-10 meet the Zeno execution at t = 0.0887 s), so either is accepted
-    and both are named. From Dec 22 2026 (the force level settles every reset state) the
-    settling run made 6 hops and stopped on a slip-onset kick that would change the kinetic
-    energy by 10 mJ (a named outcome failure, still accepted); since the onset needs no kick
-    (the slip0 law) it pronks its 20 returns and the named reason is Newton's on the motion,
-    which repeats every three hops rather than every hop (README, "The ground"): its line search
-    fails, or a trial point leaves the seeded mode sequence's domain (the map names the segment)."""
+    """At the defaults (mu = 0.8, S = 3 mm) the vertical gait pronks its 20 settling returns, but
+    the motion repeats every three hops rather than every hop (README, "The ground"), so the
+    period-1 Newton fails: exit 3, one line, the ground named, and the message names the settling
+    run's period (measured Dec 22 and 24 2026: k = 3 repeats to 0.052, k = 1 to 0.19), telling the
+    user to try ``--returns 3``. (Earlier models fell on a knee, made a Zeno execution in the first
+    landing, or stopped on a slip-onset kick here; each would fail this test now.)"""
     from studies.cli import main
     assert main(["fixed-point", "minitaur"]) == 3
     out, err = capsys.readouterr()
     assert out == ""
     line = err.strip().splitlines()[-1]
-    fell = re.search(r"stopped after (\d+) of 20 returns: (a 5-bar knee|the trunk) touched the ground", line)
-    zeno = "a Zeno execution" in line and "events by t = " in line
-    undefined = re.search(r"stopped after (\d+) of 20 returns: event \S+: .* (would change the kinetic energy|"
-                          r"is consistent|does not decide)", line)
-    assert (fell and int(fell.group(1)) < 20) or zeno or undefined or line.startswith(
-        "tripedal: no periodic orbit: "), line
-    assert ("contact = coulomb" in line or "no periodic orbit" in line) and "Traceback" not in err
+    assert line.startswith("tripedal: no periodic orbit: ") and "try --returns 3" in line, line
+    assert "Traceback" not in err
 
 
 def numpy_force_level(h, x, p, legs, stance):
