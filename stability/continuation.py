@@ -39,7 +39,7 @@ the direction of travel, and ``as_dict()`` is its JSON form.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Sequence
+from typing import Callable, Sequence
 
 import numpy as np
 from scipy.optimize import brentq
@@ -259,7 +259,8 @@ def continuation(system: HybridSystem, section: Section, parameters, parameter: 
                  max_points: int = 500, tol: float = 1e-11, max_corrector_iter: int = 10,
                  max_turn_deg: float = 30.0, check_sequence: bool = True, locate: bool = True,
                  locate_xtol: float = 1e-10, t_max: float = 10.0, integrator: str = "cvodes",
-                 integrator_options: dict | None = None) -> Branch:
+                 integrator_options: dict | None = None,
+                 on_point: Callable[[BranchPoint], None] | None = None) -> Branch:
     """Continue a fixed point in ``parameter`` until it leaves ``bounds`` (or cannot go on).
 
     ``start`` is a :class:`FixedPoint` (its sequence and durations are used)
@@ -269,7 +270,8 @@ def continuation(system: HybridSystem, section: Section, parameters, parameter: 
     (z, lam)) or parameter step (method "natural").  The branch stops at a
     bound (a last point placed on the bound), at a mode-sequence change, at
     ``max_points``, or when the step falls below ``min_step`` (default
-    step/1e4); ``Branch.stop_reason`` says which.
+    step/1e4); ``Branch.stop_reason`` says which. ``on_point`` is called with each point as it
+    joins the branch (the start included), e.g. to report progress on a slow model.
     """
     if method not in ("arclength", "natural"):
         raise ValueError(f"method must be 'arclength' or 'natural', got {method!r}")
@@ -308,6 +310,8 @@ def continuation(system: HybridSystem, section: Section, parameters, parameter: 
     orient[-1] = direction
     first.tangent = prob.tangent(first.jacobian, first.parameter_derivative, orient)
     branch.points.append(first)
+    if on_point is not None:
+        on_point(first)
     cos_max = np.cos(np.radians(max_turn_deg))
 
     h = float(step)
@@ -357,6 +361,8 @@ def continuation(system: HybridSystem, section: Section, parameters, parameter: 
         b.s = a.s + float(np.linalg.norm(b.y - a.y))
         branch.events.extend(_events_between(prob, name, a, b, locate, locate_xtol))
         branch.points.append(b)
+        if on_point is not None:
+            on_point(b)
         if out_of_bounds:
             branch.stop_reason = f"reached the bound {name} = {b.parameter:g}"
             break

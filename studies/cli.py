@@ -266,7 +266,8 @@ def cmd_continuation(args) -> int:
     try:
         result = run_continuation(model.name, args.parameter, args.to, parse_sets(args.set),
                                   model_options=_options(args), step=args.step, method=args.method,
-                                  across=args.across, out=args.out)
+                                  across=args.across, out=args.out,
+                                  progress=lambda line: print(line, file=sys.stderr, flush=True))
     except (KeyError, ValueError) as exc:
         if isinstance(exc, ParameterError):
             raise

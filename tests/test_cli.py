@@ -1,5 +1,6 @@
 """The CLI contract: JSON on stdout, one-line errors on stderr, exit codes 0 / 2 / 3."""
 import json
+import re
 import subprocess
 import sys
 
@@ -126,11 +127,14 @@ def test_sweep_cli_and_resume(capsys, tmp_path):
 
 def test_continuation_json_reports_points_events_and_the_stop(capsys, tmp_path):
     out = tmp_path / "branch.json"
-    code, stdout, _ = run(capsys, "continuation", "hopper", "--set", "kt=2", "--set", "c=11.9",
-                          "--parameter", "kt", "--to", "7.5", "--json", "--out", str(out))
+    code, stdout, err = run(capsys, "continuation", "hopper", "--set", "kt=2", "--set", "c=11.9",
+                            "--parameter", "kt", "--to", "7.5", "--json", "--out", str(out))
     assert code == 0
     res = json.loads(stdout)
     assert json.loads(out.read_text()) == res
+    # progress on stderr: one line per point as it joins the branch, the same parameter values
+    shown = [float(m) for m in re.findall(r"^tripedal: continuation: kt = (\S+) \(", err, flags=re.M)]
+    assert shown == pytest.approx([p["parameter"] for p in res["points"]], rel=1e-9)
     assert res["points"][0]["parameter"] == 2.0 and res["points"][-1]["parameter"] == 7.5
     assert res["events"] == [] and res["stop_reason"].startswith("reached the bound")
     # the same branch point as an independent fixed point (tests/test_continuation.py has the value)

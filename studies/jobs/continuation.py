@@ -17,7 +17,7 @@ flow takes there, and goes on, up to K times; each point then carries its ``bran
 from __future__ import annotations
 
 import time
-from typing import Mapping
+from typing import Callable, Mapping
 
 from robots.registry import get_model
 from stability.continuation import continuation, continuation_across
@@ -27,8 +27,13 @@ from studies.store import json_safe, versions, write_json
 
 def run_continuation(model_name: str, parameter: str, to: float, fixed: Mapping[str, float] | None = None, *,
                      model_options: Mapping[str, object] | None = None, step: float | None = None,
-                     method: str | None = None, max_points: int = 200, across: int = 0, out=None) -> dict:
-    """Continue ``model_name``'s orbit in ``parameter`` from its value in ``fixed`` to ``to``."""
+                     method: str | None = None, max_points: int = 200, across: int = 0, out=None,
+                     progress: Callable[[str], None] | None = None) -> dict:
+    """Continue ``model_name``'s orbit in ``parameter`` from its value in ``fixed`` to ``to``.
+
+    ``progress`` receives one line per point as it joins the branch (parameter, Newton
+    iterations, max |multiplier|, seconds so far): a robot branch takes minutes a point, and the
+    result is otherwise seen only at the end."""
     model = get_model(model_name, **dict(model_options or {}))
     params = model.resolve(dict(fixed or {}))
     model.parameter(parameter)
@@ -49,6 +54,12 @@ def run_continuation(model_name: str, parameter: str, to: float, fixed: Mapping[
     direction = 1 if to > start_value else -1
     common = dict(bounds=(min(start_value, to), max(start_value, to)), step=step, direction=direction,
                   method=method, t_max=model.max_period, max_points=max_points, **options)
+    if progress is not None:
+        def on_point(pt):
+            progress(f"tripedal: continuation: {parameter} = {pt.parameter:.10g} ({pt.iterations} Newton "
+                     f"iterations), max|mult| {pt.max_abs_multiplier:.5f} {'stable' if pt.stable else 'UNSTABLE'}, "
+                     f"{time.perf_counter() - t0:.0f} s")
+        common["on_point"] = on_point
     if across:
         pw = continuation_across(model.system, model.section, model.vector(params), parameter, fp,
                                  max_switches=across, **common)
