@@ -57,8 +57,7 @@ def run_continuation(model_name: str, parameter: str, to: float, fixed: Mapping[
     if progress is not None:
         def on_point(pt):
             progress(f"tripedal: continuation: {parameter} = {pt.parameter:.10g} ({pt.iterations} Newton "
-                     f"iterations), max|mult| {pt.max_abs_multiplier:.5f} {'stable' if pt.stable else 'UNSTABLE'}, "
-                     f"{time.perf_counter() - t0:.0f} s")
+                     f"iterations), {_stability(pt.max_abs_multiplier, pt.stable)}, {time.perf_counter() - t0:.0f} s")
         common["on_point"] = on_point
     if across:
         pw = continuation_across(model.system, model.section, model.vector(params), parameter, fp,
@@ -92,12 +91,17 @@ def run_continuation(model_name: str, parameter: str, to: float, fixed: Mapping[
     return result
 
 
+def _stability(max_abs_multiplier: float, stable: bool, gap: str = " ") -> str:
+    """A point's "max|mult| 0.71359 stable" (or UNSTABLE), as the report and the progress lines print it."""
+    return f"max|mult| {max_abs_multiplier:.5f}{gap}{'stable' if stable else 'UNSTABLE'}"
+
+
 def format_continuation(res: dict) -> str:
     lines = [f"{res['model']}: continuation in {res['parameter']} from {res['from']:g} to {res['to']:g} "
              f"({res['method']}, {len(res['points'])} points) along {res['mode_sequence']}"]
     for p in res["points"]:
         lines.append(f"  {res['parameter']} = {p['parameter']:<10.6g} apex {p['apex_height']:.6g} m  "
-                     f"max|mult| {p['max_abs_multiplier']:.5f}  {'stable' if p['stable'] else 'UNSTABLE'}")
+                     f"{_stability(p['max_abs_multiplier'], p['stable'], '  ')}")
     for e in res["events"]:
         lines.append(f"  EVENT {e['kind']} at {res['parameter']} = {e.get('value')}: stability "
                      f"{e.get('stability', '?')}" + (f", multiplier {e['multiplier']}" if e.get("multiplier") else ""))
