@@ -428,3 +428,65 @@ def test_stance_legs_servo_to_the_liftoff_angle_and_flight_legs_to_the_touchdown
             assert tau_off[i] > 0.0 and abs(tau_other[i]) > 1e-3 * abs(tau_off[i]), (stance, l)
             if calibration == "template":
                 assert tau_off[i] == pytest.approx(physical_angle_gains(PARAMS)[0], rel=1e-12)
+
+
+# -- the by-products' bookkeeping (survivors of the controller's mutation run, Dec 24 2026) --------
+
+MIXED = dict(chi={"LF": 0.16, "LB": 0.13, "RB": 0.17}, chi_dot={"LF": -0.2, "LB": -0.1, "RB": 0.1},
+             theta={"LF": 0.05, "LB": -0.1, "RB": 0.25}, theta_dot={"LF": 0.3, "LB": 0.0, "RB": -1.0})
+
+
+@pytest.mark.parametrize("stance", [LEGS, ("LF", "RB"), ()])
+def test_template_battery_power_is_joule_heat_plus_the_mechanical_power(stance):
+    """Under "template" the motors are linear and static (actuators.physical_leg_force_from_command):
+    per motor V d I = R I^2 + Kt I omega, and (tau0, tau1) = J^T (tau_theta, f_r) conserves power,
+    so sum Kt I omega = tau . v. Hence electrical = joule + mechanical, with joule = R sum I^2 over
+    the six motors' currents and each motor's torque, duty and current consistent with its leg's
+    (tau_theta, f_r) and rates: a power summed with the wrong sign or from a non-zero start, or a
+    by-product filed under another leg's or quantity's name, breaks one of these."""
+    act = actuators.actuator_from_parameters(PARAMS)
+    kt, res, volt = act.torque_constant_Nm_per_A, act.resistance_ohm, act.battery_voltage_V
+    q, v = state(**MIXED)
+    tau, out = evaluate(q, v, stance, gains())
+    currents = [out[f"current_{l}_{k}"] for l in LEGS for k in range(2)]
+    assert out["joule_heat"] == pytest.approx(res * sum(i * i for i in currents), rel=1e-12)
+    assert out["mechanical_power"] == pytest.approx(float(tau @ v), rel=1e-12)
+    assert out["electrical_power"] == pytest.approx(out["joule_heat"] + out["mechanical_power"], rel=1e-12)
+    for l in LEGS:
+        i = leg_indices(MODEL, l)
+        assert out[f"angle_torque_{l}"] == tau[i.v_angle]
+        drdm = float(actuators.extension_rate_per_opening_sx(
+            float(ca.acos((PARAMS.lower_link_length_m**2 - PARAMS.upper_link_length_m**2 - MIXED["chi"][l]**2)
+                          / (2 * PARAMS.upper_link_length_m * MIXED["chi"][l]))), PARAMS))
+        t0, t1 = out[f"motor_torque_{l}_0"], out[f"motor_torque_{l}_1"]
+        assert t0 + t1 == pytest.approx(out[f"angle_torque_{l}"], rel=1e-12, abs=1e-12)
+        assert t0 - t1 == pytest.approx(drdm * out[f"leg_force_{l}"], rel=1e-12, abs=1e-12)
+        m_dot = MIXED["chi_dot"][l] / drdm
+        for k, (torque, speed) in enumerate(((t0, MIXED["theta_dot"][l] + m_dot), (t1, MIXED["theta_dot"][l] - m_dot))):
+            current = out[f"current_{l}_{k}"]
+            assert current == pytest.approx(torque / kt, rel=1e-12, abs=1e-15)
+            assert out[f"duty_{l}_{k}"] == pytest.approx((res * current + kt * speed) / volt, rel=1e-12, abs=1e-15)
+
+
+def test_voltage_joule_heat_is_r_times_the_sum_of_squared_currents():
+    act = actuators.actuator_from_parameters(PARAMS)
+    q, v = state(**MIXED)
+    _, out = evaluate(q, v, LEGS, gains(), "voltage")
+    currents = [out[f"current_{l}_{k}"] for l in LEGS for k in range(2)]
+    assert min(abs(i) for i in currents) > 0.0
+    assert out["joule_heat"] == pytest.approx(act.resistance_ohm * sum(i * i for i in currents), rel=1e-12)
+    # the battery power is then the heat plus the shaft power: it exceeds the heat where the legs do work
+    assert out["electrical_power"] != pytest.approx(out["joule_heat"], rel=1e-3)
+
+
+@pytest.mark.parametrize("scale", [1.0, 3.0])
+def test_the_phase_regularisation_is_phase_eps_metres(scale):
+    """|x| = sqrt(x1^2 + x2^2 + PHASE_EPS^2): at x1 = 0, x2 = s PHASE_EPS the AD term is
+    k_st s / sqrt(s^2 + 1) exactly (1/sqrt 2 of k_st at s = 1), a closed form that a different
+    regularisation (eps doubled, or eps^3 in place of eps^2) misses by 30 % or more."""
+    g = gains(rest={l: 0.17 for l in LEGS})
+    rate = scale * PHASE_EPS * float(g.omega)          # chi' = x2 omega
+    q, v = state({l: 0.17 for l in LEGS}, {l: rate for l in LEGS})
+    _, out = evaluate(q, v, LEGS, g)
+    assert out["phase_x1"] == 0.0
+    assert out["ad_term"] == pytest.approx(g.kst * scale / math.sqrt(scale**2 + 1.0), rel=1e-9)

@@ -3,6 +3,8 @@
 Modes, guards, resets, energy.
 """
 
+import re
+
 import casadi as ca
 import numpy as np
 import pytest
@@ -77,7 +79,8 @@ def test_section_lift_and_project_are_inverse_and_on_the_apex(template):
     lift = ca.Function("lift", [z, ps], [h.section.lift(z, ps)])
     xs = ca.SX.sym("x", h.system.nx)
     project = ca.Function("project", [xs, ps], [h.section.project(xs, ps)])
-    apex = ca.Function("apex", [xs, ps], [h.system.modes["flight"].guard("apex").function(xs, ps)])
+    assert (h.section.mode, h.section.guard) == ("flight", "apex")
+    apex = ca.Function("apex", [xs, ps], [h.system.modes[h.section.mode].guard(h.section.guard).function(xs, ps)])
     rng = np.random.default_rng(3)
     z0 = np.asarray(project(hybrid.pose_state(h, params, 0.03), p)).ravel()
     assert h.section.nz == 8 + 4 * len(h.legs)
@@ -87,6 +90,47 @@ def test_section_lift_and_project_are_inverse_and_on_the_apex(template):
         assert np.allclose(np.asarray(project(x, p)).ravel(), zi, atol=1e-12)
         assert abs(float(apex(x, p))) < 1e-12
         assert np.linalg.norm(x[3:7]) == pytest.approx(1.0, abs=1e-14)
+        assert x[0] == 0.0 and x[1] == 0.0     # lift starts at the origin: a period's end state is its displacement
+
+
+def test_section_coordinates_are_named_and_unitised_for_what_they_move(template):
+    """Each section coordinate's name and unit say which state it is (the reports print them, and
+    robustness perturbs by name): at zero tilt the heading frame is the trunk's, so the lift's
+    Jacobian column of a coordinate has exactly one entry outside the solved vertical velocity,
+    at the named joint or trunk component (1/2 on the quaternion's x or y for a tilt: d q_xyz /
+    d angle = axis / 2)."""
+    h = template
+    params, p = defaults(h)
+    nq = h.pin_model.nq
+    z, ps = ca.SX.sym("z", h.section.nz), ca.SX.sym("p", h.system.np)
+    jac = ca.Function("J", [z, ps], [ca.jacobian(h.section.lift(z, ps), z)])
+    xs = ca.SX.sym("x", h.system.nx)
+    z0 = np.asarray(ca.Function("pr", [xs, ps], [h.section.project(xs, ps)])(hybrid.pose_state(h, params, 0.03), p)).ravel()
+    z0[1:3] = 0.0                                   # zero tilt
+    J = np.asarray(jac(z0, p))
+    trunk = {"z": (2, 1.0, "m"), "tilt_x": (3, 0.5, "rad"), "tilt_y": (4, 0.5, "rad"),
+             "vx_heading": (nq + 0, 1.0, "m/s"), "vy_heading": (nq + 1, 1.0, "m/s"),
+             "wx_heading": (nq + 3, 1.0, "rad/s"), "wy_heading": (nq + 4, 1.0, "rad/s"),
+             "wz_heading": (nq + 5, 1.0, "rad/s")}
+    legs = {"theta_": ("q_angle", 0, "rad"), "r_": ("q_extension", 0, "m"),
+            "theta_dot_": ("v_angle", nq, "rad/s"), "r_dot_": ("v_extension", nq, "m/s")}
+    seen = set()
+    for i, var in enumerate(h.section.coordinates):
+        if var.name in trunk:
+            row, value, unit = trunk[var.name]
+        else:
+            prefix, leg = re.fullmatch(r"(theta_dot_|r_dot_|theta_|r_)(LF|LB|RB|RF)", var.name).groups()
+            field, offset, unit = legs[prefix]
+            row, value = offset + getattr(leg_indices(h.pin_model, leg), field), 1.0
+            assert leg in var.description
+        assert var.unit == unit, var
+        column = J[:, i].copy()
+        column[nq + 2] = 0.0                        # the trunk's vertical velocity, solved from the apex condition
+        expected = np.zeros_like(column)
+        expected[row] = value
+        np.testing.assert_allclose(column, expected, atol=1e-12, err_msg=var.name)
+        seen.add(var.name)
+    assert len(seen) == h.section.nz == 20
 
 
 def test_model_parameters_and_start(template):
