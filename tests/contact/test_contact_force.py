@@ -5,6 +5,7 @@ direction v_hat: lambda_n = m g, lambda_t = -mu m g v_hat (the toe's normal acce
 not depend on the angular acceleration for a toe below the centre of mass).
 """
 import numpy as np
+import pytest
 import pinocchio as pin
 
 from robots.contact import LEAVE, SLIDE, STICK, contact_forces
@@ -119,3 +120,150 @@ def test_a_toe_sliding_by_its_own_law_slides_along_the_given_direction_at_any_sp
     assert r.kind == "unique" and r.labels == (SLIDE,)
     np.testing.assert_allclose(r.lam_n, [3.0 * G0], rtol=1e-13)
     np.testing.assert_allclose(r.lam_t[0], -0.6 * 3.0 * G0 * np.array([0.6, -0.8]), rtol=1e-13)
+
+
+# -- closed forms on abstract contact problems (survivors of the contact mutation run, Dec 24 2026) --
+#
+# One toe whose contact rows (n, t_x, t_y) are the generalised velocities themselves (J = I), so
+# the Delassus matrix G = J M^-1 J^T is M^-1, chosen; no bias and no torque (a_free = 0), and the
+# drift c = (c_n, 0, 0) is the toe's free normal acceleration. Sliding along +x with friction
+# lambda_x = -mu lambda_n, the normal acceleration is sigma_n = (G_nn - mu G_nx) lambda_n + c_n:
+# with G_nx = 0.9 and mu > 1/0.9 its coefficient is negative (Painleve): a toe pulled off the ground
+# (c_n > 0) may leave or slide with lambda_n = c_n / (mu G_nx - G_nn), and a toe pressed into it
+# (c_n < 0) has no consistent state.
+
+PAINLEVE_G = np.array([[1.0, 0.9, 0.0], [0.9, 1.0, 0.0], [0.0, 0.0, 1.0]])
+J_N, J_T = np.eye(3)[:1], np.eye(3)[1:]
+
+
+def _painleve(mu, c_n, v=(0.0, 1.0, 0.0), **kw):
+    return contact_forces(np.linalg.inv(PAINLEVE_G), np.zeros(3), np.zeros(3), J_N, J_T, [c_n], [0.0, 0.0],
+                          np.array(v), mu, **kw)
+
+
+def test_a_toe_sliding_along_x_alone_obeys_the_closed_form():
+    """Sliding purely along x (no y component: a speed computed from one tangential component
+    would call it at rest) with mu = 0.5: lambda_n = 1 / (1 - 0.45), lambda_x = -0.5 lambda_n,
+    a = G lambda; pulled off instead (c_n = +1) it leaves, with every residual exactly 0."""
+    r = _painleve(0.5, -1.0)
+    lam_n = 1.0 / 0.55
+    assert r.kind == "unique" and r.labels == (SLIDE,)
+    np.testing.assert_allclose(r.lam_n, [lam_n], rtol=1e-14)
+    np.testing.assert_allclose(r.lam_t[0], [-0.5 * lam_n, 0.0], rtol=1e-14, atol=1e-15)
+    np.testing.assert_allclose(r.a, PAINLEVE_G @ [lam_n, -0.5 * lam_n, 0.0], rtol=1e-13)
+    np.testing.assert_allclose(r.solutions[0].slip_directions[0], [1.0, 0.0])
+    assert set(r.residuals) == {"normal_complementarity", "negative_force", "penetration", "cone",
+                                "stick_slip", "slide_direction"}
+    assert max(r.residuals.values()) < 1e-14
+    up = _painleve(0.5, 1.0)
+    assert up.kind == "unique" and up.labels == (LEAVE,)
+    np.testing.assert_array_equal(up.lam_n, [0.0])
+    np.testing.assert_allclose(up.a, 0.0, atol=0.0)
+    assert up.residuals == {k: 0.0 for k in r.residuals}   # sigma_n = +1: no penetration
+
+
+def test_painleve_indeterminacy_and_inconsistency_are_named_not_picked():
+    """mu = 2 (mu G_nx = 1.8 > G_nn): pulled off, two motions (leave; slide with lambda_n = 1.25)
+    are both consistent: "non_unique", with both listed; pressed in, none: "inconsistent"."""
+    r = _painleve(2.0, 1.0)
+    assert r.kind == "non_unique" and r.a is None and r.labels is None
+    assert sorted(s.labels for s in r.solutions) == [(LEAVE,), (SLIDE,)]
+    slide = next(s for s in r.solutions if s.labels == (SLIDE,))
+    np.testing.assert_allclose(slide.lam_n, [1.25], rtol=1e-14)
+    np.testing.assert_allclose(slide.lam_t[0], [-2.5, 0.0], rtol=1e-14, atol=1e-15)
+    leave = next(s for s in r.solutions if s.labels == (LEAVE,))
+    np.testing.assert_allclose(leave.a, 0.0, atol=0.0)
+    pressed = _painleve(2.0, -1.0)
+    assert pressed.kind == "inconsistent" and pressed.solutions == []
+
+
+def test_force_residuals_measure_each_violation_of_the_law():
+    """``force_residuals`` as a checker, on states that break the law in known amounts (the
+    Painleve toe, c_n = -1, mu = 0.5): each residual is its closed form."""
+    from robots.contact._core import DelassusProblem, stack_rows
+    from robots.contact.force import ForceSolution, force_residuals
+
+    c = np.array([-1.0, 0.0, 0.0])
+    problem = DelassusProblem(np.linalg.inv(PAINLEVE_G), stack_rows(J_N, J_T), c, np.array([0.5]))
+
+    def residuals(labels, lam, s=(np.nan, np.nan)):
+        lam = np.asarray(lam, dtype=float)
+        sol = ForceSolution(labels=labels, a=np.zeros(3), lam_n=lam[:1], lam_t=lam[None, 1:],
+                            slip_directions=np.array([s]), mu=problem.mu)
+        return force_residuals(problem, sol, c)
+
+    # sticking with lambda = (2, 3, 0): sigma = G lambda + c = (3.7, 4.8, 0); |lambda_t| - mu lambda_n = 2
+    r = residuals((STICK,), [2.0, 3.0, 0.0])
+    assert r["normal_complementarity"] == pytest.approx(2.0 * 3.7, rel=1e-14)
+    assert r["cone"] == pytest.approx(2.0, rel=1e-14)
+    assert r["stick_slip"] == pytest.approx(4.8, rel=1e-14)
+    assert r["negative_force"] == 0.0 and r["penetration"] == 0.0 and r["slide_direction"] == 0.0
+    # pulling (lambda_n = -1) while sliding along +x with no friction: sigma_n = -2
+    r = residuals((SLIDE,), [-1.0, 0.0, 0.0], s=(1.0, 0.0))
+    assert r["negative_force"] == 1.0 and r["penetration"] == pytest.approx(2.0, rel=1e-14)
+    assert r["slide_direction"] == pytest.approx(0.5, rel=1e-14)       # |0 + 0.5 (-1) (1, 0)|
+    assert r["normal_complementarity"] == pytest.approx(2.0, rel=1e-14)
+    # leaving with a tangential force and no normal one: sigma = (-1 + 0.9, 1, 0)
+    r = residuals((LEAVE,), [0.0, 1.0, 0.0])
+    assert r["penetration"] == pytest.approx(0.1, rel=1e-12) and r["normal_complementarity"] == 0.0
+    assert r["cone"] == 1.0
+
+
+@pytest.mark.parametrize("mu", [0.0, 1.0])
+def test_a_pushed_box_with_friction_zero_or_one(mu):
+    """The box of ``test_sticking_box_guards_and_liftoff`` pushed with 20 N: with mu = 1 its
+    sticking force (|lambda_t| = 20 / 1.15 = 17.4 N < m g = 29.4 N) lies in the cone: it sticks;
+    frictionless, it slides with lambda = (m g, 0, 0) and accelerates at F / m."""
+    model, f, q = _box()
+    v = np.zeros(6)
+    t = contact_terms(model, model.createData(), q, v, [f])
+    push = np.array([20.0, 0.0, 0.0, 0.0, 0.0, 0.0])
+    r = contact_forces(t.M, t.h, push, t.J_n, t.J_t, t.drift_n, t.drift_t, v, mu)
+    assert r.kind == "unique"
+    if mu == 1.0:
+        assert r.labels == (STICK,)
+        np.testing.assert_allclose(r.lam_t[0], [-20.0 / (1.0 + 3.0 * 0.05**2 / 0.05), 0.0], atol=1e-12)
+    else:
+        assert r.labels == (SLIDE,)
+        np.testing.assert_allclose(r.lam_t[0], [0.0, 0.0], atol=0.0)
+        assert r.a[0] == pytest.approx(20.0 / 3.0, rel=1e-13)
+    np.testing.assert_allclose(r.lam_n, [3.0 * G0], rtol=1e-13)
+
+
+def test_coincident_toes_share_the_load_by_a_shift_in_the_null_space():
+    """Two toes at one point (identical rows) under a point mass m = 2 kg pushed sideways with
+    F = 0.3 m g, friction 0.1 and 1.0. The minimum-norm sticking forces split evenly and put toe
+    0 outside its cone (0.15 m g > 0.1 x 0.5 m g); shifted within the forces' null space, both toes
+    can stick (e.g. (0.5, 0.05) and (0.5, 0.25) m g). Holding still (a = 0) is one motion, whichever
+    labelling carries it: toe 1 alone, both sticking (redundant), or toe 0 sliding beside a
+    sticking toe 1. Without the shift the both-sticking labelling is lost. The other motion is
+    the grazing leave that identical rows allow: toe 0 slides alone and toe 1 "leaves" at zero
+    normal acceleration, a_x = (F - 0.1 m g) / m. Rigid Coulomb contact does not choose between
+    them, so neither is picked."""
+    m, F = 2.0, 0.3 * 2.0 * G0
+    J = np.vstack([np.eye(3), np.eye(3)])
+    r = contact_forces(m * np.eye(3), np.array([0.0, 0.0, m * G0]), np.array([F, 0.0, 0.0]),
+                       J[[2, 5]], J[[0, 1, 3, 4]], np.zeros(2), np.zeros(4), np.zeros(3), [0.1, 1.0])
+    assert r.kind == "non_unique" and len(r.solutions) == 2
+    still = next(s for s in r.solutions if s.labels == (LEAVE, STICK))
+    np.testing.assert_allclose(still.a, 0.0, atol=1e-12)
+    np.testing.assert_allclose(still.lam_n, [0.0, m * G0], rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(still.lam_t, [[0.0, 0.0], [-F, 0.0]], rtol=1e-12, atol=1e-12)
+    assert set(still.equivalent_labels) == {(LEAVE, STICK), (STICK, STICK), (SLIDE, STICK)}
+    assert still.redundant and not still.continuum
+    glide = next(s for s in r.solutions if s.labels == (SLIDE, LEAVE))
+    np.testing.assert_allclose(glide.a, [(F - 0.1 * m * G0) / m, 0.0, 0.0], rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(glide.lam_n, [m * G0, 0.0], rtol=1e-12)
+
+
+def test_a_toe_with_a_given_direction_beside_a_toe_sliding_by_its_speed():
+    """Two independent toes (G = I): toe 0 at rest slides along its given direction (0, -1), toe
+    1 slides along its velocity (+y); both pressed with c_n = -1, mu = 0.4: lambda_n = 1 each,
+    lambda_t = -0.4 x each direction."""
+    J = np.eye(6)
+    r = contact_forces(np.eye(6), np.zeros(6), np.zeros(6), J[[0, 3]], J[[1, 2, 4, 5]], [-1.0, -1.0],
+                       np.zeros(4), np.array([0.0, 0.0, 0.0, 0.0, 0.0, 0.7]), 0.4,
+                       slide_directions={0: np.array([0.0, -3.0])})
+    assert r.kind == "unique" and r.labels == (SLIDE, SLIDE)
+    np.testing.assert_allclose(r.lam_n, [1.0, 1.0], rtol=1e-14)
+    np.testing.assert_allclose(r.lam_t, [[0.0, 0.4], [0.0, -0.4]], atol=1e-15)
