@@ -313,6 +313,128 @@ def _guard_rate(system: HybridSystem, mode: str, guard: str) -> ca.Function:
     return ca.Function("guard_rate", [x, p], [ca.jtimes(g, x, f)])
 
 
+#: How the spectral constraint's gradient gets the map's second derivatives: "exact" (CasADi
+#: differentiates the CVODES map twice), "fd" (central differences of the variational route's
+#: exact Jacobians) or "auto" (exact up to :data:`EXACT_MAX_STATES` states, fd above).
+SECOND_DERIVATIVES = ("exact", "fd", "auto")
+#: The largest state dimension "auto" gives the exact second derivatives. Above it CasADi's graph
+#: of the CVODES map differentiated twice grows too large to build: for the Minitaur (25 states,
+#: 20 section coordinates and a free gain) it took more than 19 GB of memory in 7 minutes before
+#: the first IPOPT iteration (Dec 24 2026), and compiled vector fields carry derivatives to second
+#: order only (the third that the second derivatives of CVODES' sensitivities need is missing).
+EXACT_MAX_STATES = 8
+#: Central-difference step of the "fd" second derivatives, relative to each variable's scale
+#: (:func:`variable_scale`); the constraint gradient check of the exact route uses the same step.
+FD_SECOND_STEP = 1e-5
+
+
+def resolve_second_derivatives(choice: str, nx: int) -> str:
+    """"exact" or "fd" for ``choice`` ("auto": exact for at most EXACT_MAX_STATES states)."""
+    if choice not in SECOND_DERIVATIVES:
+        raise ValueError(f"second_derivatives = {choice!r}; expected one of {SECOND_DERIVATIVES}")
+    if choice == "auto":
+        return "exact" if nx <= EXACT_MAX_STATES else "fd"
+    return choice
+
+
+class _NumericOrbitMap(ca.Callback):
+    """w = (z, p_f) -> o = (z_next, T, vec X, vec J) from a numeric route (the variational
+    equations, :class:`stability.variational.VariationalMap`): exact values and exact Jacobian J,
+    with the other parameters held at ``p0``. Its own Jacobian (:class:`_NumericOrbitMapJacobian`)
+    is exact in the z_next rows (J and the parameter Jacobian) and central differences of exact
+    values and Jacobians in the others (T, X and J: the map's second derivatives). ``vec`` is
+    column-major, as CasADi's reshape."""
+
+    def __init__(self, vmap, nz: int, nx: int, nseg: int, p0, free, durations0, w_scale, step: float):
+        ca.Callback.__init__(self)
+        self.vmap, self.nz, self.nx, self.nseg = vmap, nz, nx, nseg
+        self.p0, self.free = np.array(p0, float), list(free)
+        self.durations = np.array(durations0, float)
+        self.w_scale, self.step = np.asarray(w_scale, float), float(step)
+        self.nw, self.no = nz + len(self.free), nz + nseg + nx * nseg + nz * nz
+        self.evaluations = {"values": 0, "jacobians": 0}
+        self._jacobian = None
+        self.construct("numeric_orbit_map", {"enable_fd": False})
+
+    def get_n_in(self):
+        return 1
+
+    def get_n_out(self):
+        return 1
+
+    def get_sparsity_in(self, i):
+        return ca.Sparsity.dense(self.nw)
+
+    def get_sparsity_out(self, i):
+        return ca.Sparsity.dense(self.no)
+
+    def outputs(self, w, derivatives: str = "state", durations=None):
+        """(o, the MapValue) at w. The duration guesses stay the start's, as in the exact route's
+        graph: guesses carried from one trial point to the next let the event search land on
+        another crossing, a different map (seen on the hopper: IPOPT then "converged" to kt = 4.79
+        with a spectral radius of 0.54 that the orbit does not have)."""
+        w = np.asarray(w, float).reshape(-1)
+        p = self.p0.copy()
+        p[self.free] = w[self.nz:]
+        value, X = self.vmap.with_events(w[:self.nz], p, self.durations if durations is None else durations,
+                                         derivatives)
+        o = np.concatenate([value.z_next, value.durations, X.reshape(-1, order="F"),
+                            value.jacobian.reshape(-1, order="F")])
+        return o, value
+
+    def eval(self, arg):
+        o, _ = self.outputs(np.array(arg[0]))
+        self.evaluations["values"] += 1
+        return [o]
+
+    def has_jacobian(self):
+        return True
+
+    def get_jacobian(self, name, inames, onames, opts):
+        self._jacobian = _NumericOrbitMapJacobian(self, name, opts)   # kept: CasADi holds a weak reference
+        return self._jacobian
+
+
+class _NumericOrbitMapJacobian(ca.Callback):
+    """d o / d w of :class:`_NumericOrbitMap` (inputs w and the nominal o): central differences
+    with steps ``step * w_scale``, the z_next rows replaced by the exact J and parameter Jacobian."""
+
+    def __init__(self, parent: _NumericOrbitMap, name: str, opts: dict):
+        ca.Callback.__init__(self)
+        self.parent = parent
+        self.construct(name, {**opts, "enable_fd": False})
+
+    def get_n_in(self):
+        return 2
+
+    def get_n_out(self):
+        return 1
+
+    def get_sparsity_in(self, i):
+        return ca.Sparsity.dense(self.parent.nw if i == 0 else self.parent.no)
+
+    def get_sparsity_out(self, i):
+        return ca.Sparsity.dense(self.parent.no, self.parent.nw)
+
+    def eval(self, arg):
+        par = self.parent
+        w = np.array(arg[0], float).reshape(-1)
+        durations = par.durations
+        jac = np.empty((par.no, par.nw))
+        for j in range(par.nw):
+            h = par.step * par.w_scale[j]
+            e = np.zeros(par.nw)
+            e[j] = h
+            plus, _ = par.outputs(w + e, "state", durations)
+            minus, _ = par.outputs(w - e, "state", durations)
+            jac[:, j] = (plus - minus) / (2 * h)
+        _, value = par.outputs(w, "all", durations)
+        jac[:par.nz, :par.nz] = value.jacobian
+        jac[:par.nz, par.nz:] = value.parameter_jacobian[:, par.free]
+        par.evaluations["jacobians"] += 1
+        return [jac]
+
+
 class OrbitNLP:
     """The nonlinear program of the module docstring, built once: CasADi functions of the scaled
     variables y (``decode`` turns y into (z, p)), with every constraint named.
@@ -325,7 +447,9 @@ class OrbitNLP:
     def __init__(self, system: HybridSystem, section: Section, sequence: ModeSequence, p0, z0, durations0,
                  free: Sequence[int], *, rho_max: float, objective: Objective,
                  bounds: Sequence[tuple[float, float]] | None = None, integrator_options: dict | None = None,
-                 spectral_constraint: str = "auto", stein_eps: float = STEIN_EPS):
+                 spectral_constraint: str = "auto", stein_eps: float = STEIN_EPS,
+                 second_derivatives: str = "auto", variational_options: dict | None = None,
+                 fd_step: float = FD_SECOND_STEP):
         if not (isinstance(rho_max, (int, float)) and math.isfinite(rho_max) and rho_max > 0):
             raise ValueError(f"rho_max must be a finite number > 0, got {rho_max!r}")
         self.system, self.section, self.sequence = system, section, sequence
@@ -345,7 +469,18 @@ class OrbitNLP:
         self.n_aux = len(_lower(nz)) + 2 if self.formulation == "stein" else 0
         self.bounds = self._check_bounds(bounds)
         self.z_scale, self.p_scale = variable_scale(self.z0), variable_scale(self.p0[self.free])
-        self.pmap = poincare_map(system, section, sequence, "cvodes", integrator_options)
+        self.second_derivatives = resolve_second_derivatives(second_derivatives, system.nx)
+        if not (isinstance(fd_step, (int, float)) and math.isfinite(fd_step) and fd_step > 0):
+            raise ValueError(f"fd_step must be a finite number > 0, got {fd_step!r}")
+        self.fd_step = float(fd_step)
+        if self.second_derivatives == "exact":
+            self.pmap = poincare_map(system, section, sequence, "cvodes", integrator_options)
+            self.numeric_map = None
+        else:
+            self.pmap = poincare_map(system, section, sequence, "variational", variational_options)
+            self.numeric_map = _NumericOrbitMap(self.pmap, section.nz, system.nx, len(sequence), self.p0,
+                                                self.free, self.durations0,
+                                                np.concatenate([self.z_scale, self.p_scale]), self.fd_step)
 
         self._build(objective)
         self.aux0 = np.zeros(0)
@@ -360,8 +495,16 @@ class OrbitNLP:
         nz = section.nz
         ny = nz + len(self.free) + self.n_aux
         zs, ps = ca.MX.sym("z", nz), ca.MX.sym("p", system.np)
-        z_next, T, X = self.pmap.symbolic(zs, ps, self.durations0)
-        self.map_jacobian = ca.Function("orbit_map", [zs, ps], [z_next, T, X, ca.jacobian(z_next, zs)],
+        if self.numeric_map is None:
+            z_next, T, X = self.pmap.symbolic(zs, ps, self.durations0)
+            J = ca.jacobian(z_next, zs)
+        else:
+            nseg, nx = len(sequence), system.nx
+            o = self.numeric_map(ca.vertcat(zs, ps[self.free]))
+            z_next, T = o[:nz], o[nz:nz + nseg]
+            X = ca.reshape(o[nz + nseg:nz + nseg + nx * nseg], nx, nseg)
+            J = ca.reshape(o[nz + nseg + nx * nseg:], nz, nz)
+        self.map_jacobian = ca.Function("orbit_map", [zs, ps], [z_next, T, X, J],
                                         ["z", "p"], ["z_next", "T", "x_events", "J"])
         y = ca.MX.sym("y", ny)
         z, p = self._decode_symbolic(y)
@@ -716,13 +859,17 @@ def _stein_record(nlp: OrbitNLP, y, J, lam_x, kkt: bool) -> tuple[dict, dict]:
     return record, certificate
 
 
-def constraint_gradient_check(nlp: OrbitNLP, y, *, step: float = 1e-5, integrator: str = "variational",
+def constraint_gradient_check(nlp: OrbitNLP, y, *, step: float = 1e-5, integrator: str | None = None,
                               integrator_options: dict | None = None) -> dict:
-    """The exact gradient of the spectral-radius constraint (Jury's conditions or Stein's
-    residuals; CasADi's second derivatives of the CVODES map) against central differences, step
-    ``step`` in the scaled variables, of the same constraint of the exact Jacobians of another
-    route (``integrator``): max |exact - FD| / max(1, max |FD|)."""
+    """The NLP's gradient of the spectral-radius constraint (Jury's conditions or Stein's
+    residuals) against central differences, step ``step`` in the scaled variables, of the same
+    constraint of the exact Jacobians of another route (``integrator``): max |NLP - FD| / max(1,
+    max |FD|). The other route is by default the one the NLP does not use: the variational
+    equations for the exact second derivatives (CasADi's, through CVODES), CVODES' sensitivities
+    for the "fd" ones (themselves central differences of the variational route's Jacobians)."""
     y = np.asarray(y, dtype=float).reshape(-1)
+    if integrator is None:
+        integrator = "variational" if nlp.second_derivatives == "exact" else "cvodes"
     exact = np.array(nlp.spectral_function(y)[1])
     other = poincare_map(nlp.system, nlp.section, nlp.sequence, integrator, integrator_options)
     durations = np.array(nlp.evaluate(y)[3]).reshape(-1)

@@ -416,3 +416,11 @@ class VariationalMap:
     def with_parameter_jacobian(self, z, p, durations) -> MapValue:
         z_next, T, _, J, Jp = self._run(z, p, durations, "all")
         return MapValue(z_next, T, J, Jp)
+
+    def with_events(self, z, p, durations, derivatives: str = "state") -> tuple[MapValue, np.ndarray]:
+        """One run's map value, the states just before each event (nx, nseg), and its Jacobians:
+        ``derivatives`` "none", "state" (d/dz) or "all" (d/dz and d/dp)."""
+        if derivatives not in ("none", "state", "all"):
+            raise ValueError(f"derivatives = {derivatives!r}; expected 'none', 'state' or 'all'")
+        z_next, T, X, J, Jp = self._run(z, p, durations, derivatives)
+        return MapValue(z_next, T, J, Jp if derivatives == "all" else None), X

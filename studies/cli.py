@@ -372,7 +372,8 @@ def cmd_optimize(args) -> int:
     result, files = job.run_optimize(model, params, args.out, command=" ".join(["tripedal", *sys.argv[1:]]),
                                  free=args.free, rho_max=args.max_spectral_radius, objective=args.objective,
                                  bounds=bounds, state_weight=args.state_weight, returns=args.returns,
-                                 max_iter=args.max_iter, spectral_constraint=args.spectral_constraint, log=log)
+                                 max_iter=args.max_iter, spectral_constraint=args.spectral_constraint,
+                                 second_derivatives=args.second_derivatives, log=log)
     if args.json:
         _print_json(result)
     else:
@@ -657,6 +658,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--spectral-constraint", default="auto", metavar="jury|stein|auto",
                    help="how the spectral radius is bounded: jury (Jury's conditions, 1 or 2 section coordinates), "
                         "stein (Stein's X > 0, any dimension, strict) or auto (default: jury up to 2, stein above)")
+    p.add_argument("--second-derivatives", default="auto", choices=("exact", "fd", "auto"),
+                   help="the map's second derivatives in the spectral constraint's gradient: exact (CasADi through "
+                        "CVODES), fd (central differences of the variational route's exact Jacobians) or auto "
+                        "(default: exact up to 8 states, fd above: the robot)")
     p.add_argument("--state-weight", type=float, default=1.0,
                    help="distance: the weight of the section state's relative change (default 1)")
     p.add_argument("--returns", type=int, default=60,

@@ -125,6 +125,42 @@ def test_the_exact_second_derivatives_agree_with_differences_of_the_other_routes
     np.testing.assert_allclose(coarse["exact"], fine["exact"])
 
 
+def test_second_derivatives_by_differences_of_exact_jacobians_reach_the_same_optimum(hopper_problem):
+    """``second_derivatives="fd"`` (the robot's route: central differences of the variational
+    route's exact Jacobians, the fixed-point rows exact) against the exact CasADi second
+    derivatives: the same optimum to 1e-8 (measured 1e-12 apart), the same binding constraint,
+    and its gradient checked against differences of the CVODES route's Jacobians. A callback
+    whose duration guesses follow the iterates lands on another crossing: kt = 4.79, rho 0.54."""
+    model, params, fp, exact_nlp, exact, _ = hopper_problem
+    p0, free = exact_nlp.p0, exact_nlp.free
+    nlp = OrbitNLP(model.system, model.section, fp.sequence, p0, fp.z, fp.durations, free, rho_max=RHO_MAX,
+                   objective=distance_objective(fp.z, p0, free), bounds=[(0.0, np.inf)], second_derivatives="fd")
+    assert (nlp.second_derivatives, exact_nlp.second_derivatives) == ("fd", "exact")   # auto: exact for 2 states
+    assert nlp.numeric_map is not None and exact_nlp.numeric_map is None
+    # the graph's values and constraint Jacobian agree with the exact route's (the z rows exactly)
+    for dy in (0.0, 0.01, -0.3):
+        y = exact_nlp.y0 + dy
+        jg = [np.array(ca.Function("jg", [n.nlp["x"]], [ca.jacobian(n.nlp["g"], n.nlp["x"])])(y)) for n in (nlp, exact_nlp)]
+        np.testing.assert_allclose(jg[0], jg[1], rtol=1e-6, atol=1e-8)
+        np.testing.assert_allclose(jg[0][0], jg[1][0], rtol=1e-8)   # dP/d(z, kt): exact in both (two integrators: 2e-10 apart)
+    opt = optimize_orbit(nlp)
+    assert opt.status == "Solve_Succeeded" and opt.feasible
+    assert opt.parameters[free] == pytest.approx(exact.parameters[free], rel=1e-8)
+    assert opt.spectral_radius == pytest.approx(RHO_MAX, abs=1e-8)
+    assert opt.binding == exact.binding
+    check = constraint_gradient_check(nlp, opt.y)
+    assert check["route"] == "cvodes" and check["max_rel_err"] < 1e-6           # measured 1.7e-7
+    assert nlp.numeric_map.evaluations["jacobians"] >= 2
+
+
+def test_second_derivative_options_are_checked():
+    from stability.optimize import resolve_second_derivatives
+    assert resolve_second_derivatives("auto", 8) == "exact" and resolve_second_derivatives("auto", 25) == "fd"
+    assert resolve_second_derivatives("exact", 25) == "exact" and resolve_second_derivatives("fd", 2) == "fd"
+    with pytest.raises(ValueError, match="second_derivatives = 'approx'"):
+        resolve_second_derivatives("approx", 2)
+
+
 def test_a_model_objective_plugs_in_and_reaches_the_same_boundary_from_the_stable_side(hopper_problem):
     """Maximising the apex height (an objective of z alone) from kt = 2 (stable): the apex grows
     with kt, so the optimum is the largest kt with |lambda| <= rho_max, the same root."""

@@ -151,7 +151,8 @@ def check_options(model: Model, params: Mapping[str, float], free: Sequence[str]
 def optimize_study(model: Model, params: Mapping[str, float], *, free: Sequence[str], rho_max: float = DEFAULT_RHO_MAX,
                    objective: str = "distance", bounds: Mapping[str, tuple[float, float]] | None = None,
                    state_weight: float = 1.0, returns: int = DEFAULT_RETURNS, max_iter: int = DEFAULT_MAX_ITER,
-                   spectral_constraint: str = "auto", orbit=None, log: Callable[[str], None] | None = None) -> dict:
+                   spectral_constraint: str = "auto", second_derivatives: str = "auto", orbit=None,
+                   log: Callable[[str], None] | None = None) -> dict:
     """The study's result (module docstring). ``orbit``: the start's FixedPoint at ``params``
     instead of solving for one. Raises NoFixedPoint / SimulationError when there is no start orbit."""
     indices, box = check_options(model, params, free, rho_max, objective, bounds, state_weight, returns, max_iter,
@@ -160,16 +161,21 @@ def optimize_study(model: Model, params: Mapping[str, float], *, free: Sequence[
     p0 = model.vector(params)
     options = {"state_weight": state_weight} if objective == "distance" else {}
     goal = objectives_of(model)[objective](model, params, fp, indices, **options)
-    nlp = OrbitNLP(model.system, model.section, fp.sequence, p0, fp.z, fp.durations, indices, rho_max=rho_max,
-                   objective=goal, bounds=box, spectral_constraint=spectral_constraint)
-    opt = optimize_orbit(nlp, max_iter=max_iter, log=log)
     route = {"integrator": model.solve.integrator,
                  "integrator_options": None if model.solve.integrator_options is None
                  else dict(model.solve.integrator_options)}
+    variational = route["integrator_options"] if route["integrator"] == "variational" else None
+    nlp = OrbitNLP(model.system, model.section, fp.sequence, p0, fp.z, fp.durations, indices, rho_max=rho_max,
+                   objective=goal, bounds=box, spectral_constraint=spectral_constraint,
+                   second_derivatives=second_derivatives, variational_options=variational)
+    opt = optimize_orbit(nlp, max_iter=max_iter, log=log)
+    # the gradient is checked on the route the NLP does not use (stability.optimize.constraint_gradient_check)
+    check_route = "variational" if nlp.second_derivatives == "exact" else "cvodes"
     try:
-        gradient = constraint_gradient_check(nlp, opt.y, integrator_options=route["integrator_options"])
+        gradient = constraint_gradient_check(nlp, opt.y, integrator=check_route,
+                                             integrator_options=variational if check_route == "variational" else None)
     except MapError as exc:    # IPOPT stopped where the other route's map fails (an infeasible end)
-        gradient = {"step": None, "route": "variational", "max_rel_err": None, "error": str(exc)}
+        gradient = {"step": None, "route": check_route, "max_rel_err": None, "error": str(exc)}
     check = (verify_optimum(model.system, model.section, opt, fp.sequence, fp.z, rho_max=rho_max, returns=returns,
                             t_max=model.max_period, events_per_return=model.solve.max_events_per_return, **route)
              if opt.feasible else None)
@@ -179,6 +185,8 @@ def optimize_study(model: Model, params: Mapping[str, float], *, free: Sequence[
         "objective": {"name": goal.name, "description": goal.description, "start": opt.objective_start,
                       "optimum": opt.objective},
         "max_spectral_radius": rho_max,
+        "second_derivatives": {"requested": second_derivatives, "used": nlp.second_derivatives,
+                               "description": SECOND_DERIVATIVE_DESCRIPTIONS[nlp.second_derivatives].format(step=nlp.fd_step)},
         "spectral_constraint": {"requested": spectral_constraint, "used": opt.formulation,
                                 "description": SPECTRAL_DESCRIPTIONS[opt.formulation],
                                 "stein_certificate": _certificate(opt.certificate)},
@@ -207,6 +215,12 @@ def optimize_study(model: Model, params: Mapping[str, float], *, free: Sequence[
     }
     return result
 
+
+SECOND_DERIVATIVE_DESCRIPTIONS = {
+    "exact": "CasADi's exact second derivatives of the CVODES map",
+    "fd": ("central differences (step {step:g} of each variable's scale) of the variational route's exact "
+           "Jacobians; the fixed-point rows exact"),
+}
 
 SPECTRAL_DESCRIPTIONS = {
     "jury": "Jury's conditions on J / rho_max (exactly rho <= rho_max, boundary included)",
@@ -331,7 +345,8 @@ def report_markdown(result: dict, command: str | None = None) -> str:
     v = result["verification"]
     md += ["", "## Checks", ""]
     g = result["constraint_gradient_check"]
-    md.append(f"- Gradient of the spectral-radius constraint (CasADi's exact second derivatives of the CVODES map) "
+    how = result.get("second_derivatives", {}).get("description", SECOND_DERIVATIVE_DESCRIPTIONS["exact"])
+    md.append(f"- Gradient of the spectral-radius constraint ({how}) "
               f"vs central differences (step {_number(g['step'])}, scaled variables) of the {g['route']} route's exact "
               f"Jacobians: max rel. error {_number(g['max_rel_err'])}" + (f" ({g['error']})" if g.get("error") else "") + ".")
     if v is None:
