@@ -267,3 +267,28 @@ def test_a_toe_with_a_given_direction_beside_a_toe_sliding_by_its_speed():
     assert r.kind == "unique" and r.labels == (SLIDE, SLIDE)
     np.testing.assert_allclose(r.lam_n, [1.0, 1.0], rtol=1e-14)
     np.testing.assert_allclose(r.lam_t, [[0.0, 0.4], [0.0, -0.4]], atol=1e-15)
+
+
+def test_the_label_vocabulary_is_the_public_one():
+    """The labels are written to trajectory CSVs and JSON reports and read back by name."""
+    from robots.contact._core import LABELS
+    assert (LEAVE, STICK, SLIDE) == LABELS == ("leave", "stick", "slide")
+
+
+@pytest.mark.parametrize("mu, needle", [(-0.1, "friction coefficients"), (np.nan, "friction coefficients"),
+                                        ([0.5, -1.0], "friction coefficients")])
+def test_a_bad_friction_coefficient_is_named(mu, needle):
+    J = np.eye(6)
+    with pytest.raises(ValueError, match=needle):
+        contact_forces(np.eye(6), np.zeros(6), np.zeros(6), J[[0, 3]], J[[1, 2, 4, 5]], [-1.0, -1.0],
+                       np.zeros(4), np.zeros(6), mu)
+
+
+def test_bad_shapes_name_the_expected_ones():
+    J = np.eye(6)
+    with pytest.raises(ValueError, match=r"J_t has shape \(3, 6\); expected \(2k, nv\) = \(4, 6\)"):
+        contact_forces(np.eye(6), np.zeros(6), np.zeros(6), J[[0, 3]], J[[1, 2, 4]], [-1.0, -1.0],
+                       np.zeros(4), np.zeros(6), 0.5)
+    with pytest.raises(ValueError, match="tangential vector of size 3; expected 2k = 4"):
+        contact_forces(np.eye(6), np.zeros(6), np.zeros(6), J[[0, 3]], J[[1, 2, 4, 5]], [-1.0, -1.0],
+                       np.zeros(3), np.zeros(6), 0.5)
