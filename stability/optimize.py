@@ -874,9 +874,16 @@ def constraint_gradient_check(nlp: OrbitNLP, y, *, step: float = 1e-5, integrato
     other = poincare_map(nlp.system, nlp.section, nlp.sequence, integrator, integrator_options)
     durations = np.array(nlp.evaluate(y)[3]).reshape(-1)
 
+    n_map = nlp.section.nz + len(nlp.free)
+    jacobians: dict = {}
+
     def jury_at(yy):
-        z, p = nlp.decode(yy)
-        return np.array(nlp.spectral_of_jacobian(other.with_jacobian(z, p, durations).jacobian, yy)).reshape(-1)
+        # the map's Jacobian depends on (z, p_f) only: Stein's entries move the expression, not J
+        key = yy[:n_map].tobytes()
+        if key not in jacobians:
+            z, p = nlp.decode(yy)
+            jacobians[key] = other.with_jacobian(z, p, durations).jacobian
+        return np.array(nlp.spectral_of_jacobian(jacobians[key], yy)).reshape(-1)
 
     fd = np.empty_like(exact)
     for j in range(y.size):
