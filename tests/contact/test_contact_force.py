@@ -292,3 +292,20 @@ def test_bad_shapes_name_the_expected_ones():
     with pytest.raises(ValueError, match="tangential vector of size 3; expected 2k = 4"):
         contact_forces(np.eye(6), np.zeros(6), np.zeros(6), J[[0, 3]], J[[1, 2, 4, 5]], [-1.0, -1.0],
                        np.zeros(3), np.zeros(6), 0.5)
+
+
+def test_at_painleves_critical_friction_sliding_admits_a_continuum_of_forces():
+    """G_nx = 0.5, mu = 2: sigma_n = (1 - mu G_nx) lambda_n + c_n has a zero coefficient exactly.
+    Pulled off (c_n = 0), sliding holds with any lambda_n >= 0, a continuum of motions beside the
+    leave: named, not picked. Pressed in (c_n = -1), no lambda_n meets it: inconsistent."""
+    G = np.array([[1.0, 0.5, 0.0], [0.5, 1.0, 0.0], [0.0, 0.0, 1.0]])
+
+    def solve(c_n):
+        return contact_forces(np.linalg.inv(G), np.zeros(3), np.zeros(3), J_N, J_T, [c_n], [0.0, 0.0],
+                              np.array([0.0, 1.0, 0.0]), 2.0)
+
+    r = solve(0.0)
+    assert r.kind == "non_unique" and r.a is None
+    assert any(s.continuum for s in r.solutions)
+    assert all(np.all(np.isfinite(s.lam_n)) for s in r.solutions)
+    assert solve(-1.0).kind == "inconsistent"
