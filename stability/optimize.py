@@ -74,7 +74,11 @@ own sensitivities, the rootfinders' implicit derivatives again): exact, not fini
 :func:`constraint_gradient_check` compares them with central differences of the exact
 Jacobians of the *other* route (the variational equations, :mod:`stability.variational`). IPOPT
 uses its limited-memory (L-BFGS) approximation of the Lagrangian's Hessian, so no third
-derivatives are needed.
+derivatives are needed. That is ``second_derivatives="exact"``; with ``"fd"`` (what ``"auto"``
+takes above :data:`EXACT_MAX_STATES` states: the robot, whose twice-differentiated CVODES graph
+cannot be built) the map, J and dP/dp come from the variational route (exact), and only dJ and
+the durations' and event states' derivatives are central differences of exact values and
+Jacobians (:class:`_NumericOrbitMap`); the gradient check then uses the CVODES route's Jacobians.
 
 **The mode sequence is held** at the starting orbit's: the map is evaluated along it, and the
 duration and transversality constraints keep it what the flow does; when one of them binds, the
