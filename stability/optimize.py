@@ -353,7 +353,7 @@ class _NumericOrbitMap(ca.Callback):
         ca.Callback.__init__(self)
         self.vmap, self.nz, self.nx, self.nseg = vmap, nz, nx, nseg
         self.p0, self.free = np.array(p0, float), list(free)
-        self.durations = np.array(durations0, float)
+        self.durations0 = np.array(durations0, float)
         self.w_scale, self.step = np.asarray(w_scale, float), float(step)
         self.nw, self.no = nz + len(self.free), nz + nseg + nx * nseg + nz * nz
         self.evaluations = {"values": 0, "jacobians": 0}
@@ -372,7 +372,7 @@ class _NumericOrbitMap(ca.Callback):
     def get_sparsity_out(self, i):
         return ca.Sparsity.dense(self.no)
 
-    def outputs(self, w, derivatives: str = "state", durations=None):
+    def outputs(self, w, derivatives: str = "state"):
         """(o, the MapValue) at w. The duration guesses stay the start's, as in the exact route's
         graph: guesses carried from one trial point to the next let the event search land on
         another crossing, a different map (seen on the hopper: IPOPT then "converged" to kt = 4.79
@@ -380,8 +380,7 @@ class _NumericOrbitMap(ca.Callback):
         w = np.asarray(w, float).reshape(-1)
         p = self.p0.copy()
         p[self.free] = w[self.nz:]
-        value, X = self.vmap.with_events(w[:self.nz], p, self.durations if durations is None else durations,
-                                         derivatives)
+        value, X = self.vmap.with_events(w[:self.nz], p, self.durations0, derivatives)
         o = np.concatenate([value.z_next, value.durations, X.reshape(-1, order="F"),
                             value.jacobian.reshape(-1, order="F")])
         return o, value
@@ -423,16 +422,15 @@ class _NumericOrbitMapJacobian(ca.Callback):
     def eval(self, arg):
         par = self.parent
         w = np.array(arg[0], float).reshape(-1)
-        durations = par.durations
         jac = np.empty((par.no, par.nw))
         for j in range(par.nw):
             h = par.step * par.w_scale[j]
             e = np.zeros(par.nw)
             e[j] = h
-            plus, _ = par.outputs(w + e, "state", durations)
-            minus, _ = par.outputs(w - e, "state", durations)
+            plus, _ = par.outputs(w + e)
+            minus, _ = par.outputs(w - e)
             jac[:, j] = (plus - minus) / (2 * h)
-        _, value = par.outputs(w, "all", durations)
+        _, value = par.outputs(w, "all")
         jac[:par.nz, :par.nz] = value.jacobian
         jac[:par.nz, par.nz:] = value.parameter_jacobian[:, par.free]
         par.evaluations["jacobians"] += 1
