@@ -11,6 +11,7 @@ by IPOPT through CasADi's ``nlpsol``:
                 or  s^2 X - A^T X A = m^2 I, ...     Stein's (any nz), A = J / rho_max: spectral radius < rho_max
                 T_i(z, p) >= 0                   no segment of the mode sequence shrinks away
                 s_i dg_i/dt (x_i^-) >= 0         no event grazes its guard
+                s_ih h(x_i^-) >= 0               no other guard h of segment i's mode has fired
                 lo <= p_f <= hi
 
 **The spectral-radius constraint** (J = dP/dz, the exact map Jacobian). The eigenvalues' moduli
@@ -83,13 +84,19 @@ Jacobians (:class:`_NumericOrbitMap`); the gradient check then uses the CVODES r
 **The mode sequence is held** at the starting orbit's: the map is evaluated along it, and the
 duration and transversality constraints keep it what the flow does; when one of them binds, the
 optimum sits where the sequence would change and the result names that constraint. A guard
-*outside* the sequence firing first is not a constraint here; :func:`verify_optimum` finds it by
-simulating from the optimum.
+*outside* the sequence that would fire first is seen by the **unfired** constraints
+(:func:`other_guards`): every other guard h of segment i's mode that is on its unfired side at
+the start's segment end stays there, s_ih h(x_i^-) / |h_0| >= 0 (s_ih = +1 for a falling guard,
+-1 for a rising one); when one binds, the sequence would change there by h firing first (a toe
+lifting off by extension instead of force, a trunk touching the ground), and the result names it
+``unfired[mode[guard]: h]``. Checked at the segment's end only: a guard that crosses and comes
+back within the segment is not seen, and :func:`verify_optimum` finds it by simulating from the
+optimum. ``unfired_constraints=False`` leaves them out.
 
 **Scaling.** IPOPT sees y in units of each variable's starting magnitude: z = z0 + s_z u,
 p_f = p0_f + s_p v, s = |start value| (1 in the variable's own unit where the start is 0); the
-fixed-point residual is scaled by s_z, the durations and guard rates by their starting values,
-the objective by its starting gradient's largest entry in y (1 where that is 0).
+fixed-point residual is scaled by s_z, the durations, guard rates and unfired guards by their
+starting values, the objective by its starting gradient's largest entry in y (1 where that is 0).
 
 The objective is any scalar CasADi expression of (z, p) (:class:`Objective`); this module
 offers :func:`distance_objective`, the nearest orbit to the start in the scaled norm above.
@@ -115,10 +122,11 @@ from .floquet import floquet_multipliers, max_modulus
 from .orbit import NoFixedPoint, section_points
 from .poincare import poincare_map, quiet_casadi
 from .simulate import SimulationError
-from .system import HybridSystem, ModeSequence, Section, as_vector
+from .system import FALLING, RISING, HybridSystem, ModeSequence, Section, as_vector
 
 __all__ = ["SPECTRAL_CONSTRAINTS", "STEIN_EPS", "Objective", "Optimum", "OrbitNLP", "constraint_gradient_check",
-           "distance_objective", "jury_conditions", "nearest_the_circle", "optimize_orbit", "spectral_formulation",
+           "distance_objective", "jury_conditions", "nearest_the_circle", "optimize_orbit", "other_guards",
+           "spectral_formulation",
            "stein_residuals", "stein_start", "variable_scale", "verify_optimum"]
 
 #: A scaled inequality below this counts as active at the optimum (or, negative, as violated); so
@@ -133,6 +141,9 @@ NEAR_TOL = 0.05
 RHO_SLACK = 1e-7
 #: The largest scaled fixed-point residual |P(z) - z| / s_z of a feasible optimum.
 FEASIBILITY_TOL = 1e-8
+#: A guard value within this of zero at the start's segment end says nothing about the guard's
+#: side, so it gets no "unfired" constraint (:func:`other_guards`).
+UNFIRED_MIN = 1e-12
 
 
 @dataclass(frozen=True)
@@ -309,6 +320,38 @@ def nearest_the_circle(J, rel: float = NEAREST_REL) -> str:
     return " and ".join(parts)
 
 
+def _unfired_side(guard, value: float) -> float:
+    """+1 or -1: the sign of ``guard``'s values on its unfired side (before a crossing in its
+    direction: positive for a falling guard, negative for a rising one, the sign it has for one
+    that fires either way), or 0 where ``value`` does not tell (on the fired side, or within
+    :data:`UNFIRED_MIN` of zero)."""
+    if abs(value) <= UNFIRED_MIN:
+        return 0.0
+    side = {FALLING: 1.0, RISING: -1.0}.get(guard.direction, math.copysign(1.0, value))
+    return side if side * value > 0 else 0.0
+
+
+def other_guards(system: HybridSystem, sequence: ModeSequence, x_events, p) -> list[tuple[int, str, float, float]]:
+    """The guards that must stay unfired for the sequence to be what the flow does: for segment i
+    (mode m, ended by guard g), every other guard h of m that is on its unfired side at the
+    segment's end (``x_events[:, i]``) at parameters p. Returns (i, h's name, its side, its value
+    there); a guard on its fired side there (crossed before the segment began and not re-armed,
+    like the apex guard after the apex) or within UNFIRED_MIN of zero is left out."""
+    X = np.asarray(x_events, float)
+    xs, ps = system.symbols()
+    out = []
+    for i, tr in enumerate(sequence):
+        mode = system.modes[tr.mode]
+        for h in mode.guards:
+            if tr.guard == h.name or tr.guard.startswith(h.name + " "):
+                continue
+            value = float(ca.Function("h", [xs, ps], [h.function(xs, ps)])(X[:, i], p))
+            side = _unfired_side(h, value)
+            if side:
+                out.append((i, h.name, side, value))
+    return out
+
+
 def _guard_rate(system: HybridSystem, mode: str, guard: str) -> ca.Function:
     """dg/dt = grad g(x) . f(x, p) just before the event, for one transition."""
     x, p = system.symbols()
@@ -451,7 +494,7 @@ class OrbitNLP:
                  bounds: Sequence[tuple[float, float]] | None = None, integrator_options: dict | None = None,
                  spectral_constraint: str = "auto", stein_eps: float = STEIN_EPS,
                  second_derivatives: str = "auto", variational_options: dict | None = None,
-                 fd_step: float = FD_SECOND_STEP):
+                 fd_step: float = FD_SECOND_STEP, unfired_constraints: bool = True):
         if not (isinstance(rho_max, (int, float)) and math.isfinite(rho_max) and rho_max > 0):
             raise ValueError(f"rho_max must be a finite number > 0, got {rho_max!r}")
         self.system, self.section, self.sequence = system, section, sequence
@@ -475,6 +518,7 @@ class OrbitNLP:
         if not (isinstance(fd_step, (int, float)) and math.isfinite(fd_step) and fd_step > 0):
             raise ValueError(f"fd_step must be a finite number > 0, got {fd_step!r}")
         self.fd_step = float(fd_step)
+        self.unfired_constraints = bool(unfired_constraints)
         if self.second_derivatives == "exact":
             self.pmap = poincare_map(system, section, sequence, "cvodes", integrator_options)
             self.numeric_map = None
@@ -492,7 +536,7 @@ class OrbitNLP:
 
     def _build(self, objective: Objective):
         """The CasADi graph: the map and its exact Jacobian of the decoded y, the scaled constraints
-        (fixed point, Jury, durations, guard rates) and the scaled objective."""
+        (fixed point, spectral, durations, guard rates, unfired guards) and the scaled objective."""
         system, section, sequence = self.system, self.section, self.sequence
         nz = section.nz
         ny = nz + len(self.free) + self.n_aux
@@ -513,14 +557,22 @@ class OrbitNLP:
         z_next, T, X, J = self.map_jacobian(z, p)
         rates = ca.vertcat(*[_guard_rate(system, tr.mode, tr.guard)(X[:, i], p)
                              for i, tr in enumerate(sequence)])
-        T0, rate0 = (np.array(v).reshape(-1) for v in ca.Function("raw", [y], [T, rates])(np.zeros(ny)))
+        T0, rate0, X0 = (np.array(v) for v in ca.Function("raw", [y], [T, rates, X])(np.zeros(ny)))
+        T0, rate0 = T0.reshape(-1), rate0.reshape(-1)
         self.duration_scale = np.where(T0 > 0, T0, 1.0)
         self.rate_scale = np.where(rate0 != 0, rate0, 1.0)   # signed: each scaled rate starts at +1
+        # every other guard of each segment's mode stays on its unfired side at the segment's end,
+        # scaled by its start value (so each starts at +1)
+        self.unfired = other_guards(system, sequence, X0, self.p0) if self.unfired_constraints else []
+        xs_, ps_ = system.symbols()
+        unfired = [ca.Function("h", [xs_, ps_], [system.modes[sequence.transitions[i].mode].guard(h).function(xs_, ps_)])(
+                   X[:, i], p) * (side / abs(h0)) for i, h, side, h0 in self.unfired]
         Js = ca.MX.sym("J", nz, nz)
         spectral = self._spectral_expression(Js, y)
         self.spectral_of_jacobian = ca.Function("spectral", [Js, y], [spectral])   # J of any route
         spectral = self.spectral_of_jacobian(J, y)
-        g = ca.vertcat((z_next - z) / self.z_scale, spectral, T / self.duration_scale, rates / self.rate_scale)
+        g = ca.vertcat((z_next - z) / self.z_scale, spectral, T / self.duration_scale, rates / self.rate_scale,
+                       *unfired)
         f = objective.expression(z, p)
         # IPOPT minimises objective / objective_scale, the starting gradient's largest entry in y (1
         # where it is 0, as for the distance at its own start): a slope of 0.02 m per unit of y must
@@ -535,7 +587,9 @@ class OrbitNLP:
                           if stein else jury_names(nz))
         self.constraint_names = ([f"fixed_point[{n}]" for n in section.coordinate_names] + spectral_names
                                  + [f"positive_duration[{tr.mode}[{tr.guard}]]" for tr in sequence.transitions]
-                                 + [f"transversal[{tr.mode}[{tr.guard}]]" for tr in sequence.transitions])
+                                 + [f"transversal[{tr.mode}[{tr.guard}]]" for tr in sequence.transitions]
+                                 + [f"unfired[{sequence.transitions[i].mode}[{sequence.transitions[i].guard}]: {h}]"
+                                    for i, h, _, _ in self.unfired])
         #: per constraint: an equality (= 0) or an inequality (>= 0)
         self.equality = np.concatenate([np.ones(nz, bool), [False], np.full(self.n_spectral - 1, stein),
                                         np.zeros(g.shape[0] - nz - self.n_spectral, bool)])
@@ -798,43 +852,67 @@ def optimize_orbit(nlp: OrbitNLP, *, max_iter: int = 200, tol: float = 1e-10,
                        f"{nearest_the_circle(J.reshape(nz, nz))}]")
     elif nz == 1:   # one multiplier: say which side of the circle it is on
         names_g[nz] = f"spectral_radius[the multiplier at {'+' if J.reshape(-1)[0] >= 0 else '-'}rho_max]"
-    constraints, violated, active, near = [], [], [], []
     kkt = bool(stats.get("success", False))   # multipliers mean something only at IPOPT's solution
-    for k, name in enumerate(names_g):
-        equality = bool(nlp.equality[k])
-        bad = abs(g[k]) > FEASIBILITY_TOL if equality else g[k] < -ACTIVE_TOL
-        # active: at its limit, or (at a solution) with a multiplier above its slack: IPOPT's
-        # complementarity lam g ~ mu leaves an active constraint a slack of mu / lam, 1e-6 when
-        # the objective is flat
-        on = (not equality) and not bad and (g[k] <= ACTIVE_TOL or (kkt and abs(lam_g[k]) > g[k]))
-        close = (not equality) and not bad and not on and g[k] <= NEAR_TOL
-        constraints.append({"name": name, "kind": "equality" if equality else "inequality >= 0",
-                            "value": float(g[k]), "multiplier": float(-lam_g[k] * nlp.objective_scale), "active": bool(on),
-                            "violated": bool(bad), "near": bool(close)})
-        (violated if bad else active if on else near if close else []).append(name)
+    constraints, violated, active, near = constraint_records(names_g, nlp.equality, g, lam_g, nlp.objective_scale, kkt)
     certificate = {}
     if stein:
         record, certificate = _stein_record(nlp, y, J, lam_x, kkt)
         constraints.append(record)
-    bound_records = []
-    for k, (name, i, (lo, hi)) in enumerate(zip(names, nlp.free, nlp.bounds)):
-        v = float(p[i])
-        side = ("lower" if math.isfinite(lo) and v - lo <= ACTIVE_TOL * nlp.p_scale[k] else
-                "upper" if math.isfinite(hi) and hi - v <= ACTIVE_TOL * nlp.p_scale[k] else "")
-        bound_records.append({"name": name, "lo": lo, "hi": hi, "value": v, "active": side,
-                              "multiplier": float(abs(lam_x[nz + k]) * nlp.objective_scale)})
-        if side:
-            active.append(f"bound[{name} {'>=' if side == 'lower' else '<='} {lo if side == 'lower' else hi:g}]")
+    bound_records, bound_active = bound_records_of(names, [p[i] for i in nlp.free], nlp.bounds, nlp.p_scale,
+                                                   lam_x[nz:nz + len(nlp.free)], nlp.objective_scale)
+    active += bound_active
     feasible = not violated
-    cost = {"wall_s": wall, "map_seconds": map_seconds, "map_evaluation_equivalents": wall / map_seconds,
-            "iterations": int(stats.get("iter_count", len(history))),
-            "evaluations": {k[len("n_call_"):]: int(v) for k, v in stats.items() if k.startswith("n_call_nlp")}}
+    cost = _cost(stats, wall, map_seconds, len(history))
     return Optimum(str(stats.get("return_status", "")), feasible, z, p, list(nlp.free),
                    T, J.reshape(nz, nz), max_modulus(floquet_multipliers(J.reshape(nz, nz))),
                    float(np.abs(z_next - z).max()), f, f_start,
                    max_modulus(floquet_multipliers(J0)), constraints, bound_records,
                    active if feasible else violated + active,
                    near, history, cost, nlp.formulation, certificate, y)
+
+
+def constraint_records(names: Sequence[str], equality, g, lam_g, objective_scale: float,
+                       kkt: bool) -> tuple[list[dict], list[str], list[str], list[str]]:
+    """Per constraint at IPOPT's last point (scaled values ``g``, multipliers ``lam_g``): a record
+    (name, kind, value, multiplier in the objective's units, active / near / violated), and the
+    names of the violated, active and near ones. ``kkt``: the point is IPOPT's solution, where
+    the multipliers mean something."""
+    constraints, violated, active, near = [], [], [], []
+    for k, name in enumerate(names):
+        eq = bool(equality[k])
+        bad = abs(g[k]) > FEASIBILITY_TOL if eq else g[k] < -ACTIVE_TOL
+        # active: at its limit, or (at a solution) with a multiplier above its slack: IPOPT's
+        # complementarity lam g ~ mu leaves an active constraint a slack of mu / lam, 1e-6 when
+        # the objective is flat
+        on = (not eq) and not bad and (g[k] <= ACTIVE_TOL or (kkt and abs(lam_g[k]) > g[k]))
+        close = (not eq) and not bad and not on and g[k] <= NEAR_TOL
+        constraints.append({"name": name, "kind": "equality" if eq else "inequality >= 0",
+                            "value": float(g[k]), "multiplier": float(-lam_g[k] * objective_scale), "active": bool(on),
+                            "violated": bool(bad), "near": bool(close)})
+        (violated if bad else active if on else near if close else []).append(name)
+    return constraints, violated, active, near
+
+
+def bound_records_of(names: Sequence[str], values, bounds, scales, lam_x, objective_scale: float
+                     ) -> tuple[list[dict], list[str]]:
+    """Per free parameter: its bounds, value, which bound is active (within ACTIVE_TOL of its
+    scale) and its multiplier; and the active bounds' names."""
+    records, active = [], []
+    for k, (name, (lo, hi)) in enumerate(zip(names, bounds)):
+        v = float(values[k])
+        side = ("lower" if math.isfinite(lo) and v - lo <= ACTIVE_TOL * scales[k] else
+                "upper" if math.isfinite(hi) and hi - v <= ACTIVE_TOL * scales[k] else "")
+        records.append({"name": name, "lo": lo, "hi": hi, "value": v, "active": side,
+                        "multiplier": float(abs(lam_x[k]) * objective_scale)})
+        if side:
+            active.append(f"bound[{name} {'>=' if side == 'lower' else '<='} {lo if side == 'lower' else hi:g}]")
+    return records, active
+
+
+def _cost(stats: dict, wall: float, map_seconds: float, iterations: int) -> dict:
+    return {"wall_s": wall, "map_seconds": map_seconds, "map_evaluation_equivalents": wall / map_seconds,
+            "iterations": int(stats.get("iter_count", iterations)),
+            "evaluations": {k[len("n_call_"):]: int(v) for k, v in stats.items() if k.startswith("n_call_nlp")}}
 
 
 def _stein_record(nlp: OrbitNLP, y, J, lam_x, kkt: bool) -> tuple[dict, dict]:

@@ -362,18 +362,22 @@ def cmd_optimize(args) -> int:
         bounds = job.parse_bounds(args.bound)
         job.check_options(model, params, args.free, args.max_spectral_radius, args.objective, bounds,
                       args.state_weight, args.returns, args.max_iter, args.spectral_constraint)
+        formulation = job.resolve_formulation(args.nlp, model.system.nx, args.spectral_constraint,
+                                              args.second_derivatives)
     except ValueError as exc:
         if isinstance(exc, ParameterError):
             raise
         raise UsageError(str(exc)) from None
-    print(f"tripedal: {model.name}: the start orbit ({model.solve.description}), then IPOPT over the section state "
-          f"and {', '.join(args.free)} (one line per iteration), then the checks", file=sys.stderr)
+    over = (f"{', '.join(args.free)} (the reduced NLP: Newton's orbit at each trial point)" if formulation == "reduced"
+            else f"the section state and {', '.join(args.free)}")
+    print(f"tripedal: {model.name}: the start orbit ({model.solve.description}), then IPOPT over {over} "
+          f"(one line per iteration), then the checks", file=sys.stderr)
     log = None if args.quiet else (lambda line: print(f"tripedal: optimize: {line}", file=sys.stderr, flush=True))
     result, files = job.run_optimize(model, params, args.out, command=" ".join(["tripedal", *sys.argv[1:]]),
                                  free=args.free, rho_max=args.max_spectral_radius, objective=args.objective,
                                  bounds=bounds, state_weight=args.state_weight, returns=args.returns,
                                  max_iter=args.max_iter, spectral_constraint=args.spectral_constraint,
-                                 second_derivatives=args.second_derivatives, log=log)
+                                 second_derivatives=args.second_derivatives, formulation=args.nlp, log=log)
     if args.json:
         _print_json(result)
     else:
@@ -662,6 +666,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="the map's second derivatives in the spectral constraint's gradient: exact (CasADi through "
                         "CVODES), fd (central differences of the variational route's exact Jacobians) or auto "
                         "(default: exact up to 8 states, fd above: the robot)")
+    p.add_argument("--nlp", default="auto", choices=("full", "reduced", "auto"),
+                   help="full (the section state and the free parameters, the fixed point an equality), reduced (the "
+                        "free parameters only, each trial point's orbit by Newton along the held sequence) or auto "
+                        "(default: full up to 8 states, reduced above: the robot)")
     p.add_argument("--state-weight", type=float, default=1.0,
                    help="distance: the weight of the section state's relative change (default 1)")
     p.add_argument("--returns", type=int, default=60,

@@ -318,10 +318,10 @@ def sensor_ball():
     return system, section, p, fp
 
 
-def _solve_sensor(sensor_ball, rho_max):
+def _solve_sensor(sensor_ball, rho_max, unfired=True):
     system, section, p, fp = sensor_ball
     nlp = OrbitNLP(system, section, fp.sequence, p, fp.z, fp.durations, [2], rho_max=rho_max,
-                   objective=distance_objective(fp.z, p, [2]))
+                   objective=distance_objective(fp.z, p, [2]), unfired_constraints=unfired)
     return optimize_orbit(nlp, max_iter=60)
 
 
@@ -339,8 +339,11 @@ def test_a_solve_that_would_change_the_sequence_names_the_sequence_constraints(s
     """rho <= 0.3 is below the branch's infimum kappa^2 e = 0.32, reached where the apex grazes
     the sensor (b_c = (1 - e) sqrt(2 g H)): past it the sequence would lose its sensor event. IPOPT
     ends there infeasible, and the sensor's transversality and the last segment's duration are
-    the constraints named (active or near their limits), the impact's are not."""
-    opt = _solve_sensor(sensor_ball, 0.3)
+    the constraints named (active or near their limits), the impact's are not. (Without the
+    unfired-side constraints: the apex guard's at the sensor, v >= 0, is this toy's sensor
+    transversality again, and with it IPOPT's restoration stalls at another point after 60
+    iterations, 0.07 from the limits, outside NEAR_TOL. Where an infeasible run stops is IPOPT's.)"""
+    opt = _solve_sensor(sensor_ball, 0.3, unfired=False)
     b_c = (1 - E) * np.sqrt(2 * G * H)
     assert not opt.feasible and "spectral_radius[the multiplier at +rho_max]" in opt.binding
     assert opt.parameters[2] == pytest.approx(b_c, abs=1e-2)
@@ -349,3 +352,32 @@ def test_a_solve_that_would_change_the_sequence_names_the_sequence_constraints(s
     assert not any(n.startswith(("transversal[air[impact]", "positive_duration[air[impact]"))
                    for n in opt.binding + opt.near_active)
     assert opt.spectral_radius > 0.3
+
+
+def test_a_guard_outside_the_held_sequence_bounds_the_optimum_where_it_would_fire_first(sensor_ball):
+    """On impact -> apex (apex below the sensor H), maximising the apex height over the kick b
+    pushes the apex up to H, where the sensor would fire first and the sequence would change:
+    b_c = (1 - e) sqrt(2 g H), apex H (closed form). The sensor is outside the held sequence, so
+    only its unfired-side constraint at the apex segment's end stops IPOPT there; without it
+    IPOPT runs to b's bound along a map that the flow does not take."""
+    system, section, _, _ = sensor_ball
+    p = np.array([G, E, 1.2, H, KAPPA])
+    fp = fixed_point(system, section, p, [0.3], t_max=5.0, check=False)
+    assert str(fp.sequence) == "air[impact] -> air[apex]"
+    height = Objective("height", "minus the apex height (m)", lambda z, p: -z[0])
+    b_c = (1 - E) * np.sqrt(2 * G * H)
+    results = {}
+    for unfired in (True, False):
+        nlp = OrbitNLP(system, section, fp.sequence, p, fp.z, fp.durations, [2], rho_max=0.9, objective=height,
+                       bounds=[(0.0, 3.0)], unfired_constraints=unfired)
+        results[unfired] = (nlp, optimize_orbit(nlp, max_iter=100))
+    nlp, opt = results[True]
+    # the sensor's side at both segment ends (negative below H), the impact's at the apex (h > 0);
+    # the apex guard after the apex and the impact guard at the impact are on their fired sides
+    assert [n for n in nlp.constraint_names if n.startswith("unfired")] == [
+        "unfired[air[impact]: sensor]", "unfired[air[apex]: impact]", "unfired[air[apex]: sensor]"]
+    assert opt.feasible and opt.parameters[2] == pytest.approx(b_c, rel=1e-8)
+    assert opt.z[0] == pytest.approx(H, rel=1e-8)
+    assert opt.binding == ["unfired[air[apex]: sensor]"]
+    _, blind = results[False]
+    assert blind.binding == ["bound[b <= 3]"] and blind.z[0] > H

@@ -34,6 +34,7 @@ import numpy as np
 from robots.model import Model, ParameterError
 from stability.map_value import MapError
 from stability.optimize import (
+    EXACT_MAX_STATES,
     RHO_SLACK,
     SPECTRAL_CONSTRAINTS,
     OrbitNLP,
@@ -42,6 +43,7 @@ from stability.optimize import (
     optimize_orbit,
     verify_optimum,
 )
+from stability.reduced import ReducedOrbitNLP, optimize_reduced, reduced_gradient_check
 from studies.jobs.orbit import find_orbit
 from studies.store import write_json, write_text
 
@@ -81,6 +83,28 @@ def parse_bounds(items: Sequence[str] | None) -> dict[str, tuple[float, float]]:
             raise ValueError(f"--bound {item!r}: expected LO < HI, got {lo_v} and {hi_v}")
         out[name.strip()] = (lo_v, hi_v)
     return out
+
+
+#: --nlp: the full NLP over (z, p_f) (stability.optimize), the reduced one over p_f with Newton's
+#: orbit at each trial point (stability.reduced), or auto: full up to EXACT_MAX_STATES states,
+#: reduced above (the robot, where the full NLP did not converge)
+FORMULATIONS = ("full", "reduced", "auto")
+
+
+def resolve_formulation(choice: str, nx: int, spectral_constraint: str = "auto",
+                        second_derivatives: str = "auto") -> str:
+    """"full" or "reduced" for ``--nlp choice``; ValueError naming a bad choice or a full-NLP
+    option given with the reduced one."""
+    if choice not in FORMULATIONS:
+        raise ValueError(f"--nlp {choice!r}: expected one of {', '.join(FORMULATIONS)}")
+    used = ("full" if nx <= EXACT_MAX_STATES else "reduced") if choice == "auto" else choice
+    if used == "reduced" and spectral_constraint != "auto":
+        raise ValueError(f"--spectral-constraint {spectral_constraint}: the reduced NLP bounds the spectral radius "
+                         f"itself; Jury's and Stein's are the full NLP's (--nlp full)")
+    if used == "reduced" and second_derivatives == "exact":
+        raise ValueError("--second-derivatives exact: the reduced NLP differentiates exact orbits' values by "
+                         "central differences; exact second derivatives are the full NLP's (--nlp full)")
+    return used
 
 
 def check_spectral_constraint(choice: str) -> str:
@@ -151,12 +175,13 @@ def check_options(model: Model, params: Mapping[str, float], free: Sequence[str]
 def optimize_study(model: Model, params: Mapping[str, float], *, free: Sequence[str], rho_max: float = DEFAULT_RHO_MAX,
                    objective: str = "distance", bounds: Mapping[str, tuple[float, float]] | None = None,
                    state_weight: float = 1.0, returns: int = DEFAULT_RETURNS, max_iter: int = DEFAULT_MAX_ITER,
-                   spectral_constraint: str = "auto", second_derivatives: str = "auto", orbit=None,
-                   log: Callable[[str], None] | None = None) -> dict:
+                   spectral_constraint: str = "auto", second_derivatives: str = "auto", formulation: str = "auto",
+                   orbit=None, log: Callable[[str], None] | None = None) -> dict:
     """The study's result (module docstring). ``orbit``: the start's FixedPoint at ``params``
     instead of solving for one. Raises NoFixedPoint / SimulationError when there is no start orbit."""
     indices, box = check_options(model, params, free, rho_max, objective, bounds, state_weight, returns, max_iter,
                                  spectral_constraint)
+    used = resolve_formulation(formulation, model.system.nx, spectral_constraint, second_derivatives)
     fp = orbit if orbit is not None else find_orbit(model, params)
     p0 = model.vector(params)
     options = {"state_weight": state_weight} if objective == "distance" else {}
@@ -165,17 +190,26 @@ def optimize_study(model: Model, params: Mapping[str, float], *, free: Sequence[
                  "integrator_options": None if model.solve.integrator_options is None
                  else dict(model.solve.integrator_options)}
     variational = route["integrator_options"] if route["integrator"] == "variational" else None
-    nlp = OrbitNLP(model.system, model.section, fp.sequence, p0, fp.z, fp.durations, indices, rho_max=rho_max,
-                   objective=goal, bounds=box, spectral_constraint=spectral_constraint,
-                   second_derivatives=second_derivatives, variational_options=variational)
-    opt = optimize_orbit(nlp, max_iter=max_iter, log=log)
-    # the gradient is checked on the route the NLP does not use (stability.optimize.constraint_gradient_check)
-    check_route = "variational" if nlp.second_derivatives == "exact" else "cvodes"
-    try:
-        gradient = constraint_gradient_check(nlp, opt.y, integrator=check_route,
-                                             integrator_options=variational if check_route == "variational" else None)
-    except MapError as exc:    # IPOPT stopped where the other route's map fails (an infeasible end)
-        gradient = {"step": None, "route": check_route, "max_rel_err": None, "error": str(exc)}
+    if used == "reduced":
+        nlp = ReducedOrbitNLP(model.system, model.section, fp.sequence, p0, fp.z, fp.durations, indices,
+                              rho_max=rho_max, objective=goal, bounds=box, variational_options=variational)
+        opt = optimize_reduced(nlp, max_iter=max_iter, log=log)
+        try:
+            gradient = reduced_gradient_check(nlp, opt.y)
+        except MapError as exc:
+            gradient = {"step": None, "route": "reduced", "max_rel_err": None, "error": str(exc)}
+    else:
+        nlp = OrbitNLP(model.system, model.section, fp.sequence, p0, fp.z, fp.durations, indices, rho_max=rho_max,
+                       objective=goal, bounds=box, spectral_constraint=spectral_constraint,
+                       second_derivatives=second_derivatives, variational_options=variational)
+        opt = optimize_orbit(nlp, max_iter=max_iter, log=log)
+        # the gradient is checked on the route the NLP does not use (stability.optimize.constraint_gradient_check)
+        check_route = "variational" if nlp.second_derivatives == "exact" else "cvodes"
+        try:
+            gradient = constraint_gradient_check(nlp, opt.y, integrator=check_route,
+                                                 integrator_options=variational if check_route == "variational" else None)
+        except MapError as exc:    # IPOPT stopped where the other route's map fails (an infeasible end)
+            gradient = {"step": None, "route": check_route, "max_rel_err": None, "error": str(exc)}
     check = (verify_optimum(model.system, model.section, opt, fp.sequence, fp.z, rho_max=rho_max, returns=returns,
                             t_max=model.max_period, events_per_return=model.solve.max_events_per_return, **route)
              if opt.feasible else None)
@@ -185,11 +219,16 @@ def optimize_study(model: Model, params: Mapping[str, float], *, free: Sequence[
         "objective": {"name": goal.name, "description": goal.description, "start": opt.objective_start,
                       "optimum": opt.objective},
         "max_spectral_radius": rho_max,
+        "nlp": {"requested": formulation, "used": used,
+                "variables": ("the free parameters, each trial point's orbit solved by Newton" if used == "reduced"
+                              else "the section state and the free parameters, the fixed point an equality")},
         "second_derivatives": {"requested": second_derivatives, "used": nlp.second_derivatives,
-                               "description": SECOND_DERIVATIVE_DESCRIPTIONS[nlp.second_derivatives].format(step=nlp.fd_step)},
+                               "description": SECOND_DERIVATIVE_DESCRIPTIONS[
+                                   "reduced" if used == "reduced" else nlp.second_derivatives].format(step=nlp.fd_step)},
         "spectral_constraint": {"requested": spectral_constraint, "used": opt.formulation,
                                 "description": SPECTRAL_DESCRIPTIONS[opt.formulation],
-                                "stein_certificate": _certificate(opt.certificate)},
+                                "stein_certificate": _certificate(opt.certificate) if opt.formulation == "stein" else None,
+                                "spectral_gap": opt.certificate.get("spectral_gap") if used == "reduced" else None},
         "status": opt.status, "feasible": opt.feasible, "binding": opt.binding,
         "near_active": opt.near_active,
         "mode_sequence": str(fp.sequence),
@@ -207,22 +246,28 @@ def optimize_study(model: Model, params: Mapping[str, float], *, free: Sequence[
         "multipliers_optimum": [m.as_dict() for m in opt.multipliers],
         "fixed_point_residual": opt.residual, "period_optimum_s": float(np.sum(opt.durations)),
         "start_checks": fp.checks, "constraints": opt.constraints, "iterations": opt.iterations, "cost": opt.cost,
-        "constraint_gradient_check": {k: gradient[k] for k in ("step", "route", "max_rel_err", "error") if k in gradient},
+        "constraint_gradient_check": {k: gradient[k] for k in ("step", "route", "max_rel_err", "dz_dq_max_rel_err", "error")
+                                      if k in gradient},
         "verification": check,
         "not_covered": ["the robot's objectives cot, heat, speed",
                         "the robot's contact and hardware constraints (friction cone, torque, current)",
-                        "a guard outside the held mode sequence firing first is found by the check, not constrained"],
+                        "a guard outside the held mode sequence that crosses and comes back within a segment "
+                        "(the unfired constraints are checked at segment ends; the simulation check finds it)"],
     }
     return result
 
 
 SECOND_DERIVATIVE_DESCRIPTIONS = {
+    "reduced": ("central differences (step {step:g} of each free parameter's scale) of exact orbits' values (Newton "
+                "at each point, exact Jacobians); the orbit's dz/dp exact (implicit function theorem)"),
     "exact": "CasADi's exact second derivatives of the CVODES map",
     "fd": ("central differences (step {step:g} of each variable's scale) of the variational route's exact "
            "Jacobians; the fixed-point rows exact"),
 }
 
 SPECTRAL_DESCRIPTIONS = {
+    "reduced": ("the spectral radius itself, 1 - rho / rho_max >= 0, of the exact Jacobian at Newton's orbit (not "
+                "smooth where the largest moduli meet: see the spectral gap at the optimum)"),
     "jury": "Jury's conditions on J / rho_max (exactly rho <= rho_max, boundary included)",
     "stein": ("Stein's formulation: X = L L^T with s^2 X - (J/rho_max)^T X (J/rho_max) = m^2 I, tr X = nz, "
               "s <= 1, m >= eps (strictly rho < rho_max; conservative by at most rho_max eps^2 kappa^2 / 2, "
@@ -251,10 +296,14 @@ def outcome(result: dict) -> tuple[bool, str]:
                f"the simulation from the start does not converge to the orbit "
                f"(last deviation {v['simulation']['last_deviation']:.3g})"))
         return False, f"the optimum does not verify: {why}"
-    return True, f"optimum: {_changes(result)}; rho {result['spectral_radius_start']:.6g} -> {result['spectral_radius_optimum']:.6g}"
+    edge = [n for n in result["binding"] if n.startswith(SEQUENCE_CONSTRAINTS)]
+    return True, (f"optimum: {_changes(result)}; rho {result['spectral_radius_start']:.6g} -> "
+                  f"{result['spectral_radius_optimum']:.6g}"
+                  + (f"; the held mode sequence would change past it ({', '.join(edge)} binds)" if edge else ""))
 
 
-SEQUENCE_CONSTRAINTS = ("positive_duration", "transversal")
+#: the constraints that keep the held mode sequence what the flow does (stability.optimize)
+SEQUENCE_CONSTRAINTS = ("positive_duration", "transversal", "unfired")
 
 
 def _near(result: dict) -> str:
@@ -346,9 +395,16 @@ def report_markdown(result: dict, command: str | None = None) -> str:
     md += ["", "## Checks", ""]
     g = result["constraint_gradient_check"]
     how = result.get("second_derivatives", {}).get("description", SECOND_DERIVATIVE_DESCRIPTIONS["exact"])
-    md.append(f"- Gradient of the spectral-radius constraint ({how}) "
-              f"vs central differences (step {_number(g['step'])}, scaled variables) of the {g['route']} route's exact "
-              f"Jacobians: max rel. error {_number(g['max_rel_err'])}" + (f" ({g['error']})" if g.get("error") else "") + ".")
+    if result.get("nlp", {}).get("used") == "reduced":
+        md.append(f"- Reduced gradients ({how}) vs central differences at 10x the step: max rel. error "
+                  f"{_number(g['max_rel_err'])}; the orbit's dz/dp (implicit function theorem) vs differences of "
+                  f"Newton's orbits: {_number(g.get('dz_dq_max_rel_err'))}" + (f" ({g['error']})" if g.get("error") else "")
+                  + f". Spectral gap at the optimum (largest modulus minus the next): "
+                  f"{_number(result['spectral_constraint']['spectral_gap'])}.")
+    else:
+        md.append(f"- Gradient of the spectral-radius constraint ({how}) "
+                  f"vs central differences (step {_number(g['step'])}, scaled variables) of the {g['route']} route's exact "
+                  f"Jacobians: max rel. error {_number(g['max_rel_err'])}" + (f" ({g['error']})" if g.get("error") else "") + ".")
     if v is None:
         md.append("- The optimum is infeasible: no verification.")
     elif not v.get("newton_ok"):

@@ -1,0 +1,409 @@
+"""Gait optimisation in the reduced space: over the free parameters only, each trial point's
+orbit solved by Newton along the held mode sequence.
+
+The full NLP of :mod:`stability.optimize` carries the section state z (and Stein's certificate)
+as variables: 233 of them for the Minitaur's 20 section coordinates and one free gain, whose map
+Jacobian has rank 8. There IPOPT moved the gain by about 2e-4 an iteration and did not converge
+in 300 (Dec 24 2026). Here the variables are the free parameters q alone (scaled as there,
+q = q0 + s v), and every function value is one of an exact orbit:
+
+    minimise    objective(z(q), q)
+    subject to  1 - rho(J(z(q), q)) / rho_max >= 0     the spectral radius, of the ordinary eigenvalues
+                T_i(z(q), q) / T_i0 >= 0               no segment of the held sequence shrinks away
+                s_i dg_i/dt (x_i^-) / |rate_i0| >= 0   no event grazes its guard
+                s_ih h(x_i^-) / |h_0| >= 0             no other guard has fired (stability.optimize.other_guards)
+                lo <= q <= hi
+
+z(q) solves P(z, q) = z by Newton with the exact Jacobian of the variational route (a cached
+neighbour's orbit, moved by the implicit-function predictor dz/dq = (I - J)^-1 dP/dq, as its
+start), to :data:`NEWTON_TOL` in section units. A point where Newton fails or the held
+sequence's map fails (an event missed) has no value: IPOPT gets NaN there and cuts its step back.
+
+**Derivatives.** The orbit's own derivative dz/dq is exact (the implicit function theorem, exact
+J and dP/dq). The constraints' and the objective's gradients are central differences along each
+q_k of those exact orbits' values (step :data:`FD_STEP` of q_k's scale): the map's second
+derivatives are never formed, and the spectral radius is differentiated as the number it is.
+:func:`reduced_gradient_check` compares them with differences at ten times the step, and dz/dq
+with the implicit function theorem's. The spectral radius is not smooth where two multipliers of
+the largest modulus meet (a real pair becoming complex, or two real ones crossing): the optimum
+records the gap between the largest two moduli (a complex pair counted once), and a gap near 0
+says the gradient there is one side's.
+
+IPOPT approximates the Hessian by L-BFGS, as in the full NLP. An IPOPT iteration costs about
+1 + 2 n_free Newton solves of one to three map Jacobians each, whatever the state dimension.
+"""
+from __future__ import annotations
+
+import math
+import time
+from collections import OrderedDict
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+from .floquet import floquet_multipliers, max_modulus
+from .map_value import MapError
+from .optimize import (
+    Objective,
+    Optimum,
+    _cost,
+    _guard_rate,
+    _IterationLog,
+    _quiet_casadi_but,
+    bound_records_of,
+    constraint_records,
+    nearest_the_circle,
+    other_guards,
+    variable_scale,
+)
+from .poincare import poincare_map
+from .system import HybridSystem, ModeSequence, Section, as_vector
+
+__all__ = ["FD_STEP", "NEWTON_TOL", "OrbitPoint", "ReducedOrbitNLP", "optimize_reduced", "reduced_gradient_check",
+           "spectral_gap"]
+
+#: Newton's stopping test on the held sequence: max |P(z) - z| below this, in section units
+#: relative to max(1, |z|).
+NEWTON_TOL = 1e-11
+#: Newton's iteration budget per orbit (a warm start converges in 1 to 3).
+NEWTON_MAX = 12
+#: Central-difference step of the reduced gradients, relative to each free parameter's scale.
+FD_STEP = 1e-5
+#: Orbits kept per problem (trial points, their difference neighbours).
+CACHE_SIZE = 256
+
+
+@dataclass
+class OrbitPoint:
+    """One exact orbit along the held sequence at free-parameter values ``q``."""
+
+    q: np.ndarray
+    parameters: np.ndarray
+    z: np.ndarray
+    durations: np.ndarray
+    x_events: np.ndarray
+    jacobian: np.ndarray
+    dz_dq: np.ndarray          #: (nz, n_free), the implicit function theorem's
+    residual: float            #: max |P(z) - z| at z
+    newton_iterations: int
+    spectral_radius: float
+
+
+def spectral_gap(J) -> float:
+    """The largest modulus minus the next distinct one (a complex pair counted once): near 0 where
+    the spectral radius is not differentiable."""
+    lam = np.linalg.eigvals(np.asarray(J, float))
+    keep = [v for v in lam if v.imag >= -1e-12 * max(1.0, abs(v))]   # one of each conjugate pair
+    mods = sorted((abs(v) for v in keep), reverse=True)
+    return float(mods[0] - mods[1]) if len(mods) > 1 else math.inf
+
+
+class ReducedOrbitNLP:
+    """The reduced problem of the module docstring, at the start (``p0``, its orbit ``z0`` with
+    segment durations ``durations0`` along ``sequence``). Builds nothing symbolic but the
+    objective; every value is a Newton solve (cached)."""
+
+    second_derivatives = "fd"
+    formulation = "reduced"
+
+    def __init__(self, system: HybridSystem, section: Section, sequence: ModeSequence, p0, z0, durations0,
+                 free: Sequence[int], *, rho_max: float, objective: Objective,
+                 bounds: Sequence[tuple[float, float]] | None = None, variational_options: dict | None = None,
+                 fd_step: float = FD_STEP, unfired_constraints: bool = True):
+        if not (isinstance(rho_max, (int, float)) and math.isfinite(rho_max) and rho_max > 0):
+            raise ValueError(f"rho_max must be a finite number > 0, got {rho_max!r}")
+        if not (isinstance(fd_step, (int, float)) and math.isfinite(fd_step) and fd_step > 0):
+            raise ValueError(f"fd_step must be a finite number > 0, got {fd_step!r}")
+        self.system, self.section, self.sequence = system, section, sequence
+        self.p0 = as_vector(p0, system.np, "parameters").copy()
+        self.z0 = as_vector(z0, section.nz, "starting section point").copy()
+        self.durations0 = as_vector(durations0, len(sequence), "starting durations").copy()
+        self.free = [int(i) for i in free]
+        if not self.free or len(set(self.free)) != len(self.free) or not all(0 <= i < system.np for i in self.free):
+            raise ValueError(f"free parameter indices must be distinct and in 0..{system.np - 1}, got {self.free}")
+        self.rho_max, self.objective, self.fd_step = float(rho_max), objective, float(fd_step)
+        self.bounds = self._check_bounds(bounds)
+        self.q0 = self.p0[self.free].copy()
+        self.p_scale = variable_scale(self.q0)
+        self.pmap = poincare_map(system, section, sequence, "variational", variational_options)
+        zs, ps = ca.MX.sym("z", section.nz), ca.MX.sym("p", system.np)
+        self._objective = ca.Function("objective", [zs, ps], [objective.expression(zs, ps)])
+        self._rates = [_guard_rate(system, tr.mode, tr.guard) for tr in sequence]
+        self._cache: OrderedDict = OrderedDict()
+        self.newton_solves = 0
+        start = self.orbit(self.q0, guess=self.z0)
+        self.unfired = other_guards(system, sequence, start.x_events, self.p0) if unfired_constraints else []
+        xs, pp = system.symbols()
+        self._unfired_fns = [ca.Function("h", [xs, pp], [system.modes[sequence.transitions[i].mode].guard(h).function(xs, pp)])
+                             for i, h, _, _ in self.unfired]
+        self.duration_scale = np.where(start.durations > 0, start.durations, 1.0)
+        rate0 = self._rate_values(start)
+        self.rate_scale = np.where(rate0 != 0, rate0, 1.0)
+        self.objective_scale = 1.0
+        grad0 = np.abs(self.jacobian(np.zeros(len(self.free)))[0]).max()
+        self.objective_scale = float(grad0) if grad0 > 1e-8 else 1.0
+        self.constraint_names = (["spectral_radius[1 - rho(J) / rho_max]"]
+                                 + [f"positive_duration[{tr.mode}[{tr.guard}]]" for tr in sequence.transitions]
+                                 + [f"transversal[{tr.mode}[{tr.guard}]]" for tr in sequence.transitions]
+                                 + [f"unfired[{sequence.transitions[i].mode}[{sequence.transitions[i].guard}]: {h}]"
+                                    for i, h, _, _ in self.unfired])
+        self.equality = np.zeros(len(self.constraint_names), bool)
+        self.lbg, self.ubg = np.zeros(len(self.constraint_names)), np.full(len(self.constraint_names), np.inf)
+
+    def _check_bounds(self, bounds):
+        names = [self.system.parameter_names[i] for i in self.free]
+        if bounds is None:
+            bounds = [(-np.inf, np.inf)] * len(self.free)
+        if len(bounds) != len(self.free):
+            raise ValueError(f"bounds: expected {len(self.free)} (lo, hi) pairs, got {len(bounds)}")
+        out = []
+        for name, i, (lo, hi) in zip(names, self.free, bounds):
+            lo, hi = float(lo), float(hi)
+            if math.isnan(lo) or math.isnan(hi) or lo > hi:
+                raise ValueError(f"bounds of {name}: expected lo <= hi, got ({lo}, {hi})")
+            if not lo <= self.p0[i] <= hi:
+                raise ValueError(f"bounds of {name}: the start value {self.p0[i]:g} is outside [{lo:g}, {hi:g}]")
+            out.append((lo, hi))
+        return out
+
+    # -- orbits ---------------------------------------------------------------------------------
+    def decode(self, v) -> np.ndarray:
+        """The free parameters' values of the scaled variables ``v``."""
+        return self.q0 + self.p_scale * np.asarray(v, float).reshape(-1)
+
+    def parameters(self, q) -> np.ndarray:
+        p = self.p0.copy()
+        p[self.free] = q
+        return p
+
+    def _nearest(self, q):
+        best = None
+        for point in self._cache.values():
+            d = float(np.abs((point.q - q) / self.p_scale).max())
+            if best is None or d < best[0]:
+                best = (d, point)
+        return None if best is None else best[1]
+
+    def orbit(self, q, guess=None) -> OrbitPoint:
+        """The orbit at free values ``q`` along the held sequence (MapError where Newton fails)."""
+        q = np.asarray(q, float).reshape(-1)
+        key = q.tobytes()
+        if key in self._cache:
+            self._cache.move_to_end(key)
+            return self._cache[key]
+        near = self._nearest(q)
+        if guess is not None:
+            z, T = np.asarray(guess, float).copy(), self.durations0
+        elif near is not None:
+            z, T = near.z + near.dz_dq @ (q - near.q), near.durations
+        else:
+            z, T = self.z0.copy(), self.durations0
+        p = self.parameters(q)
+        nz = self.section.nz
+        self.newton_solves += 1
+        for k in range(NEWTON_MAX + 1):
+            value, X = self.pmap.with_events(z, p, T, "all")
+            r = value.z_next - z
+            residual = float(np.abs(r).max())
+            if residual <= NEWTON_TOL * max(1.0, float(np.abs(z).max())):
+                break
+            if k == NEWTON_MAX:
+                raise MapError(f"Newton on {self.sequence} at {self._named(q)}: residual {residual:.3g} after "
+                               f"{NEWTON_MAX} iterations")
+            z = z - np.linalg.solve(value.jacobian - np.eye(nz), r)
+            T = value.durations
+        J = value.jacobian
+        dz_dq = np.linalg.solve(np.eye(nz) - J, value.parameter_jacobian[:, self.free])
+        point = OrbitPoint(q, p, z, value.durations, X, J, dz_dq, residual, k,
+                           max_modulus(floquet_multipliers(J)))
+        self._cache[key] = point
+        if len(self._cache) > CACHE_SIZE:
+            self._cache.popitem(last=False)
+        return point
+
+    def _named(self, q) -> str:
+        return ", ".join(f"{self.system.parameter_names[i]} = {v:.10g}" for i, v in zip(self.free, q))
+
+    # -- values ---------------------------------------------------------------------------------
+    def _rate_values(self, point: OrbitPoint) -> np.ndarray:
+        return np.array([float(fn(point.x_events[:, i], point.parameters)) for i, fn in enumerate(self._rates)])
+
+    def values_of(self, point: OrbitPoint) -> tuple[float, np.ndarray]:
+        """(objective, unscaled by objective_scale; the scaled constraints) at an orbit."""
+        f = float(self._objective(point.z, point.parameters))
+        unfired = [side * float(fn(point.x_events[:, i], point.parameters)) / abs(h0)
+                   for fn, (i, _, side, h0) in zip(self._unfired_fns, self.unfired)]
+        g = np.concatenate([[1 - point.spectral_radius / self.rho_max], point.durations / self.duration_scale,
+                            self._rate_values(point) / self.rate_scale, unfired])
+        return f, g
+
+    def values(self, v) -> np.ndarray:
+        """(f / objective_scale, g) at the scaled variables v; NaN where there is no orbit."""
+        try:
+            f, g = self.values_of(self.orbit(self.decode(v)))
+        except MapError:
+            return np.full(1 + len(self.constraint_names), np.nan)
+        return np.concatenate([[f / self.objective_scale], g])
+
+    def jacobian(self, v, step: float | None = None) -> np.ndarray:
+        """d (f / objective_scale, g) / dv: central differences, step ``step`` (default fd_step) in v."""
+        v = np.asarray(v, float).reshape(-1)
+        h = self.fd_step if step is None else step
+        columns = []
+        for k in range(v.size):
+            e = np.zeros(v.size)
+            e[k] = h
+            columns.append((self.values(v + e) - self.values(v - e)) / (2 * h))
+        return np.array(columns).T
+
+    @property
+    def y0(self) -> np.ndarray:
+        return np.zeros(len(self.free))
+
+    def y_bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        lo = np.array([(b[0] - self.p0[i]) / s for b, i, s in zip(self.bounds, self.free, self.p_scale)])
+        hi = np.array([(b[1] - self.p0[i]) / s for b, i, s in zip(self.bounds, self.free, self.p_scale)])
+        return lo, hi
+
+
+class _ReducedValues(ca.Callback):
+    """v -> (f / objective_scale, g) of a :class:`ReducedOrbitNLP`, with its difference Jacobian."""
+
+    def __init__(self, problem: ReducedOrbitNLP):
+        ca.Callback.__init__(self)
+        self.problem = problem
+        self.n_in, self.n_out = len(problem.free), 1 + len(problem.constraint_names)
+        self._jac = None
+        self.construct("reduced_values", {"enable_fd": False})
+
+    def get_n_in(self):
+        return 1
+
+    def get_n_out(self):
+        return 1
+
+    def get_sparsity_in(self, i):
+        return ca.Sparsity.dense(self.n_in)
+
+    def get_sparsity_out(self, i):
+        return ca.Sparsity.dense(self.n_out)
+
+    def eval(self, arg):
+        return [self.problem.values(np.array(arg[0]))]
+
+    def has_jacobian(self):
+        return True
+
+    def get_jacobian(self, name, inames, onames, opts):
+        self._jac = _ReducedJacobian(self, name, opts)   # kept: CasADi holds a weak reference
+        return self._jac
+
+
+class _ReducedJacobian(ca.Callback):
+    def __init__(self, parent: _ReducedValues, name: str, opts: dict):
+        ca.Callback.__init__(self)
+        self.parent = parent
+        self.construct(name, {**opts, "enable_fd": False})
+
+    def get_n_in(self):
+        return 2
+
+    def get_n_out(self):
+        return 1
+
+    def get_sparsity_in(self, i):
+        return ca.Sparsity.dense(self.parent.n_in if i == 0 else self.parent.n_out)
+
+    def get_sparsity_out(self, i):
+        return ca.Sparsity.dense(self.parent.n_out, self.parent.n_in)
+
+    def eval(self, arg):
+        return [self.parent.problem.jacobian(np.array(arg[0]))]
+
+
+def optimize_reduced(problem: ReducedOrbitNLP, *, max_iter: int = 100, tol: float = 1e-8,
+                     log: Callable[[str], None] | None = None, ipopt_options: dict | None = None) -> Optimum:
+    """Solve the reduced problem with IPOPT from the start; ``log`` gets one line per iteration.
+    The result is a :class:`stability.optimize.Optimum` (formulation "reduced"; its ``y`` the
+    scaled free parameters), its ``certificate`` the spectral gap at the optimum."""
+    names = [problem.system.parameter_names[i] for i in problem.free]
+    history: list[dict] = []
+
+    def on_iteration(v, f, g):
+        q = problem.decode(v)
+        try:
+            point = problem.orbit(q)
+            rho, res = point.spectral_radius, point.residual
+        except MapError:
+            rho = res = math.nan
+        rec = {"iteration": len(history), "objective": f * problem.objective_scale, "fixed_point_residual": res,
+               "spectral_radius": rho, "free": dict(zip(names, q.tolist()))}
+        history.append(rec)
+        if on_iteration.log is not None:
+            on_iteration.log(f"iter {rec['iteration']:3d}  objective {rec['objective']:.6e}  |P(z)-z| {res:.2e}  "
+                             f"rho {rho:.6f} (<= {problem.rho_max:g})  "
+                             + "  ".join(f"{n} = {x:.10g}" for n, x in rec["free"].items()))
+
+    on_iteration.log = log
+    values = _ReducedValues(problem)
+    v = ca.MX.sym("v", len(problem.free))
+    out = values(v)
+    nlp = {"x": v, "f": out[0], "g": out[1:]}
+    callback = _IterationLog(len(problem.free), len(problem.constraint_names), on_iteration)
+    opts = {"ipopt.hessian_approximation": "limited-memory", "ipopt.print_level": 0, "ipopt.sb": "yes",
+            "ipopt.tol": tol, "ipopt.max_iter": int(max_iter), "print_time": False, "error_on_fail": False,
+            "iteration_callback": callback, **{f"ipopt.{k}": x for k, x in (ipopt_options or {}).items()}}
+    solver = ca.nlpsol("reduced_orbit_nlp", "ipopt", nlp, opts)
+    lbx, ubx = problem.y_bounds()
+    start = problem.orbit(problem.q0)
+    t0 = time.perf_counter()
+    problem.pmap.with_events(start.z, start.parameters, start.durations, "none")
+    map_seconds = time.perf_counter() - t0
+    solves0 = problem.newton_solves
+    t0 = time.perf_counter()
+    with _quiet_casadi_but(log) as speak:
+        on_iteration.log = speak
+        sol = solver(x0=problem.y0, lbx=lbx, ubx=ubx, lbg=problem.lbg, ubg=problem.ubg)
+    wall = time.perf_counter() - t0
+    stats = solver.stats()
+    y = np.array(sol["x"]).reshape(-1)
+    lam_g, lam_x = np.array(sol["lam_g"]).reshape(-1), np.array(sol["lam_x"]).reshape(-1)
+    point = problem.orbit(problem.decode(y))
+    f, g = problem.values_of(point)
+    f0, _ = problem.values_of(start)
+    kkt = bool(stats.get("success", False))
+    names_g = list(problem.constraint_names)
+    names_g[0] = f"spectral_radius[rho(J) <= rho_max; nearest the circle: {nearest_the_circle(point.jacobian)}]"
+    constraints, violated, active, near = constraint_records(names_g, problem.equality, g, lam_g,
+                                                             problem.objective_scale, kkt)
+    bounds, bound_active = bound_records_of(names, point.q, problem.bounds, problem.p_scale, lam_x,
+                                            problem.objective_scale)
+    active += bound_active
+    feasible = not violated
+    cost = {**_cost(stats, wall, map_seconds, len(history)), "newton_solves": problem.newton_solves - solves0}
+    certificate = {"spectral_gap": spectral_gap(point.jacobian), "newton_iterations": point.newton_iterations}
+    return Optimum(str(stats.get("return_status", "")), feasible, point.z, point.parameters, list(problem.free),
+                   point.durations, point.jacobian, point.spectral_radius, point.residual, f, f0,
+                   start.spectral_radius, constraints, bounds, active if feasible else violated + active, near,
+                   history, cost, "reduced", certificate, y)
+
+
+def reduced_gradient_check(problem: ReducedOrbitNLP, v) -> dict:
+    """The reduced gradients at ``v`` against central differences at ten times the step (max
+    relative difference over max(1, |entries|)), and the orbit's dz/dq by the implicit function
+    theorem against central differences of the Newton orbits."""
+    v = np.asarray(v, float).reshape(-1)
+    used = problem.jacobian(v)
+    wide = problem.jacobian(v, 10 * problem.fd_step)
+    point = problem.orbit(problem.decode(v))
+    fd = np.empty_like(point.dz_dq)
+    for k in range(v.size):
+        h = problem.fd_step * problem.p_scale[k]
+        e = np.zeros(v.size)
+        e[k] = h
+        fd[:, k] = (problem.orbit(point.q + e).z - problem.orbit(point.q - e).z) / (2 * h)
+    return {"step": problem.fd_step, "route": "reduced: differences at 10x the step",
+            "max_rel_err": float(np.abs(used - wide).max() / max(1.0, np.abs(wide).max())),
+            "dz_dq_max_rel_err": float(np.abs(point.dz_dq - fd).max() / max(1e-300, np.abs(fd).max()))}

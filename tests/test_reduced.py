@@ -1,0 +1,137 @@
+"""stability.reduced and ``tripedal optimize --nlp reduced``: the optimum over the free parameters
+alone, each trial point's orbit solved by Newton along the held sequence.
+
+Independent routes: the hopper's nearest stable gain is the root of |lambda(kt)| = rho_max, by
+brentq on the ordinary fixed point's multiplier (tests/test_optimize.py's route); the sensor
+ball's closed forms (the kick at which the apex reaches the sensor); the full NLP's optimum on
+the same problem; the implicit function theorem's dz/dp against differences of Newton's orbits."""
+import json
+
+import numpy as np
+import pytest
+from scipy.optimize import brentq
+
+from robots.registry import get_model
+from stability import fixed_point
+from stability.optimize import Objective, distance_objective
+from stability.reduced import ReducedOrbitNLP, optimize_reduced, reduced_gradient_check, spectral_gap
+from studies.cli import main
+from studies.jobs.orbit import find_orbit
+
+RHO_MAX = 0.75
+G, E, H, KAPPA = 9.81, 0.5, 0.5, 0.8
+
+
+@pytest.fixture(scope="module")
+def hopper():
+    model = get_model("hopper")
+    params = model.resolve({"kt": 5.0, "c": 11.9})
+    fp = find_orbit(model, params, check=False)
+    p0 = model.vector(params)
+    free = [model.system.parameter_names.index("kt")]
+    problem = ReducedOrbitNLP(model.system, model.section, fp.sequence, p0, fp.z, fp.durations, free,
+                              rho_max=RHO_MAX, objective=distance_objective(fp.z, p0, free), bounds=[(0.0, np.inf)],
+                              variational_options=dict(model.solve.integrator_options))
+    lines = []
+    return model, params, fp, problem, optimize_reduced(problem, log=lines.append), lines
+
+
+def _rho(model, params, fp, kt):
+    p = model.vector({**params, "kt": kt})
+    return fixed_point(model.system, model.section, p, fp.z, integrator=model.solve.integrator,
+                       integrator_options=dict(model.solve.integrator_options), check=False).max_abs_multiplier
+
+
+def test_the_hoppers_reduced_optimum_is_the_root_of_its_multiplier(hopper):
+    model, params, fp, problem, opt, lines = hopper
+    kt_root = brentq(lambda kt: _rho(model, params, fp, kt) - RHO_MAX, 2.0, 5.0, xtol=1e-12)
+    kt = opt.parameters[problem.free[0]]
+    assert opt.feasible and opt.status == "Solve_Succeeded" and opt.formulation == "reduced"
+    assert kt == pytest.approx(kt_root, rel=1e-7)
+    assert opt.spectral_radius <= RHO_MAX * (1 + 1e-7) and opt.spectral_radius == pytest.approx(RHO_MAX, abs=1e-8)
+    assert opt.residual < 1e-11
+    # the orbit at the optimum is Newton's at those parameters
+    assert opt.z == pytest.approx(fixed_point(model.system, model.section, opt.parameters, fp.z, check=False).z,
+                                  abs=1e-10)
+    assert opt.binding == ["spectral_radius[rho(J) <= rho_max; nearest the circle: a real multiplier at +rho_max "
+                           f"(lambda = {opt.jacobian[0, 0]:.9g})]"]
+    assert len(lines) == len(opt.iterations) >= 2 and "rho 0.750000" in lines[-1]
+    assert opt.cost["newton_solves"] >= 3 * opt.cost["iterations"]   # a value and two differences per iteration
+
+
+def test_the_reduced_gradients_and_the_orbits_derivative_check(hopper):
+    _, _, _, problem, opt, _ = hopper
+    check = reduced_gradient_check(problem, opt.y)
+    assert check["max_rel_err"] < 1e-6
+    assert check["dz_dq_max_rel_err"] < 1e-7
+    jac = problem.jacobian(opt.y)
+    assert abs(jac[1, 0]) > 1e-2          # the spectral row is not zero, so the comparison says something
+
+
+def test_a_guard_outside_the_held_sequence_bounds_the_reduced_optimum_too():
+    """As tests/test_optimize.py's: maximising the apex on impact -> apex stops at b_c, where the
+    sensor would fire first."""
+    from toy_systems import kicked_ball_with_sensor
+
+    system, section = kicked_ball_with_sensor()
+    p = np.array([G, E, 1.2, H, KAPPA])
+    fp = fixed_point(system, section, p, [0.3], t_max=5.0, check=False)
+    height = Objective("height", "minus the apex height (m)", lambda z, p: -z[0])
+    problem = ReducedOrbitNLP(system, section, fp.sequence, p, fp.z, fp.durations, [2], rho_max=0.9,
+                              objective=height, bounds=[(0.0, 3.0)])
+    opt = optimize_reduced(problem)
+    assert opt.feasible and opt.parameters[2] == pytest.approx((1 - E) * np.sqrt(2 * G * H), rel=1e-8)
+    assert opt.z[0] == pytest.approx(H, rel=1e-8)
+    assert opt.binding == ["unfired[air[apex]: sensor]"]
+
+
+def test_where_the_held_sequence_has_no_orbit_the_values_are_nan():
+    """On impact -> sensor -> apex, a kick too small for the apex to reach the sensor has no
+    sensor event: the rootfinder fails, so the point has no value (IPOPT cuts its step back)."""
+    from toy_systems import kicked_ball_with_sensor
+
+    system, section = kicked_ball_with_sensor()
+    p = np.array([G, E, 2.0, H, KAPPA])
+    fp = fixed_point(system, section, p, [0.8], t_max=5.0, check=False)
+    assert "sensor" in str(fp.sequence)
+    problem = ReducedOrbitNLP(system, section, fp.sequence, p, fp.z, fp.durations, [2], rho_max=0.9,
+                              objective=distance_objective(fp.z, p, [2]))
+    assert np.all(np.isfinite(problem.values([0.0])))
+    assert np.all(np.isnan(problem.values([-0.5])))     # b = 1.0 < b_c = 1.566
+
+
+def test_the_spectral_gap_counts_a_complex_pair_once():
+    c, s = np.cos(0.3), np.sin(0.3)
+    J = np.zeros((3, 3))
+    J[:2, :2] = 0.6 * np.array([[c, -s], [s, c]])      # a pair at modulus 0.6
+    J[2, 2] = 0.5
+    assert spectral_gap(J) == pytest.approx(0.1, abs=1e-12)
+    assert spectral_gap(np.diag([0.5, -0.5])) == pytest.approx(0.0, abs=1e-15)   # two real ones meet
+    assert spectral_gap([[0.4]]) == np.inf
+
+
+def test_reduced_and_full_nlps_reach_the_same_hopper_optimum_through_the_command(capsys, tmp_path):
+    argv = ["optimize", "hopper", "--set", "kt=5", "--set", "c=11.9", "--free", "kt",
+            "--max-spectral-radius", str(RHO_MAX), "--quiet", "--json"]
+    results = {}
+    for nlp in ("full", "reduced"):
+        code = main([*argv, "--nlp", nlp, "--out", str(tmp_path / nlp)])
+        out, _ = capsys.readouterr()
+        assert code == 0
+        results[nlp] = json.loads(out)
+    full, reduced = results["full"], results["reduced"]
+    assert reduced["nlp"]["used"] == "reduced" and full["nlp"]["used"] == "full"
+    assert reduced["free"][0]["optimum"] == pytest.approx(full["free"][0]["optimum"], rel=1e-7)
+    assert reduced["verification"]["verified"] and reduced["constraint_gradient_check"]["max_rel_err"] < 1e-6
+    report = (tmp_path / "reduced" / "report.md").read_text()
+    assert "Reduced gradients" in report and "Verified optimum" in report
+
+
+@pytest.mark.parametrize("extra, needle", [
+    (["--nlp", "reduced", "--spectral-constraint", "jury"], "--spectral-constraint jury"),
+    (["--nlp", "reduced", "--second-derivatives", "exact"], "--second-derivatives exact"),
+])
+def test_full_nlp_options_with_the_reduced_one_exit_2(capsys, tmp_path, extra, needle):
+    code = main(["optimize", "hopper", "--set", "kt=5", "--set", "c=11.9", "--free", "kt", *extra, "--out", str(tmp_path)])
+    _, err = capsys.readouterr()
+    assert code == 2 and needle in err and "Traceback" not in err
