@@ -34,6 +34,7 @@ IPOPT approximates the Hessian by L-BFGS, as in the full NLP. An IPOPT iteration
 """
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 from collections import OrderedDict
@@ -43,8 +44,10 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
+from .fixed_points import fixed_point
 from .floquet import floquet_multipliers, max_modulus
 from .map_value import MapError
+from .orbit import NoFixedPoint
 from .optimize import (
     Objective,
     Optimum,
@@ -59,10 +62,11 @@ from .optimize import (
     variable_scale,
 )
 from .poincare import poincare_map
+from .simulate import SimulationError
 from .system import HybridSystem, ModeSequence, Section, as_vector
 
-__all__ = ["FD_STEP", "NEWTON_TOL", "OrbitPoint", "ReducedOrbitNLP", "optimize_reduced", "reduced_gradient_check",
-           "spectral_gap"]
+__all__ = ["FD_STEP", "NEWTON_TOL", "SEQUENCE_EDGES", "OrbitPoint", "ReducedOrbitNLP", "optimize_following_sequences",
+           "optimize_reduced", "reduced_gradient_check", "spectral_gap"]
 
 #: Newton's stopping test on the held sequence: max |P(z) - z| below this, in section units
 #: relative to max(1, |z|).
@@ -127,6 +131,7 @@ class ReducedOrbitNLP:
         self.bounds = self._check_bounds(bounds)
         self.q0 = self.p0[self.free].copy()
         self.p_scale = variable_scale(self.q0)
+        self.variational_options, self.unfired_constraints = variational_options, bool(unfired_constraints)
         self.pmap = poincare_map(system, section, sequence, "variational", variational_options)
         zs, ps = ca.MX.sym("z", section.nz), ca.MX.sym("p", system.np)
         self._objective = ca.Function("objective", [zs, ps], [objective.expression(zs, ps)])
@@ -407,3 +412,98 @@ def reduced_gradient_check(problem: ReducedOrbitNLP, v) -> dict:
     return {"step": problem.fd_step, "route": "reduced: differences at 10x the step",
             "max_rel_err": float(np.abs(used - wide).max() / max(1.0, np.abs(wide).max())),
             "dz_dq_max_rel_err": float(np.abs(point.dz_dq - fd).max() / max(1e-300, np.abs(fd).max()))}
+
+
+#: The constraints whose binding means the held sequence would change there.
+SEQUENCE_EDGES = ("unfired", "transversal", "positive_duration")
+#: How far past a sequence edge the next sequence's start is taken: the edge constraint's scaled
+#: value there (a fraction of its value at the start of the solve that met it).
+PAST_EDGE = 0.02
+
+
+def _blocking_edge(problem: ReducedOrbitNLP, opt: Optimum) -> int | None:
+    """The index of the sequence-edge constraint that stops ``opt`` (active, or violated, with the
+    largest multiplier among them; None if none is)."""
+    best = None
+    for k, c in enumerate(opt.constraints):
+        if c["name"].startswith(SEQUENCE_EDGES) and (c["active"] or c["violated"]):
+            if best is None or abs(c["multiplier"]) > abs(opt.constraints[best]["multiplier"]):
+                best = k
+    return best
+
+
+def optimize_following_sequences(problem: ReducedOrbitNLP, *, max_switches: int = 3, past: float = PAST_EDGE,
+                                 max_iter: int = 100, tol: float = 1e-8, log: Callable[[str], None] | None = None,
+                                 ipopt_options: dict | None = None, t_max: float = 10.0,
+                                 integrator: str = "variational", integrator_options: dict | None = None,
+                                 events_per_return: int = 20) -> tuple[Optimum, list[dict], ReducedOrbitNLP]:
+    """:func:`optimize_reduced`, and where a sequence edge (an unfired guard about to fire, an
+    event about to graze, a segment about to vanish) stops the solve, on across it: the free
+    parameters are moved past the edge along its constraint's gradient (to a scaled value of
+    ``-past``), the orbit there is found by simulation and Newton (:func:`stability.fixed_points.fixed_point`,
+    so the flow picks the next sequence), and the solve starts again on that sequence, with the
+    same objective and bounds; at most ``max_switches`` times. The map is not smooth at the edge,
+    so nothing is differentiated across it: each switch is an event, recorded with both sides'
+    sequences, parameters, spectral radii and multipliers (the held side's at the edge, the new
+    side's at the point past it). Stops without switching where the point past the edge has the
+    same sequence, or no orbit (the record says why).
+
+    Returns (the last solve's optimum, with the first start's objective and spectral radius and
+    every solve's iterations and cost; the switches; the last problem)."""
+    if not (isinstance(max_switches, int) and max_switches >= 0):
+        raise ValueError(f"max_switches must be an integer >= 0, got {max_switches!r}")
+    if not (isinstance(past, (int, float)) and 0 < past < 1):
+        raise ValueError(f"past must be a number in (0, 1), got {past!r}")
+    first, switches, iterations, costs = None, [], [], []
+    names = [problem.system.parameter_names[i] for i in problem.free]
+    while True:
+        opt = optimize_reduced(problem, max_iter=max_iter, tol=tol, log=log, ipopt_options=ipopt_options)
+        first = first or opt
+        iterations += opt.iterations
+        costs.append(opt.cost)
+        k = _blocking_edge(problem, opt) if len(switches) < max_switches else None
+        if k is None:
+            break
+        edge = opt.constraints[k]["name"]
+        row = problem.jacobian(opt.y)[1 + k]
+        record = {"constraint": edge, "from": str(problem.sequence),
+                  "at": dict(zip(names, map(float, opt.parameters[problem.free]))),
+                  "spectral_radius_before": opt.spectral_radius,
+                  "multipliers_before": [m.as_dict() for m in opt.multipliers]}
+        switches.append(record)
+        if not np.all(np.isfinite(row)) or not np.any(row):
+            record.update(switched=False, reason=f"the gradient of {edge} is {row.tolist()} there")
+            break
+        lo, hi = problem.y_bounds()
+        v = np.clip(opt.y - (opt.constraints[k]["value"] + past) * row / float(row @ row), lo, hi)
+        q = problem.decode(v)
+        p = problem.parameters(q)
+        record["past"] = dict(zip(names, map(float, q)))
+        try:
+            fp = fixed_point(problem.system, problem.section, p, opt.z, t_max=t_max, integrator=integrator,
+                             integrator_options=integrator_options, events_per_return=events_per_return, check=False)
+        except (NoFixedPoint, SimulationError, MapError) as exc:
+            record.update(switched=False, reason=f"no orbit past the edge: {type(exc).__name__}: {exc}")
+            break
+        if fp.sequence == problem.sequence:
+            record.update(switched=False, reason="the point past the edge has the same sequence")
+            break
+        record.update(switched=True, to=str(fp.sequence), spectral_radius_after=fp.max_abs_multiplier,
+                      multipliers_after=[m.as_dict() for m in fp.multipliers])
+        if log is not None:
+            log(f"sequence switch at {edge}: from [{record['from']}] to [{record['to']}] "
+                f"(rho {opt.spectral_radius:.6f} on the held side, {fp.max_abs_multiplier:.6f} past the edge)")
+        problem = ReducedOrbitNLP(problem.system, problem.section, fp.sequence, p, fp.z, fp.durations, problem.free,
+                                  rho_max=problem.rho_max, objective=problem.objective, bounds=problem.bounds,
+                                  variational_options=problem.variational_options, fd_step=problem.fd_step,
+                                  unfired_constraints=problem.unfired_constraints)
+    total = {"wall_s": sum(c["wall_s"] for c in costs), "map_seconds": costs[0]["map_seconds"],
+             "iterations": sum(c["iterations"] for c in costs), "newton_solves": sum(c["newton_solves"] for c in costs),
+             "solves": len(costs), "evaluations": {}}
+    for c in costs:
+        for k, n in c["evaluations"].items():
+            total["evaluations"][k] = total["evaluations"].get(k, 0) + n
+    total["map_evaluation_equivalents"] = total["wall_s"] / total["map_seconds"]
+    opt = dataclasses.replace(opt, objective_start=first.objective_start, spectral_radius_start=first.spectral_radius_start,
+                              iterations=iterations, cost=total)
+    return opt, switches, problem

@@ -364,6 +364,7 @@ def cmd_optimize(args) -> int:
                       args.state_weight, args.returns, args.max_iter, args.spectral_constraint)
         formulation = job.resolve_formulation(args.nlp, model.system.nx, args.spectral_constraint,
                                               args.second_derivatives)
+        job.check_follow(args.follow_sequences, formulation)
     except ValueError as exc:
         if isinstance(exc, ParameterError):
             raise
@@ -377,7 +378,8 @@ def cmd_optimize(args) -> int:
                                  free=args.free, rho_max=args.max_spectral_radius, objective=args.objective,
                                  bounds=bounds, state_weight=args.state_weight, returns=args.returns,
                                  max_iter=args.max_iter, spectral_constraint=args.spectral_constraint,
-                                 second_derivatives=args.second_derivatives, formulation=args.nlp, log=log)
+                                 second_derivatives=args.second_derivatives, formulation=args.nlp,
+                                 follow_sequences=args.follow_sequences, log=log)
     if args.json:
         _print_json(result)
     else:
@@ -670,6 +672,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="full (the section state and the free parameters, the fixed point an equality), reduced (the "
                         "free parameters only, each trial point's orbit by Newton along the held sequence) or auto "
                         "(default: full up to 8 states, reduced above: the robot)")
+    p.add_argument("--follow-sequences", type=int, default=0, metavar="N",
+                   help="reduced NLP: where a change of the mode sequence (a guard outside it about to fire, an event "
+                        "about to graze) stops the solve, step past it, find the orbit there and solve again on the "
+                        "new sequence, at most N times; each switch is reported (default 0: hold the start's sequence)")
     p.add_argument("--state-weight", type=float, default=1.0,
                    help="distance: the weight of the section state's relative change (default 1)")
     p.add_argument("--returns", type=int, default=60,

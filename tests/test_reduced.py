@@ -14,7 +14,13 @@ from scipy.optimize import brentq
 from robots.registry import get_model
 from stability import fixed_point
 from stability.optimize import Objective, distance_objective
-from stability.reduced import ReducedOrbitNLP, optimize_reduced, reduced_gradient_check, spectral_gap
+from stability.reduced import (
+    ReducedOrbitNLP,
+    optimize_following_sequences,
+    optimize_reduced,
+    reduced_gradient_check,
+    spectral_gap,
+)
 from studies.cli import main
 from studies.jobs.orbit import find_orbit
 
@@ -85,6 +91,69 @@ def test_a_guard_outside_the_held_sequence_bounds_the_reduced_optimum_too():
     assert opt.binding == ["unfired[air[apex]: sensor]"]
 
 
+def _sensor_branch(b):
+    """Closed form on impact -> sensor -> apex (tests/test_optimize.py): apex h, multiplier."""
+    A, B, C = 1 - KAPPA**2 * E**2, -2 * KAPPA**2 * E * b, -(KAPPA**2 * b**2 + 2 * G * H * (1 - KAPPA**2))
+    s = (-B + np.sqrt(B * B - 4 * A * C)) / (2 * A)
+    return s**2 / (2 * G), KAPPA**2 * E * (E * s + b) / s
+
+
+def test_following_sequences_crosses_the_sensor_and_goes_on_to_the_bound():
+    """Maximising the apex with b <= 3: on impact -> apex the sensor stops the solve at b_c; one
+    switch later, on impact -> sensor -> apex, the apex keeps rising with b up to the bound, where
+    the closed form gives h and the multiplier. The switch records both sides: multiplier e = 0.5
+    on the held side (the no-sensor branch's is e for every b), the sensor branch's just past b_c
+    (its infimum kappa^2 e = 0.32 is at the graze)."""
+    from toy_systems import kicked_ball_with_sensor
+
+    system, section = kicked_ball_with_sensor()
+    p = np.array([G, E, 1.2, H, KAPPA])
+    fp = fixed_point(system, section, p, [0.3], t_max=5.0, check=False)
+    height = Objective("height", "minus the apex height (m)", lambda z, p: -z[0])
+    problem = ReducedOrbitNLP(system, section, fp.sequence, p, fp.z, fp.durations, [2], rho_max=0.9,
+                              objective=height, bounds=[(0.0, 3.0)])
+    lines = []
+    opt, switches, last = optimize_following_sequences(problem, log=lines.append, t_max=5.0)
+    h3, lam3 = _sensor_branch(3.0)
+    assert opt.feasible and opt.parameters[2] == pytest.approx(3.0, rel=1e-8) and opt.binding == ["bound[b <= 3]"]
+    assert opt.z[0] == pytest.approx(h3, rel=1e-8) and opt.spectral_radius == pytest.approx(lam3, rel=1e-8)
+    assert str(last.sequence) == "air[impact] -> air[sensor] -> air[apex]"
+    (sw,) = switches
+    b_c = (1 - E) * np.sqrt(2 * G * H)
+    assert sw["switched"] and sw["constraint"] == "unfired[air[apex]: sensor]"
+    assert sw["from"] == "air[impact] -> air[apex]" and sw["to"] == str(last.sequence)
+    assert sw["at"]["b"] == pytest.approx(b_c, rel=1e-8) and b_c < sw["past"]["b"] < 1.01 * b_c
+    assert sw["spectral_radius_before"] == pytest.approx(E, abs=1e-9)
+    assert sw["spectral_radius_after"] == pytest.approx(_sensor_branch(sw["past"]["b"])[1], rel=1e-8)
+    assert opt.objective_start == pytest.approx(-fp.z[0]) and opt.cost["solves"] == 2
+    assert sum(line.startswith("sequence switch") for line in lines) == 1
+    # the summed cost has a single solve's keys, so the report can read it as one
+    single = optimize_reduced(last, max_iter=3).cost
+    assert set(single) <= set(opt.cost) and set(single["evaluations"]) == set(opt.cost["evaluations"])
+    assert opt.cost["iterations"] == len(opt.iterations) - 2    # IPOPT counts no iteration 0; the log does
+    # the report prints the switch, each sequence in brackets
+    from studies.jobs.optimize import _switch_lines
+
+    (line,) = _switch_lines({"sequence_switches": switches})
+    assert line.startswith(f"sequence switch 1 at b = {sw['at']['b']:.10g} (unfired[air[apex]: sensor] binds): "
+                           "from [air[impact] -> air[apex]] to [air[impact] -> air[sensor] -> air[apex]]")
+
+
+def test_without_switches_allowed_the_sequence_is_held():
+    from toy_systems import kicked_ball_with_sensor
+
+    system, section = kicked_ball_with_sensor()
+    p = np.array([G, E, 1.2, H, KAPPA])
+    fp = fixed_point(system, section, p, [0.3], t_max=5.0, check=False)
+    height = Objective("height", "minus the apex height (m)", lambda z, p: -z[0])
+    problem = ReducedOrbitNLP(system, section, fp.sequence, p, fp.z, fp.durations, [2], rho_max=0.9,
+                              objective=height, bounds=[(0.0, 3.0)])
+    opt, switches, last = optimize_following_sequences(problem, max_switches=0, t_max=5.0)
+    assert switches == [] and last is problem and opt.binding == ["unfired[air[apex]: sensor]"]
+    with pytest.raises(ValueError, match="max_switches"):
+        optimize_following_sequences(problem, max_switches=-1)
+
+
 def test_where_the_held_sequence_has_no_orbit_the_values_are_nan():
     """On impact -> sensor -> apex, a kick too small for the apex to reach the sensor has no
     sensor event: the rootfinder fails, so the point has no value (IPOPT cuts its step back)."""
@@ -130,6 +199,8 @@ def test_reduced_and_full_nlps_reach_the_same_hopper_optimum_through_the_command
 @pytest.mark.parametrize("extra, needle", [
     (["--nlp", "reduced", "--spectral-constraint", "jury"], "--spectral-constraint jury"),
     (["--nlp", "reduced", "--second-derivatives", "exact"], "--second-derivatives exact"),
+    (["--nlp", "full", "--follow-sequences", "1"], "--follow-sequences 1"),
+    (["--nlp", "reduced", "--follow-sequences", "-1"], "--follow-sequences must be"),
 ])
 def test_full_nlp_options_with_the_reduced_one_exit_2(capsys, tmp_path, extra, needle):
     code = main(["optimize", "hopper", "--set", "kt=5", "--set", "c=11.9", "--free", "kt", *extra, "--out", str(tmp_path)])

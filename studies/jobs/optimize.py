@@ -6,9 +6,12 @@ The start is the model's orbit at the given parameters, found as ``fixed-point``
 its cross-checks). The NLP is :class:`stability.optimize.OrbitNLP` (P(z, p) = z, the spectral
 radius of the exact Jacobian bounded by Jury's conditions or Stein's formulation,
 ``--spectral-constraint jury|stein|auto``, auto: Jury's for 1 or 2 section coordinates, Stein's
-above; the start's mode sequence held), solved by IPOPT with one
-progress line per iteration. The free parameters are bounded by what the model declares
-(nonnegative, positive: >= 0; minimum, maximum) and by ``--bound NAME=LO:HI``.
+above; the start's mode sequence held, guards outside it unfired), or with ``--nlp reduced`` (the
+default above 8 states: the robot) :class:`stability.reduced.ReducedOrbitNLP` over the free
+parameters alone, Newton's orbit at each trial point, which ``--follow-sequences N`` carries
+across up to N sequence changes; solved by IPOPT with one progress line per iteration. The free
+parameters are bounded by what the model declares (nonnegative, positive: >= 0; minimum,
+maximum) and by ``--bound NAME=LO:HI``.
 
 Objectives: ``distance`` (generic, :func:`stability.optimize.distance_objective`: the nearest
 gait in relative changes of the free parameters and of the section state) and whatever the
@@ -43,7 +46,7 @@ from stability.optimize import (
     optimize_orbit,
     verify_optimum,
 )
-from stability.reduced import ReducedOrbitNLP, optimize_reduced, reduced_gradient_check
+from stability.reduced import ReducedOrbitNLP, optimize_following_sequences, optimize_reduced, reduced_gradient_check
 from studies.jobs.orbit import find_orbit
 from studies.store import write_json, write_text
 
@@ -105,6 +108,15 @@ def resolve_formulation(choice: str, nx: int, spectral_constraint: str = "auto",
         raise ValueError("--second-derivatives exact: the reduced NLP differentiates exact orbits' values by "
                          "central differences; exact second derivatives are the full NLP's (--nlp full)")
     return used
+
+
+def check_follow(follow_sequences: int, used: str) -> None:
+    """``--follow-sequences N``: an integer >= 0, and only with the reduced NLP; ValueError naming it."""
+    if not (isinstance(follow_sequences, int) and follow_sequences >= 0):
+        raise ValueError(f"--follow-sequences must be an integer >= 0, got {follow_sequences!r}")
+    if follow_sequences and used != "reduced":
+        raise ValueError(f"--follow-sequences {follow_sequences}: sequence switches are the reduced NLP's "
+                         f"(--nlp reduced); the full NLP holds the start's sequence")
 
 
 def check_spectral_constraint(choice: str) -> str:
@@ -176,12 +188,13 @@ def optimize_study(model: Model, params: Mapping[str, float], *, free: Sequence[
                    objective: str = "distance", bounds: Mapping[str, tuple[float, float]] | None = None,
                    state_weight: float = 1.0, returns: int = DEFAULT_RETURNS, max_iter: int = DEFAULT_MAX_ITER,
                    spectral_constraint: str = "auto", second_derivatives: str = "auto", formulation: str = "auto",
-                   orbit=None, log: Callable[[str], None] | None = None) -> dict:
+                   follow_sequences: int = 0, orbit=None, log: Callable[[str], None] | None = None) -> dict:
     """The study's result (module docstring). ``orbit``: the start's FixedPoint at ``params``
     instead of solving for one. Raises NoFixedPoint / SimulationError when there is no start orbit."""
     indices, box = check_options(model, params, free, rho_max, objective, bounds, state_weight, returns, max_iter,
                                  spectral_constraint)
     used = resolve_formulation(formulation, model.system.nx, spectral_constraint, second_derivatives)
+    check_follow(follow_sequences, used)
     fp = orbit if orbit is not None else find_orbit(model, params)
     p0 = model.vector(params)
     options = {"state_weight": state_weight} if objective == "distance" else {}
@@ -190,10 +203,16 @@ def optimize_study(model: Model, params: Mapping[str, float], *, free: Sequence[
                  "integrator_options": None if model.solve.integrator_options is None
                  else dict(model.solve.integrator_options)}
     variational = route["integrator_options"] if route["integrator"] == "variational" else None
+    switches: list[dict] = []
     if used == "reduced":
         nlp = ReducedOrbitNLP(model.system, model.section, fp.sequence, p0, fp.z, fp.durations, indices,
                               rho_max=rho_max, objective=goal, bounds=box, variational_options=variational)
-        opt = optimize_reduced(nlp, max_iter=max_iter, log=log)
+        if follow_sequences:
+            opt, switches, nlp = optimize_following_sequences(
+                nlp, max_switches=follow_sequences, max_iter=max_iter, log=log, t_max=model.max_period,
+                events_per_return=model.solve.max_events_per_return, **route)
+        else:
+            opt = optimize_reduced(nlp, max_iter=max_iter, log=log)
         try:
             gradient = reduced_gradient_check(nlp, opt.y)
         except MapError as exc:
@@ -210,7 +229,7 @@ def optimize_study(model: Model, params: Mapping[str, float], *, free: Sequence[
                                                  integrator_options=variational if check_route == "variational" else None)
         except MapError as exc:    # IPOPT stopped where the other route's map fails (an infeasible end)
             gradient = {"step": None, "route": check_route, "max_rel_err": None, "error": str(exc)}
-    check = (verify_optimum(model.system, model.section, opt, fp.sequence, fp.z, rho_max=rho_max, returns=returns,
+    check = (verify_optimum(model.system, model.section, opt, nlp.sequence, fp.z, rho_max=rho_max, returns=returns,
                             t_max=model.max_period, events_per_return=model.solve.max_events_per_return, **route)
              if opt.feasible else None)
     coords = model.section.coordinate_names
@@ -231,7 +250,8 @@ def optimize_study(model: Model, params: Mapping[str, float], *, free: Sequence[
                                 "spectral_gap": opt.certificate.get("spectral_gap") if used == "reduced" else None},
         "status": opt.status, "feasible": opt.feasible, "binding": opt.binding,
         "near_active": opt.near_active,
-        "mode_sequence": str(fp.sequence),
+        "mode_sequence": str(nlp.sequence), "mode_sequence_start": str(fp.sequence),
+        "sequence_switches": switches if used == "reduced" and follow_sequences else [],
         "parameters_start": dict(params),
         "parameters_optimum": {**dict(params), **{n: float(opt.parameters[i]) for n, i in zip(free, indices)}},
         "free": [{"name": n, "unit": model.parameter(n).unit, "start": float(p0[i]), "optimum": float(opt.parameters[i]),
@@ -332,11 +352,26 @@ def _changes(result: dict) -> str:
     return ", ".join(f"{f['name']} {f['start']:.8g} -> {f['optimum']:.8g} {f['unit']}" for f in result["free"])
 
 
+def _switch_lines(result: dict) -> list[str]:
+    """One line per sequence switch (--follow-sequences)."""
+    out = []
+    for k, sw in enumerate(result.get("sequence_switches", []), 1):
+        at = ", ".join(f"{n} = {v:.10g}" for n, v in sw["at"].items())
+        if sw["switched"]:
+            out.append(f"sequence switch {k} at {at} ({sw['constraint']} binds): from [{sw['from']}] to [{sw['to']}]; "
+                       f"rho {sw['spectral_radius_before']:.6g} on the held side at the edge, "
+                       f"{sw['spectral_radius_after']:.6g} past it")
+        else:
+            out.append(f"no sequence switch at {at} ({sw['constraint']} binds): {sw['reason']}")
+    return out
+
+
 def format_optimize(result: dict) -> str:
     _ok, line = outcome(result)
     lines = [(f"{result['model']}: {result['objective']['name']} with spectral radius <= {result['max_spectral_radius']:g} "
              f"({result['spectral_constraint']['used']}) along {result['mode_sequence']} (IPOPT: {result['status']})"),
              f"  {line}"]
+    lines += [f"  {line}" for line in _switch_lines(result)]
     for f in result["free"]:
         rel = "" if f["relative_change"] is None else f" ({100 * f['relative_change']:+.4g} %)"
         lines.append(f"  {f['name']:<14} {f['start']:.10g} -> {f['optimum']:.10g} {f['unit']}{rel}"
@@ -370,6 +405,7 @@ def report_markdown(result: dict, command: str | None = None) -> str:
            f"(`--spectral-constraint {result['spectral_constraint']['requested']}`: "
            f"{result['spectral_constraint']['description']}), the orbit a fixed point, the mode sequence "
            f"{result['mode_sequence']} held."), "",
+           *[f"- {line}" for line in _switch_lines(result)], "",
            "| | start | optimum | change |", "|---|---|---|---|"]
     for f in result["free"]:
         rel = "" if f["relative_change"] is None else f" ({100 * f['relative_change']:+.4g} %)"
