@@ -150,11 +150,19 @@ UNFIRED_MIN = 1e-12
 class Objective:
     """What the optimiser minimises: ``expression(z, p)``, a scalar CasADi expression of the
     section coordinates z and the *full* parameter vector p (both MX), differentiable by CasADi
-    (it may call the map: ``OrbitNLP`` passes the same z and p the constraints use)."""
+    (it may call the map: ``OrbitNLP`` passes the same z and p the constraints use); or, for the
+    reduced NLP only (:mod:`stability.reduced`), ``numeric(z, p) -> float`` of an orbit's section
+    point and parameters (NumPy; e.g. a power averaged over a simulated period), differentiated
+    there by central differences like the constraints. Give one of the two."""
 
     name: str
     description: str
-    expression: Callable[[ca.MX, ca.MX], ca.MX]
+    expression: Callable[[ca.MX, ca.MX], ca.MX] | None = None
+    numeric: Callable[[np.ndarray, np.ndarray], float] | None = field(default=None, compare=False)
+
+    def __post_init__(self):
+        if (self.expression is None) == (self.numeric is None):
+            raise ValueError(f"objective {self.name!r}: give an expression or a numeric function, not both or neither")
 
 
 def variable_scale(values) -> np.ndarray:
@@ -573,6 +581,9 @@ class OrbitNLP:
         spectral = self.spectral_of_jacobian(J, y)
         g = ca.vertcat((z_next - z) / self.z_scale, spectral, T / self.duration_scale, rates / self.rate_scale,
                        *unfired)
+        if objective.expression is None:
+            raise ValueError(f"objective {objective.name!r} is numeric (no CasADi expression): the full NLP needs "
+                             f"an expression; use the reduced NLP (stability.reduced)")
         f = objective.expression(z, p)
         # IPOPT minimises objective / objective_scale, the starting gradient's largest entry in y (1
         # where it is 0, as for the distance at its own start): a slope of 0.02 m per unit of y must

@@ -134,7 +134,11 @@ class ReducedOrbitNLP:
         self.variational_options, self.unfired_constraints = variational_options, bool(unfired_constraints)
         self.pmap = poincare_map(system, section, sequence, "variational", variational_options)
         zs, ps = ca.MX.sym("z", section.nz), ca.MX.sym("p", system.np)
-        self._objective = ca.Function("objective", [zs, ps], [objective.expression(zs, ps)])
+        if objective.expression is not None:
+            fn = ca.Function("objective", [zs, ps], [objective.expression(zs, ps)])
+            self._objective = lambda z, p: float(fn(z, p))
+        else:
+            self._objective = lambda z, p: float(objective.numeric(np.array(z, float), np.array(p, float)))
         self._rates = [_guard_rate(system, tr.mode, tr.guard) for tr in sequence]
         self._cache: OrderedDict = OrderedDict()
         self.newton_solves = 0
@@ -147,7 +151,13 @@ class ReducedOrbitNLP:
         rate0 = self._rate_values(start)
         self.rate_scale = np.where(rate0 != 0, rate0, 1.0)
         self.objective_scale = 1.0
+        f0 = self._objective(start.z, start.parameters)
+        if not math.isfinite(f0):
+            raise ValueError(f"objective {objective.name!r} is {f0} at the start ({self._named(self.q0)})")
         grad0 = np.abs(self.jacobian(np.zeros(len(self.free)))[0]).max()
+        if not math.isfinite(grad0):
+            raise ValueError(f"objective {objective.name!r}: its gradient at the start is not finite (the "
+                             f"difference points {self.fd_step:g} of each scale away have no value)")
         self.objective_scale = float(grad0) if grad0 > 1e-8 else 1.0
         self.constraint_names = (["spectral_radius[1 - rho(J) / rho_max]"]
                                  + [f"positive_duration[{tr.mode}[{tr.guard}]]" for tr in sequence.transitions]
@@ -237,7 +247,7 @@ class ReducedOrbitNLP:
 
     def values_of(self, point: OrbitPoint) -> tuple[float, np.ndarray]:
         """(objective, unscaled by objective_scale; the scaled constraints) at an orbit."""
-        f = float(self._objective(point.z, point.parameters))
+        f = self._objective(point.z, point.parameters)
         unfired = [side * float(fn(point.x_events[:, i], point.parameters)) / abs(h0)
                    for fn, (i, _, side, h0) in zip(self._unfired_fns, self.unfired)]
         g = np.concatenate([[1 - point.spectral_radius / self.rho_max], point.durations / self.duration_scale,
@@ -248,7 +258,7 @@ class ReducedOrbitNLP:
         """(f / objective_scale, g) at the scaled variables v; NaN where there is no orbit."""
         try:
             f, g = self.values_of(self.orbit(self.decode(v)))
-        except MapError:
+        except (MapError, SimulationError, NoFixedPoint):   # no orbit, or a numeric objective's simulation fails
             return np.full(1 + len(self.constraint_names), np.nan)
         return np.concatenate([[f / self.objective_scale], g])
 

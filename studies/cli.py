@@ -365,6 +365,7 @@ def cmd_optimize(args) -> int:
         formulation = job.resolve_formulation(args.nlp, model.system.nx, args.spectral_constraint,
                                               args.second_derivatives)
         job.check_follow(args.follow_sequences, formulation)
+        job.check_objective_nlp(args.objective, formulation)
     except ValueError as exc:
         if isinstance(exc, ParameterError):
             raise

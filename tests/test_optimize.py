@@ -294,6 +294,11 @@ def test_the_command_writes_report_and_json(capsys, tmp_path):
     assert sum("tripedal: optimize: iter" in line for line in err.splitlines()) == len(result["iterations"])
     report = (tmp_path / "report.md").read_text()
     assert "Verified optimum" in report and "| kt (m/s^2) | 5 |" in report
+    # 50 hops from the model's start pose at the optimum: they reach the orbit, at its rate
+    pose = result["verification"]["from_start_pose"]
+    assert pose["hops"] == pose["reached"] == 50 and pose["reaches_orbit"] and pose["last_deviation"] < 1e-6
+    assert pose["last_deviation"] <= pose["first_deviation"] * RHO_MAX ** 45
+    assert "50 of 50 hops from the start pose" in report and "(reaches the orbit" in report
 
 
 # -- the held mode sequence: the kicked ball with a sensor (tests/toy_systems.py) -----------------

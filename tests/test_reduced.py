@@ -200,9 +200,34 @@ def test_reduced_and_full_nlps_reach_the_same_hopper_optimum_through_the_command
     (["--nlp", "reduced", "--spectral-constraint", "jury"], "--spectral-constraint jury"),
     (["--nlp", "reduced", "--second-derivatives", "exact"], "--second-derivatives exact"),
     (["--nlp", "full", "--follow-sequences", "1"], "--follow-sequences 1"),
+    (["--objective", "heat"], "are the robot's"),
     (["--nlp", "reduced", "--follow-sequences", "-1"], "--follow-sequences must be"),
 ])
 def test_full_nlp_options_with_the_reduced_one_exit_2(capsys, tmp_path, extra, needle):
     code = main(["optimize", "hopper", "--set", "kt=5", "--set", "c=11.9", "--free", "kt", *extra, "--out", str(tmp_path)])
     _, err = capsys.readouterr()
     assert code == 2 and needle in err and "Traceback" not in err
+
+
+def test_a_numeric_objective_reaches_the_expressions_optimum_and_only_the_reduced_nlp_takes_it():
+    """The apex height as a NumPy function of (z, p) instead of a CasADi expression: the same
+    optimum b_c on impact -> apex; the full NLP refuses it, naming it."""
+    from stability.optimize import OrbitNLP
+    from toy_systems import kicked_ball_with_sensor
+
+    system, section = kicked_ball_with_sensor()
+    p = np.array([G, E, 1.2, H, KAPPA])
+    fp = fixed_point(system, section, p, [0.3], t_max=5.0, check=False)
+    numeric = Objective("height", "minus the apex height (m)", numeric=lambda z, p: -float(z[0]))
+    problem = ReducedOrbitNLP(system, section, fp.sequence, p, fp.z, fp.durations, [2], rho_max=0.9,
+                              objective=numeric, bounds=[(0.0, 3.0)])
+    opt = optimize_reduced(problem)
+    assert opt.parameters[2] == pytest.approx((1 - E) * np.sqrt(2 * G * H), rel=1e-8)
+    assert opt.objective == pytest.approx(-H, rel=1e-8) and opt.objective_start == pytest.approx(-fp.z[0])
+    with pytest.raises(ValueError, match="'height' is numeric"):
+        OrbitNLP(system, section, fp.sequence, p, fp.z, fp.durations, [2], rho_max=0.9, objective=numeric)
+    with pytest.raises(ValueError, match="not both or neither"):
+        Objective("x", "neither")
+    nan = Objective("nan", "no value", numeric=lambda z, p: float("nan"))
+    with pytest.raises(ValueError, match="'nan' is nan at the start"):
+        ReducedOrbitNLP(system, section, fp.sequence, p, fp.z, fp.durations, [2], rho_max=0.9, objective=nan)

@@ -15,8 +15,9 @@ maximum) and by ``--bound NAME=LO:HI``.
 
 Objectives: ``distance`` (generic, :func:`stability.optimize.distance_objective`: the nearest
 gait in relative changes of the free parameters and of the section state) and whatever the
-model offers in :attr:`robots.model.Model.objectives`. The robot's cost of transport, heat and
-speed (issue 13) are not offered yet.
+model offers in :attr:`robots.model.Model.objectives`; for the robot also ``heat``, ``power``,
+``cot`` and ``speed`` (:mod:`studies.analysis.orbit_objectives`: numbers of a sampled period,
+for the reduced NLP).
 
 The optimum is then checked without the NLP (:func:`stability.optimize.verify_optimum`): Newton
 along the model's own route at the optimum's parameters with the engine's cross-checks, the
@@ -53,8 +54,9 @@ from studies.store import write_json, write_text
 DEFAULT_RHO_MAX = 0.8
 DEFAULT_RETURNS = 60
 DEFAULT_MAX_ITER = 100
-#: issue 13's robot objectives, named in the error when asked for and not offered by the model
-NOT_YET = ("cot", "heat", "speed")
+#: the robot's objectives (studies.analysis.orbit_objectives), named in the error when asked of
+#: another model
+ROBOT_ONLY = ("cot", "heat", "power", "speed")
 
 
 def _distance(model: Model, params, fp, free, state_weight: float = 1.0):
@@ -66,7 +68,14 @@ GENERIC_OBJECTIVES: dict[str, Callable] = {"distance": _distance}
 
 
 def objectives_of(model: Model) -> dict[str, Callable]:
-    return {**GENERIC_OBJECTIVES, **dict(model.objectives)}
+    """The generic objectives, the model's own, and for the robot its numeric ones (sampled
+    periods: the reduced NLP only)."""
+    out = {**GENERIC_OBJECTIVES, **dict(model.objectives)}
+    if model.name == "minitaur":
+        from studies.analysis.orbit_objectives import robot_objectives
+
+        out.update(robot_objectives())
+    return out
 
 
 def parse_bounds(items: Sequence[str] | None) -> dict[str, tuple[float, float]]:
@@ -110,6 +119,13 @@ def resolve_formulation(choice: str, nx: int, spectral_constraint: str = "auto",
     return used
 
 
+def check_objective_nlp(objective: str, used: str) -> None:
+    """The robot's sampled-period objectives have no CasADi expression: the reduced NLP only."""
+    if objective in ROBOT_ONLY and used != "reduced":
+        raise ValueError(f"--objective {objective}: a number of a sampled period, differentiated by the reduced "
+                         f"NLP only (--nlp reduced or auto)")
+
+
 def check_follow(follow_sequences: int, used: str) -> None:
     """``--follow-sequences N``: an integer >= 0, and only with the reduced NLP; ValueError naming it."""
     if not (isinstance(follow_sequences, int) and follow_sequences >= 0):
@@ -138,7 +154,7 @@ def check_options(model: Model, params: Mapping[str, float], free: Sequence[str]
         raise ValueError(f"--max-spectral-radius must be a finite number > 0, got {rho_max}")
     known = objectives_of(model)
     if objective not in known:
-        later = f" ({', '.join(NOT_YET)} are robot objectives not offered yet)" if objective in NOT_YET else ""
+        later = f" ({', '.join(ROBOT_ONLY)} are the robot's)" if objective in ROBOT_ONLY else ""
         raise ValueError(f"--objective {objective!r}: unknown for {model.name}; known: {', '.join(known)}{later}")
     if not (math.isfinite(state_weight) and state_weight >= 0):
         raise ValueError(f"--state-weight must be a finite number >= 0, got {state_weight}")
@@ -195,6 +211,7 @@ def optimize_study(model: Model, params: Mapping[str, float], *, free: Sequence[
                                  spectral_constraint)
     used = resolve_formulation(formulation, model.system.nx, spectral_constraint, second_derivatives)
     check_follow(follow_sequences, used)
+    check_objective_nlp(objective, used)
     fp = orbit if orbit is not None else find_orbit(model, params)
     p0 = model.vector(params)
     options = {"state_weight": state_weight} if objective == "distance" else {}
@@ -232,6 +249,9 @@ def optimize_study(model: Model, params: Mapping[str, float], *, free: Sequence[
     check = (verify_optimum(model.system, model.section, opt, nlp.sequence, fp.z, rho_max=rho_max, returns=returns,
                             t_max=model.max_period, events_per_return=model.solve.max_events_per_return, **route)
              if opt.feasible else None)
+    if check is not None and check.get("newton_ok"):
+        at = {**dict(params), **{n: float(opt.parameters[i]) for n, i in zip(free, indices)}}
+        check["from_start_pose"] = pose_check(model, at, check["z"])
     coords = model.section.coordinate_names
     result = {
         "model": model.name, "options": {k: str(v) for k, v in model.options.items()},
@@ -275,6 +295,43 @@ def optimize_study(model: Model, params: Mapping[str, float], *, free: Sequence[
                         "(the unfired constraints are checked at segment ends; the simulation check finds it)"],
     }
     return result
+
+
+#: hops simulated from the model's start pose at the optimum's parameters (issue 13's check)
+POSE_HOPS = 50
+#: the last of them within this of the orbit (max over section coordinates, their units): it reaches the orbit
+POSE_TOL = 1e-6
+
+
+def pose_check(model: Model, params: Mapping[str, float], orbit_z, hops: int = POSE_HOPS, tol: float = POSE_TOL) -> dict:
+    """Does a run from the model's start pose (its ``start_point``: the robot dropped from its
+    quasi-static pose) at ``params`` reach the orbit through ``orbit_z`` within ``hops`` returns?
+    Reported, not required: the start pose may lie in another basin."""
+    from stability import section_points
+    from stability.simulate import SimulationError
+
+    z0 = model.start_point(params)
+    try:
+        zs, traj = section_points(model.system, model.section, z0, model.vector(params), hops,
+                                  t_max_per_return=model.max_period, events_per_return=model.solve.max_events_per_return)
+    except SimulationError as exc:
+        return {"hops": hops, "reached": 0, "stopped": f"{type(exc).__name__}: {exc}", "reaches_orbit": False,
+                "first_deviation": None, "last_deviation": None, "tol": tol}
+    dev = np.abs(np.asarray(zs) - np.asarray(orbit_z, float)).max(axis=1) if len(zs) else np.array([np.inf])
+    return {"hops": hops, "reached": len(zs), "stopped": traj.reason if len(zs) < hops else "",
+            "first_deviation": float(dev[0]), "last_deviation": float(dev[-1]), "tol": tol,
+            "reaches_orbit": bool(len(zs) == hops and dev[-1] <= tol)}
+
+
+def _pose_line(v: dict) -> str:
+    pc = v.get("from_start_pose")
+    if not pc:
+        return ""
+    if not pc["reached"]:
+        return f"from the start pose: {pc['stopped']}"
+    return (f"{pc['reached']} of {pc['hops']} hops from the start pose: last deviation {pc['last_deviation']:.3g} "
+            f"({'reaches the orbit' if pc['reaches_orbit'] else 'does NOT reach the orbit'}"
+            + (f"; stopped: {pc['stopped']}" if pc["stopped"] else "") + ")")
 
 
 SECOND_DERIVATIVE_DESCRIPTIONS = {
@@ -387,6 +444,8 @@ def format_optimize(result: dict) -> str:
                      f"Jacobian vs FD {v['checks']['jacobian_fd_max_rel_err']:.2g}, {s['reached']} returns from the start: "
                      f"last deviation {s['last_deviation']:.3g} ({_converged(s)}), "
                      f"rate {s['fitted_rate_per_return']:.6g}")
+        if _pose_line(v):
+            lines.append(f"  check: {_pose_line(v)}")
     c = result["cost"]
     lines.append(f"  cost: {c['iterations']} iterations, {c['wall_s']:.3g} s = {c['map_evaluation_equivalents']:.0f} map "
                  f"evaluations; constraint gradient vs FD {_number(result['constraint_gradient_check']['max_rel_err'])}")
@@ -460,6 +519,10 @@ def report_markdown(result: dict, command: str | None = None) -> str:
                f"the optimum's parameters: deviation {s['first_deviation']:.3g} after the first, {s['last_deviation']:.3g} "
                f"after the last ({_converged(s)}; tolerance {s['converge_tol']:g}); "
                f"fitted rate per return {s['fitted_rate_per_return']:.6g}.")]
+        if _pose_line(v):
+            md.append(f"- {_pose_line(v)[0].upper()}{_pose_line(v)[1:]} (the model's start pose at the optimum's "
+                      f"parameters, tolerance {v['from_start_pose']['tol']:g}; reported, not required: the pose may "
+                      f"lie in another basin).")
     c = result["cost"]
     md += ["", "## Cost", "", (f"{c['iterations']} IPOPT iterations, {c['wall_s']:.3g} s wall = "
            f"{c['map_evaluation_equivalents']:.0f} map-evaluation equivalents (one map value: {1e3 * c['map_seconds']:.3g} ms); "

@@ -171,3 +171,42 @@ def test_cost_of_transport_energy_balance_closes_on_the_orbit(orbit):
     stance = samples.segment == samples.segment[np.argmax(samples.any_stance)]
     unpowered = replace(samples, mechanical_power=np.where(stance, 0.0, samples.mechanical_power))
     assert _imbalance(energetics(unpowered, params, h)) > 100 * BALANCE_REL
+
+
+def test_the_robots_optimisation_objectives_on_the_orbit(orbit):
+    """``tripedal optimize minitaur --objective heat|power|speed|cot`` (studies.analysis.orbit_objectives):
+    each a number of the sampled period at the trial point's parameter vector. Joule heat against
+    R sum I^2 of the sampled motor currents (the controller's heat output against its current
+    output), power = heat + the mean positive joint power, speed from the period's forward drift;
+    cot refused on this vertical pronk, naming the speed. About 10 s beside the orbit fixture."""
+    from robots.minitaur.actuators import actuator_from_parameters
+    from robots.minitaur.hybrid import hybrid_of
+    from studies.analysis.orbit_objectives import robot_energetics, robot_objectives
+    from studies.analysis.robot_cycle import sample_orbit, time_average
+
+    model, params, p, fp = orbit
+    builders = robot_objectives()
+    assert set(builders) == {"heat", "power", "cot", "speed"}
+    with policy_override("never"):
+        heat = builders["heat"](model, params, fp, [0])
+        value = heat.numeric(fp.z, p)
+        samples = sample_orbit(model, params, fp.z)
+        e = robot_energetics(model, params, fp.z, p)
+        with pytest.raises(ValueError, match="needs a fore-aft speed"):
+            builders["cot"](model, params, fp, [0])
+        speed = builders["speed"](model, params, fp, [0]).numeric(fp.z, p)
+        power = builders["power"](model, params, fp, [0]).numeric(fp.z, p)
+    R = actuator_from_parameters(hybrid_of(model).params).resistance_ohm
+    squares = sum((samples.currents[leg] ** 2).sum(axis=1) for leg in samples.legs)
+    assert value == pytest.approx(R * time_average(samples, squares), rel=1e-9) and value > 0
+    assert power == pytest.approx(value + e["positive_mechanical_power_W"], rel=1e-12)
+    assert speed == pytest.approx(-abs(samples.forward_per_hop) / samples.period, rel=1e-9)
+    assert abs(speed) < 0.02           # the vertical pronk: mm per hop
+    # the vector p, not the params mapping, sets the trial point: a softer kst, another heat
+    softer = p.copy()
+    softer[model.system.parameter_names.index("kst")] *= 0.9
+    with policy_override("never"):
+        fp2 = fixed_point(model.system, model.section, softer, fp.z, integrator=model.solve.integrator,
+                          integrator_options=dict(model.solve.integrator_options), check=False,
+                          t_max=model.max_period, tol=model.solve.newton_tol)
+        assert abs(heat.numeric(fp2.z, softer) - value) > 1.0

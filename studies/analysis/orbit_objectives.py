@@ -1,0 +1,66 @@
+"""The robot's optimisation objectives (``tripedal optimize minitaur --objective heat|power|cot|speed``):
+numbers of one sampled period of the orbit (:func:`studies.analysis.robot_cycle.sample_orbit`,
+:func:`studies.analysis.cost_of_transport.energetics`), as numeric objectives for the reduced NLP
+(:class:`stability.optimize.Objective` with ``numeric``; :mod:`stability.reduced` differentiates
+them by central differences of exact orbits, like its constraints).
+
+* ``heat``: the Joule heat of every motor, mean(sum R I^2) over the period [W] (the paper's
+  footnote: motors overheating).
+* ``power``: the physical power, Joule heat + the mean positive mechanical power of the joints
+  [W] (negative work lost, not regenerated).
+* ``cot``: the physical specific resistance, power / (mu_r g |v|) (eq. ``specific``); needs a
+  fore-aft speed of at least :data:`studies.analysis.cost_of_transport.MIN_SPEED` at the start.
+* ``speed``: minus the fore-aft speed [m/s] (so minimising it is the fastest gait).
+
+Each value costs one simulated period with dense output (200 samples per segment, SciPy-free:
+the engine's own stepper) on top of the orbit's Newton solve.
+"""
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Mapping
+
+import numpy as np
+
+from robots.model import Model
+from stability.optimize import Objective
+from studies.analysis.cost_of_transport import MIN_SPEED, energetics
+from studies.analysis.robot_cycle import sample_orbit
+
+#: name -> (description, the number minimised from energetics' dict)
+ROBOT_OBJECTIVES: dict[str, tuple[str, Callable[[dict], float]]] = {
+    "heat": ("the motors' Joule heat, mean(sum R I^2) over the period (W)", lambda e: e["joule_power_W"]),
+    "power": ("the physical power: Joule heat + the joints' mean positive mechanical power (W)",
+              lambda e: e["physical_power_W"]),
+    "cot": ("the physical specific resistance, power / (mu_r g |v|) (eq. specific)",
+            lambda e: math.nan if e["sigma_physical"] is None else e["sigma_physical"]),
+    "speed": ("minus the fore-aft speed (m/s): the fastest gait", lambda e: -abs(e["fore_aft_speed_m_s"])),
+}
+
+
+def robot_energetics(model: Model, params: Mapping[str, float], z, p) -> dict:
+    """``energetics`` of the orbit through section point z at the parameter vector p (the other
+    settings from ``params``)."""
+    from robots.minitaur.hybrid import hybrid_of
+
+    at = {**dict(params), **dict(zip(model.system.parameter_names, np.asarray(p, float).tolist()))}
+    return energetics(sample_orbit(model, at, z), at, hybrid_of(model))
+
+
+def robot_objective(name: str) -> Callable[..., Objective]:
+    """The builder ``(model, params, start orbit, free indices) -> Objective`` of ``name``."""
+    description, pick = ROBOT_OBJECTIVES[name]
+
+    def build(model: Model, params, fp, free) -> Objective:
+        if name == "cot":
+            speed = robot_energetics(model, params, fp.z, model.vector(params))["fore_aft_speed_m_s"]
+            if abs(speed) < MIN_SPEED:
+                raise ValueError(f"--objective cot needs a fore-aft speed >= {MIN_SPEED} m/s; the start orbit "
+                                 f"moves at {speed:.3g} m/s (a vertical pronk): use heat, power or speed")
+        return Objective(name, description, numeric=lambda z, p: float(pick(robot_energetics(model, params, z, p))))
+
+    return build
+
+
+def robot_objectives() -> dict[str, Callable[..., Objective]]:
+    return {name: robot_objective(name) for name in ROBOT_OBJECTIVES}

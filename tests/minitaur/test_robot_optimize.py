@@ -1,0 +1,87 @@
+"""The robot's gait optimisation (slow: about 3 minutes compiled, longer in the VM): the pinned
+vertical orbit at k_st = 6.5 (rho 0.6625), free kst, rho <= 0.6, the reduced NLP with sequence
+following (``tripedal optimize minitaur --contact pinned --free kst --max-spectral-radius 0.6
+--follow-sequences 2``, README).
+
+Independent routes: the engine's own Newton (``fixed_point``, simulation seeded, with its
+cross-checks) at the optimum's parameters and a hair on either side, which must find rho = 0.6
+on the far side's sequence (LF lifting off by extension) and rho > 0.6 / < 0.6 around it; and
+Newton continuation along kst (Dec 24 2026, no NLP), whose brentq root on that sequence was
+kst = 5.6130190478 (a regression pin beside the check)."""
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from robots.registry import get_model
+from stability import fixed_point
+from stability.optimize import distance_objective
+from stability.reduced import ReducedOrbitNLP, optimize_following_sequences, optimize_reduced
+
+pytestmark = pytest.mark.slow
+
+STORED = json.loads((Path(__file__).parent / "data" / "pinned_vertical_orbit.json").read_text())
+RHO_MAX = 0.6
+ROOT_PIN = 5.6130190478     # brentq on Newton's rho(kst), the extension sequence
+
+
+@pytest.fixture(scope="module")
+def start():
+    model = get_model("minitaur", gait="tripedal-vertical", calibration="voltage", contact="pinned")
+    params = model.resolve({})
+    p = model.vector(params)
+    fp = fixed_point(model.system, model.section, p, STORED["z"], integrator=model.solve.integrator,
+                     integrator_options=dict(model.solve.integrator_options), check=False,
+                     t_max=model.max_period, tol=model.solve.newton_tol)
+    free = [model.system.parameter_names.index("kst")]
+    return model, p, fp, free
+
+
+def _problem(model, p, fp, free):
+    return ReducedOrbitNLP(model.system, model.section, fp.sequence, p, fp.z, fp.durations, free, rho_max=RHO_MAX,
+                           objective=distance_objective(fp.z, p, free, state_weight=0.0),
+                           bounds=[(0.0, np.inf)], variational_options=dict(model.solve.integrator_options))
+
+
+def _newton(model, p, z):
+    return fixed_point(model.system, model.section, p, z, integrator=model.solve.integrator,
+                       integrator_options=dict(model.solve.integrator_options), check=True,
+                       t_max=model.max_period, tol=model.solve.newton_tol)
+
+
+def test_held_the_solve_stops_where_lf_would_lift_off_by_extension(start):
+    model, p, fp, free = start
+    assert "LF[liftoff_force_LF]" in str(fp.sequence)
+    opt = optimize_reduced(_problem(model, p, fp, free))
+    assert not opt.feasible
+    assert "unfired[LF[liftoff_force_LF]: liftoff_extension_LF]" in opt.binding
+    kst = opt.parameters[free[0]]
+    assert 6.0 < kst < 6.1                   # Newton continuation: the change lies between 6.0 and 6.1
+    # past the edge the flow's own orbit takes the other liftoff
+    past = p.copy()
+    past[free[0]] = kst - 0.01
+    assert "LF[liftoff_extension_LF]" in str(_newton(model, past, opt.z).sequence)
+
+
+def test_followed_the_optimum_is_newtons_root_of_rho_on_the_next_sequence(start):
+    model, p, fp, free = start
+    opt, switches, last = optimize_following_sequences(_problem(model, p, fp, free), max_switches=2,
+                                                       t_max=model.max_period,
+                                                       integrator=model.solve.integrator,
+                                                       integrator_options=dict(model.solve.integrator_options))
+    (sw,) = switches
+    assert sw["switched"] and sw["constraint"] == "unfired[LF[liftoff_force_LF]: liftoff_extension_LF]"
+    assert "LF[liftoff_extension_LF]" in sw["to"] and sw["spectral_radius_after"] > sw["spectral_radius_before"]
+    kst = opt.parameters[free[0]]
+    assert opt.feasible and kst == pytest.approx(ROOT_PIN, rel=1e-7)
+    # the engine's Newton at the optimum, with its cross-checks: rho = rho_max there, on that sequence
+    orbit = _newton(model, opt.parameters, opt.z)
+    assert orbit.sequence == last.sequence
+    assert orbit.max_abs_multiplier == pytest.approx(RHO_MAX, abs=1e-7)
+    assert orbit.checks["jacobian_fd_max_rel_err"] < 1e-5
+    # and it is the boundary: rho grows with kst there
+    for dk, side in ((+1e-3, 1), (-1e-3, -1)):
+        q = opt.parameters.copy()
+        q[free[0]] = kst + dk
+        assert side * (_newton(model, q, opt.z).max_abs_multiplier - RHO_MAX) > 0
