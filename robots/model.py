@@ -157,9 +157,16 @@ class Model:
     #: the robustness study's named perturbations (an apex height, a pitch, an impulse); empty:
     #: one per section coordinate (:meth:`perturbations_or_coordinates`)
     perturbations: tuple[Perturbation, ...] = ()
+    #: whether the model's orbits can be sampled for motor currents and joint power (the robot's
+    #: actuators, ``studies.analysis.robot_cycle``): ``tripedal optimize`` then offers the
+    #: sampled-period objectives heat, power, cot and speed (``studies.analysis.orbit_objectives``)
+    motor_power: bool = False
+    #: (params, source, description) -> the text of a gait file that rebuilds this model with
+    #: ``params`` as its defaults (the robot: ``--gait PATH``); None where the model has none
+    gait_file: Callable[..., str] | None = None
     #: ``tripedal optimize``'s objectives beyond the generic ones (``distance``): name ->
     #: (model, params, start FixedPoint, free parameter indices) -> :class:`stability.optimize.Objective`,
-    #: a CasADi expression of (z, p). Where the robot's cost of transport, heat or speed will go; none yet
+    #: a CasADi expression of (z, p)
     objectives: Mapping[str, Callable[..., object]] = field(default_factory=dict)
 
     def perturbations_or_coordinates(self) -> tuple[Perturbation, ...]:

@@ -386,3 +386,24 @@ def test_a_guard_outside_the_held_sequence_bounds_the_optimum_where_it_would_fir
     assert opt.binding == ["unfired[air[apex]: sensor]"]
     _, blind = results[False]
     assert blind.binding == ["bound[b <= 3]"] and blind.z[0] > H
+
+
+def test_a_model_with_a_gait_file_gets_its_optimum_written_as_one(tmp_path):
+    """run_optimize writes DIR/gait.toml through Model.gait_file (the robot's: a gait file that
+    rebuilds the model, tests/minitaur/test_minitaur_gaits.py) with the optimum's parameters and
+    whether it verified; a model without one gets none."""
+    from studies.jobs.optimize import run_optimize
+
+    model = get_model("hopper")
+    calls = []
+    stub = dataclasses.replace(model, gait_file=lambda params, source, description: (
+        calls.append((dict(params), source, description)) or "written\n"))
+    params = model.resolve(START)
+    result, files = run_optimize(stub, params, tmp_path / "with", command="tripedal optimize hopper", free=["kt"],
+                                 rho_max=RHO_MAX)
+    assert (tmp_path / "with" / "gait.toml").read_text() == "written\n" and len(files) == 3
+    (written, source, description), = calls
+    assert written == result["parameters_optimum"] and written["kt"] == result["free"][0]["optimum"]
+    assert source.startswith("tripedal optimize (verified)") and description.startswith("Optimum")
+    run_optimize(model, params, tmp_path / "without", free=["kt"], rho_max=RHO_MAX)
+    assert not (tmp_path / "without" / "gait.toml").exists()

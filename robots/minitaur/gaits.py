@@ -79,6 +79,7 @@ The quadrupedal gait has no missing leg; asking it for one (or a tripedal gait f
 """
 from __future__ import annotations
 
+import json
 import math
 import tomllib
 from dataclasses import dataclass, fields, replace
@@ -148,6 +149,12 @@ class Gait:
     source: str  # the file it came from (plus the symmetry map / overrides applied)
     angle_sign: str = "toe-forward"  # 'toe-forward' (+ = toe forward) or 'toe-aft' (the SDK's sense)
     angle_frame: str = "trunk"  # 'trunk' (trunk-relative) or 'absolute' (pitch-compensated)
+    #: the optional [model] table: the force calibration and the ground it was made for (None: the
+    #: model's defaults), and the other model parameters' values as (name, value, unit), which
+    #: become the model's defaults (robots.minitaur.robot.parameter_table checks names and units)
+    calibration: str | None = None
+    contact: str | None = None
+    model_parameters: tuple[tuple[str, float, str], ...] = ()
 
     @property
     def omega_ss(self) -> float:
@@ -216,6 +223,10 @@ _LEG = {  # key -> (Gait field, unit, kind)
     "liftoff_angle": ("liftoff_angle_rad", "rad", "angle"),
 }
 _ENTRY_KEYS = {"value", "unit", "source", "note"}
+#: the optional [model] table's settings: key -> allowed values (robots.minitaur.controller.CALIBRATIONS,
+#: robots.minitaur.robot.CONTACT_MODELS; repeated here, and checked equal by the tests, to keep
+#: this module free of the robot builder)
+_MODEL_SETTINGS = {"calibration": ("template", "voltage"), "contact": ("pinned", "compliant", "coulomb")}
 
 
 def gait_path(name: str) -> Path:
@@ -251,9 +262,10 @@ def load_gait(name_or_path: str | Path, missing_leg: str | None | object = DEFAU
 
 def gait_from_mapping(document: Mapping[str, Any], origin: str = "<mapping>") -> Gait:
     """Validate a parsed gait document (the layout of the shipped files)."""
-    top_unknown = sorted(set(document) - {"gait", "control", "legs"})
+    top_unknown = sorted(set(document) - {"gait", "control", "legs", "model"})
     if top_unknown:
-        raise GaitError(f"{origin}: unknown top-level key(s) {top_unknown}; expected [gait], [control], [legs.<LEG>]")
+        raise GaitError(f"{origin}: unknown top-level key(s) {top_unknown}; expected [gait], [control], [legs.<LEG>] "
+                        f"and optionally [model]")
     for section in ("gait", "control", "legs"):
         if section not in document or not isinstance(document[section], Mapping):
             raise GaitError(f"{origin}: missing table [{section}]")
@@ -319,8 +331,81 @@ def gait_from_mapping(document: Mapping[str, Any], origin: str = "<mapping>") ->
         source=origin,
         **values,
         **per_leg,
+        **_model_table(document.get("model", {}), origin),
     )
     return _validated(gait, origin)
+
+
+def _model_table(table: Any, origin: str) -> dict[str, Any]:
+    """The optional [model] table: ``calibration`` and ``contact`` (settings {value, source[, note]})
+    and ``parameters``, a table of entries {value, unit, source[, note]} by model parameter name."""
+    if not isinstance(table, Mapping):
+        raise GaitError(f"{origin}: [model] = {table!r} must be a table")
+    unknown = sorted(set(table) - {*_MODEL_SETTINGS, "parameters"})
+    if unknown:
+        raise GaitError(f"{origin}: unknown key(s) {unknown} in [model]; expected {sorted({*_MODEL_SETTINGS, 'parameters'})}")
+    out: dict[str, Any] = {}
+    for key, choices in _MODEL_SETTINGS.items():
+        if key in table:
+            value = _setting_value(table[key], f"model.{key}", origin)
+            if value not in choices:
+                raise GaitError(f"{origin}: 'model.{key}' = {value!r} must be one of {choices}")
+            out[key] = value
+    params = table.get("parameters", {})
+    if not isinstance(params, Mapping):
+        raise GaitError(f"{origin}: [model.parameters] = {params!r} must be a table")
+    entries = []
+    for name, entry in params.items():
+        gait_fields = {*_CONTROL, *_LEG} | {f"{k}_{leg}" for k in _LEG for leg in LEG_NAMES}
+        if name in gait_fields:
+            raise GaitError(f"{origin}: 'model.parameters.{name}' belongs in [control] or [legs.<LEG>], not [model]")
+        if not isinstance(entry, Mapping) or "unit" not in entry:
+            raise GaitError(f"{origin}: 'model.parameters.{name}' = {entry!r} must be an inline table {{value, unit, source}}")
+        unit = entry["unit"]
+        value = _check_number(_entry_value(entry, f"model.parameters.{name}", unit, origin),
+                              f"model.parameters.{name}", "any", origin)
+        entries.append((str(name), value, str(unit)))
+    out["model_parameters"] = tuple(entries)
+    return out
+
+
+def gait_document(gait: Gait, values: Mapping[str, float], units: Mapping[str, str], *, source: str,
+                  calibration: str, contact: str, description: str) -> str:
+    """A gait file (TOML text, the shipped files' layout plus [model]) for ``gait``'s legs and
+    missing leg with every model parameter at ``values`` (name -> value; ``units`` their units):
+    the controller constants and legs in [control] / [legs.<LEG>], the calibration, the ground and
+    every other parameter in [model]. Each entry's source is ``source``. Loading it
+    (:func:`load_gait`) gives back these values as the model's defaults."""
+    def text(v) -> str:   # a TOML basic string (JSON's escapes are TOML's)
+        return json.dumps(str(v), ensure_ascii=True)
+
+    def entry(v, unit):
+        return f"{{ value = {float(v)!r}, unit = {text(unit)}, source = {text(source)} }}"
+
+    def setting(v):
+        return f"{{ value = {text(v)}, source = {text(source)} }}"
+
+    legs_fields = {k for k in _LEG}
+    lines = ["# Written by tripedal (robots.minitaur.gaits.gait_document); load it with --gait PATH.",
+             "# Format: the shipped gait files' ([gait], [control], [legs.<LEG>]) plus [model]: the force",
+             "# calibration, the ground and every other model parameter, the model's defaults when loaded.",
+             "", "[gait]", f"name = {text(gait.name)}", f"description = {text(description)}",
+             f"missing_leg = {text(gait.missing_leg or 'none')}", "", "[control]"]
+    for key, (field_name, unit, _kind) in _CONTROL.items():
+        lines.append(f"{key} = {entry(values[key], unit)}")
+    for key in _SETTINGS:
+        lines.append(f"{key} = {setting(getattr(gait, key))}")
+    for leg in gait.legs:
+        lines += ["", f"[legs.{leg}]"]
+        for key, (_f, unit, _kind) in _LEG.items():
+            lines.append(f"{key} = {entry(values[f'{key}_{leg}'], unit)}")
+    lines += ["", "[model]", f"calibration = {setting(calibration)}", f"contact = {setting(contact)}", "",
+              "[model.parameters]"]
+    own = set(_CONTROL) | {f"{k}_{leg}" for k in legs_fields for leg in gait.legs}
+    for name, v in values.items():
+        if name not in own:
+            lines.append(f"{name} = {entry(v, units[name])}")
+    return "\n".join(lines) + "\n"
 
 
 def _parse_missing_leg(value: Any, origin: str) -> str | None:

@@ -44,7 +44,7 @@ import numpy as np
 
 from robots.minitaur import casadi_dynamics as cd
 from robots.minitaur.diagnostics import diagnostics
-from robots.minitaur.gaits import DEFAULT, Gait, load_gait
+from robots.minitaur.gaits import DEFAULT, Gait, gait_document, load_gait
 from robots.minitaur.coulomb import coulomb_hybrid_system
 from robots.minitaur.modes import compliant_hybrid_system, hybrid_system
 from robots.minitaur.parameters import MinitaurParameters
@@ -104,15 +104,15 @@ def _missing_leg(text: str):
 OPTIONS = (
     ModelOption("gait", "tripedal-vertical (default), tripedal-fore-aft, quadrupedal-fore-aft, or a gait file",
                 DEFAULT_GAIT),
-    ModelOption("calibration", f"how u_j becomes a leg force (default {DEFAULT_CALIBRATION})", DEFAULT_CALIBRATION,
-                choices=("voltage", "template")),
+    ModelOption("calibration", f"how u_j becomes a leg force (default: the gait file's, else {DEFAULT_CALIBRATION})",
+                DEFAULT, choices=("voltage", "template")),
     ModelOption("missing_leg", "LF, LB, RF, RB or none (default: the gait's)", DEFAULT, parse=_missing_leg),
     ModelOption("contact", f"the ground: coulomb (rigid one-sided toes, Coulomb friction mu = friction, frictional "
                 f"impacts; the stick/slip/leave set solved at every event; default), compliant (one-sided "
                 f"Hunt-Crossley normal force, regularised Coulomb friction) or pinned (bilateral no-slip toes, "
                 f"an idealisation: the paper's rigid model); under compliant and coulomb the controller's stance "
-                f"is sensed from leg compression",
-                DEFAULT_CONTACT, choices=CONTACT_MODELS),
+                f"is sensed from leg compression (default: the gait file's [model] contact, else {DEFAULT_CONTACT})",
+                DEFAULT, choices=CONTACT_MODELS),
 )
 
 
@@ -181,8 +181,7 @@ def hybrid_of(model: Model) -> MinitaurHybrid:
     return _cached_hybrid(**{o.name: model.options[o.name] for o in OPTIONS})
 
 
-def model(gait: str = DEFAULT_GAIT, calibration: str = DEFAULT_CALIBRATION, missing_leg=DEFAULT,
-          contact: str = DEFAULT_CONTACT) -> Model:
+def model(gait: str = DEFAULT_GAIT, calibration=DEFAULT, missing_leg=DEFAULT, contact=DEFAULT) -> Model:
     """The Minitaur as a :class:`robots.model.Model` (name "minitaur").
 
     ``start``: the gait's quasi-static pose (legs at rest length and theta_td, toes coplanar and
@@ -191,11 +190,17 @@ def model(gait: str = DEFAULT_GAIT, calibration: str = DEFAULT_CALIBRATION, miss
     pose at the template's closed-form apex deflection (mu k_t / c)^2 / (2 g) above the ground
     (robots.templates.hopper.literal_form_apex with c = 2 beta_s mu_r omega_ss).
     """
+    loaded = gait if isinstance(gait, Gait) else load_gait(gait)
     if missing_leg is DEFAULT:
         # Record the leg actually missing, never the DEFAULT sentinel ("the gait file's"): reports,
         # CSV metadata and stored studies then say which leg the robot lacks. Mapping a gait to its
         # own missing leg gives the same gait, so both spellings share one built hybrid.
-        missing_leg = (gait if isinstance(gait, Gait) else load_gait(gait)).missing_leg
+        missing_leg = loaded.missing_leg
+    # likewise the calibration and the ground: the gait file's [model] table, else the defaults
+    if calibration is DEFAULT:
+        calibration = loaded.calibration or DEFAULT_CALIBRATION
+    if contact is DEFAULT:
+        contact = loaded.contact or DEFAULT_CONTACT
     return model_from_hybrid(_cached_hybrid(gait, calibration, missing_leg, contact),
                              {"gait": gait, "calibration": calibration, "missing_leg": missing_leg,
                               "contact": contact})
@@ -280,5 +285,8 @@ def model_from_hybrid(h: MinitaurHybrid, options: Mapping[str, object] | None = 
                  options=dict(options), solve=COMPLIANT_SOLVE_POLICY if h.contact == "compliant" else SOLVE_POLICY,
                  orbit_summary=orbit_summary,
                  trajectory_columns=trajectory_columns(h), plot_panels=plot_panels(h.legs),
-                 skeleton=skeleton(h.pin_model, h.params))
+                 skeleton=skeleton(h.pin_model, h.params), motor_power=True,
+                 gait_file=lambda params, source, description: gait_document(
+                     h.gait, params, {p.name: p.unit for p in h.parameters}, source=source,
+                     calibration=h.calibration, contact=h.contact, description=description))
 

@@ -41,6 +41,7 @@ Parameters: :func:`parameter_table` (the gait's scalars with units; described wi
 """
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -53,7 +54,7 @@ import pinocchio as pin
 from robots.minitaur import casadi_dynamics as cd
 from robots.minitaur import casadi_spatial as sp
 from robots.minitaur.controller import CALIBRATIONS, Gains, leg_controller, opening_sx
-from robots.minitaur.gaits import DEFAULT, Gait, load_gait
+from robots.minitaur.gaits import DEFAULT, Gait, GaitError, load_gait
 from robots.minitaur.ground import GROUND_DEFAULTS, toe_force
 from robots.minitaur.modes import mode_sets
 from robots.minitaur.parameters import MinitaurParameters, load_parameters
@@ -138,7 +139,25 @@ def parameter_table(gait, legs: Sequence[str], contact: str = DEFAULT_CONTACT) -
         out.append(Parameter("stance_compression", "m", STANCE_COMPRESSION,
                              "leg compression rho - r at which a leg's controller enters stance",
                              positive=True, maximum=0.05))
-    return tuple(out)
+    return _with_file_defaults(tuple(out), gait, contact)
+
+
+def _with_file_defaults(table: tuple[Parameter, ...], gait, contact: str) -> tuple[Parameter, ...]:
+    """The parameters with the defaults a gait file's [model.parameters] gives (its name and unit
+    checked against the table: a GaitError naming the entry and the file otherwise)."""
+    given = getattr(gait, "model_parameters", ())
+    if not given:
+        return table
+    by_name = {p.name: p for p in table}
+    for name, value, unit in given:
+        if name not in by_name:
+            raise GaitError(f"{gait.source}: 'model.parameters.{name}' is not a parameter of this model "
+                            f"(contact {contact}); its parameters: {sorted(by_name)}")
+        if unit != by_name[name].unit:
+            raise GaitError(f"{gait.source}: 'model.parameters.{name}' has unit {unit!r}; {name} is in "
+                            f"{by_name[name].unit!r}")
+        by_name[name] = dataclasses.replace(by_name[name], default=value)
+    return tuple(by_name[p.name] for p in table)
 
 
 def gains_from_vector(p, names: Sequence[str], legs: Sequence[str]) -> Gains:

@@ -71,7 +71,7 @@ def objectives_of(model: Model) -> dict[str, Callable]:
     """The generic objectives, the model's own, and for the robot its numeric ones (sampled
     periods: the reduced NLP only)."""
     out = {**GENERIC_OBJECTIVES, **dict(model.objectives)}
-    if model.name == "minitaur":
+    if model.motor_power:
         from studies.analysis.orbit_objectives import robot_objectives
 
         out.update(robot_objectives())
@@ -543,4 +543,9 @@ def run_optimize(model: Model, params: Mapping[str, float], out_dir, *, command:
     out = Path(out_dir)
     files = [write_json(out / "result.json", {**result, "command": command}),
              write_text(out / "report.md", report_markdown(result, command))]
+    if model.gait_file is not None:   # the optimum as a gait file: --gait DIR/gait.toml rebuilds it
+        ok, line = outcome(result)
+        files.append(write_text(out / "gait.toml", model.gait_file(
+            result["parameters_optimum"], f"tripedal optimize ({'verified' if ok else 'NOT verified'}): {command or ''}",
+            f"{'Optimum' if ok else 'Last point (no verified optimum)'} of tripedal optimize: {line}"[:300])))
     return result, files

@@ -1,12 +1,13 @@
 """Gait data files: the paper's tables, validation, and the symmetry map to other missing legs."""
 import math
+import re
 import shutil
 import tomllib
 
 import pytest
 
 from robots.minitaur import gaits as gm
-from robots.minitaur.gaits import GAIT_NAMES, GaitError, load_gait
+from robots.minitaur.gaits import GAIT_NAMES, GaitError, gait_path, load_gait
 
 
 def test_tripedal_vertical_is_the_papers_table():
@@ -260,3 +261,63 @@ def test_missing_leg_requests_that_make_no_sense():
     with pytest.raises(GaitError, match="unknown leg"):
         load_gait("tripedal-vertical", "middle")
     assert load_gait("quadrupedal-fore-aft", None).missing_leg is None
+
+
+# -- the [model] table: a gait file that rebuilds a model (tripedal optimize's DIR/gait.toml) -----
+
+def test_a_written_gait_file_rebuilds_the_model_with_every_parameter_and_the_ground(tmp_path):
+    """``Model.gait_file`` at changed values (a gain, a rest length, an angle, the friction and an
+    SDK gain): loading the file with no other option gives back the calibration, the ground and
+    every parameter exactly, as the model's defaults."""
+    from robots.registry import get_model
+
+    model = get_model("minitaur", gait="tripedal-vertical", calibration="template", contact="pinned")
+    values = {**model.resolve({}), "kst": 5.613019114, "rest_length_LB": 0.1425, "touchdown_angle_RB": 0.21,
+              "friction": 0.7, "angle_p_gain": 2.5}
+    path = tmp_path / "gait.toml"
+    path.write_text(model.gait_file(values, 'tripedal optimize "test"', "an optimum \\ with quotes \""))
+    rebuilt = get_model("minitaur", gait=str(path))
+    assert rebuilt.options["calibration"] == "template" and rebuilt.options["contact"] == "pinned"
+    assert rebuilt.resolve({}) == values
+    # an option given still wins over the file's
+    assert get_model("minitaur", gait=str(path), contact="coulomb").options["contact"] == "coulomb"
+
+
+def test_model_settings_name_the_builders_choices():
+    from robots.minitaur.controller import CALIBRATIONS
+    from robots.minitaur.gaits import _MODEL_SETTINGS
+    from robots.minitaur.robot import CONTACT_MODELS
+
+    assert set(_MODEL_SETTINGS["calibration"]) == set(CALIBRATIONS)
+    assert set(_MODEL_SETTINGS["contact"]) == set(CONTACT_MODELS)
+
+
+@pytest.mark.parametrize("model_table, needle", [
+    ('contact = { value = "sand", source = "x" }', "'model.contact' = 'sand' must be one of"),
+    ('calibration = { value = "volts", source = "x" }', "'model.calibration' = 'volts'"),
+    ('ground = { value = "pinned", source = "x" }', "unknown key(s) ['ground'] in [model]"),
+    ('[model.parameters]\nkst = { value = 5.0, unit = "m/s^2", source = "x" }', "belongs in [control]"),
+    ('[model.parameters]\nfriction = { value = "high", unit = "1", source = "x" }', "must be a number"),
+    ('[model.parameters]\nfriction = { value = 0.7, source = "x" }', "must be an inline table {value, unit, source}"),
+])
+def test_a_bad_model_table_is_a_gait_error_naming_the_entry(tmp_path, model_table, needle):
+    text = gait_path("tripedal-vertical").read_text() + "\n[model]\n" + model_table + "\n"
+    path = tmp_path / "bad.toml"
+    path.write_text(text)
+    with pytest.raises(GaitError, match=re.escape(needle)):
+        load_gait(path)
+
+
+@pytest.mark.parametrize("entry, needle", [
+    ('stiffness = { value = 1.0, unit = "1", source = "x" }', "'model.parameters.stiffness' is not a parameter"),
+    ('friction = { value = 0.7, unit = "N", source = "x" }', "'model.parameters.friction' has unit 'N'"),
+])
+def test_a_model_parameter_the_model_lacks_or_in_another_unit_is_refused_when_built(tmp_path, entry, needle):
+    from robots.minitaur.robot import parameter_table
+
+    text = gait_path("tripedal-vertical").read_text() + "\n[model.parameters]\n" + entry + "\n"
+    path = tmp_path / "bad.toml"
+    path.write_text(text)
+    gait = load_gait(path)
+    with pytest.raises(GaitError, match=re.escape(needle)):
+        parameter_table(gait, gait.legs, "pinned")
