@@ -138,7 +138,11 @@ class DelassusProblem:
             A = G[rows] @ B
             b = -c[rows]
             U, S, Vt = np.linalg.svd(A)
-            rank = int(np.sum(S > _RCOND * S[0])) if S[0] > 0 else 0
+            # the cut is relative to the size of the problem's own rows, not to A's largest
+            # singular value: a labelling whose A is zero up to rounding (Painleve's critical
+            # friction, in any unit of mass) is rank deficient, not of full rank 1e-19
+            size = np.linalg.norm(G[rows], 2) * np.linalg.norm(B, 2)
+            rank = int(np.sum(S > _RCOND * size)) if size > 0 else 0
             x = Vt[:rank].T @ ((U[:, :rank].T @ b) / S[:rank])
             null = Vt[rank:].T
             scale = max(np.linalg.norm(b), np.linalg.norm(A, 2) * np.linalg.norm(x), 1e-300)
@@ -165,13 +169,17 @@ class DelassusProblem:
             redundant=redundant,
         )
 
-    def shift_in_null_space(self, sol: LabelledSolve, margins, bound: float) -> LabelledSolve | None:
+    def shift_in_null_space(self, sol: LabelledSolve, margins, scale: float, bound: float = 1e3) -> LabelledSolve | None:
         """Move lambda inside the force-only null space to satisfy ``margins(lam) >= 0``.
 
         Used when the minimum-norm forces of a redundant labelling violate a sign or cone
         condition that another, equally valid force distribution satisfies (the squeeze between
         two toes with identical lateral rows is free). Maximises the smallest margin by SLSQP;
         returns the shifted solve, or None if no shift makes every margin >= 0.
+
+        ``scale``: the size of the forces (or impulses), in their unit; ``margins`` are in that
+        unit too. SLSQP works on the shift and the margins divided by it (its tolerances are
+        absolute), and each shift coordinate is bounded by ``bound * scale``.
         """
         if not sol.redundant:
             return None
@@ -179,21 +187,20 @@ class DelassusProblem:
         lam0 = sol.lam.ravel()
         d = BN.shape[1]
 
-        def cons(z):
-            return margins((lam0 + BN @ z[:d]).reshape(self.k, 3)) - z[d]
+        def cons(u):
+            return margins((lam0 + scale * (BN @ u[:d])).reshape(self.k, 3)) / scale - u[d]
 
-        z0 = np.zeros(d + 1)
-        z0[d] = float(np.min(margins(sol.lam)))
+        u0 = np.zeros(d + 1)
+        u0[d] = float(np.min(margins(sol.lam))) / scale
         res = so.minimize(
-            lambda z: -z[d],
-            z0,
+            lambda u: -u[d],
+            u0,
             method="SLSQP",
             constraints=[{"type": "ineq", "fun": cons}],
             bounds=[(-bound, bound)] * d + [(None, bound)],
             options={"ftol": 1e-14, "maxiter": 200},
         )
-        z = res.x
-        lam = (lam0 + BN @ z[:d]).reshape(self.k, 3)
+        lam = (lam0 + scale * (BN @ res.x[:d])).reshape(self.k, 3)
         if np.min(margins(lam)) < 0:
             return None
         return LabelledSolve(

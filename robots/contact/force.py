@@ -235,7 +235,7 @@ def _solve_labelling(problem, labels, u, sliding, c_scale, g_norm, tol, slide_on
             out += [cone[i] for i, lab in enumerate(labels) if lab == STICK]
             return np.array(out) if out else np.zeros(1)
 
-        shifted = problem.shift_in_null_space(sol, margins, bound=1e3 * f_scale)
+        shifted = problem.shift_in_null_space(sol, margins, f_scale)
         if shifted is not None and _admissible(shifted, problem, onset, c_scale, g_norm, tol):
             return shifted
     return None

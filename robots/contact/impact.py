@@ -295,7 +295,7 @@ def _solve_labelling(problem, labels, speed, slip_speed_tol, u_scale, g_norm, to
         return sol
     if sol.redundant:
         p_scale = _impulse_scale(sol.lam, u_scale, g_norm)
-        shifted = problem.shift_in_null_space(sol, lambda lam: _margins(lam, sol.labels, mu, p_scale), bound=1e3 * p_scale)
+        shifted = problem.shift_in_null_space(sol, lambda lam: _margins(lam, sol.labels, mu, p_scale), p_scale)
         if shifted is not None and _admissible(shifted, problem, u_scale, g_norm, tol):
             return shifted
     return None

@@ -309,3 +309,75 @@ def test_at_painleves_critical_friction_sliding_admits_a_continuum_of_forces():
     assert any(s.continuum for s in r.solutions)
     assert all(np.all(np.isfinite(s.lam_n)) for s in r.solutions)
     assert solve(-1.0).kind == "inconsistent"
+
+
+# -- units: the contact set does not depend on the unit of mass --
+#
+# Measuring mass in another unit (kg -> kg / s) multiplies M, h and tau by s and leaves a_free,
+# c and the accelerations as they were; the Delassus matrix G = J M^-1 J^T becomes G / s and every
+# force s lambda. So the labels, the accelerations and lambda / s may not change. This catches a
+# tolerance or a rank cut that is absolute where it should be relative to the problem's size
+# (e.g. ``_RCOND / S[0]`` for ``_RCOND * S[0]``, ``tol / f_scale`` for ``tol * f_scale``): at
+# s = 1e9 the Delassus matrix is of size 1e-9, at s = 1e-9 of size 1e9.
+
+def _unit_cases():
+    model, f, q = _box()
+    t = contact_terms(model, model.createData(), q, np.zeros(6), [f])
+    moving = contact_terms(model, model.createData(), q, np.array([0.3, -0.4, 0.0, 0.0, 0.0, 0.0]), [f])
+    push = np.array([5.0, 0.0, 0.0, 0.0, 0.0, 0.0])
+    box = lambda tt, tau, v, mu, **kw: (tt.M, tt.h, tau, tt.J_n, tt.J_t, tt.drift_n, tt.drift_t, v, mu, kw)  # noqa: E731
+    m, F = 2.0, 0.3 * 2.0 * G0
+    J2 = np.vstack([np.eye(3), np.eye(3)])
+    J6 = np.eye(6)
+    pain = lambda G, c_n, mu: (np.linalg.inv(G), np.zeros(3), np.zeros(3), J_N, J_T, [c_n], [0.0, 0.0],  # noqa: E731
+                               np.array([0.0, 1.0, 0.0]), mu, {})
+    return {
+        "box sliding": box(moving, np.zeros(6), np.array([0.3, -0.4, 0.0, 0.0, 0.0, 0.0]), 0.6),
+        "box sticking": box(t, push, np.zeros(6), 0.6),
+        "box slip onset": box(t, 10 * push, np.zeros(6), 0.6),
+        "box lifted": box(t, np.array([0.0, 0.0, 40.0, 0.0, 0.0, 0.0]), np.zeros(6), 0.6),
+        "box at the cone, guard fired": box(t, push, np.zeros(6), 0.34 / 0.345 * 0.5, slide_only=(0,)),
+        "box given a direction": box(t, push, np.zeros(6), 0.6, slide_directions={0: np.array([0.6, -0.8])}),
+        "coincident toes (redundant)": (m * np.eye(3), np.array([0.0, 0.0, m * G0]), np.array([F, 0.0, 0.0]),
+                                        J2[[2, 5]], J2[[0, 1, 3, 4]], np.zeros(2), np.zeros(4), np.zeros(3),
+                                        [0.1, 1.0], {}),
+        "two toes, given and sliding": (np.eye(6), np.zeros(6), np.zeros(6), J6[[0, 3]], J6[[1, 2, 4, 5]],
+                                        [-1.0, -1.0], np.zeros(4), np.array([0.0, 0.0, 0.0, 0.0, 0.0, 0.7]), 0.4,
+                                        {"slide_directions": {0: np.array([0.0, -3.0])}}),
+        "Painleve, sliding along x": pain(PAINLEVE_G, -1.0, 0.5),
+        "Painleve, two motions": pain(PAINLEVE_G, 1.0, 2.0),
+        "Painleve, inconsistent": pain(PAINLEVE_G, -1.0, 2.0),
+        "Painleve, a continuum": pain(np.array([[1.0, 0.5, 0.0], [0.5, 1.0, 0.0], [0.0, 0.0, 1.0]]), 0.0, 2.0),
+    }
+
+
+def _summary(r, s):
+    """What may not depend on the unit of mass: kinds, labels, accelerations, forces / s."""
+    def one(x):
+        return (x.labels, sorted(x.equivalent_labels), x.redundant, x.continuum)
+    out = {"kind": r.kind, "labels": r.labels, "solutions": sorted((one(x) for x in r.solutions), key=str)}
+    if r.kind == "unique":
+        out["a"], out["lam_n"], out["lam_t"] = r.a, r.lam_n / s, r.lam_t / s
+    return out
+
+
+@pytest.mark.parametrize("case", list(_unit_cases()))
+@pytest.mark.parametrize("s", [1e-9, 1e9])
+def test_the_contact_set_does_not_depend_on_the_unit_of_mass(case, s):
+    M, h, tau, J_n, J_t, d_n, d_t, v, mu, kw = _unit_cases()[case]
+    ref = _summary(contact_forces(M, h, tau, J_n, J_t, d_n, d_t, v, mu, **kw), 1.0)
+    got = _summary(contact_forces(s * M, s * np.asarray(h), s * np.asarray(tau), J_n, J_t, d_n, d_t, v, mu, **kw), s)
+    assert got["kind"] == ref["kind"] and got["labels"] == ref["labels"]
+    assert got["solutions"] == ref["solutions"]
+    for key in ("a", "lam_n", "lam_t"):
+        if key in ref:
+            scale = max(float(np.max(np.abs(ref[key]))), 1.0)
+            np.testing.assert_allclose(got[key], ref[key], rtol=1e-9, atol=1e-9 * scale, err_msg=key)
+
+
+def test_a_sliding_toe_without_friction_limit_is_named_alone():
+    """mu = inf on both toes, toe 1 sliding: the error names toe 1, not every no-slip toe."""
+    J = np.eye(6)
+    with pytest.raises(ValueError, match=r"toes \[1\] slide"):
+        contact_forces(np.eye(6), np.zeros(6), np.zeros(6), J[[0, 3]], J[[1, 2, 4, 5]], [-1.0, -1.0],
+                       np.zeros(4), np.array([0.0, 0.0, 0.0, 0.0, 0.7, 0.0]), np.inf)

@@ -178,3 +178,39 @@ def test_redundant_rows_unique_velocity():
             assert r.solutions[0].redundant
             # Minimum norm: the free squeeze between LB and RB is not used.
             assert abs(r.P_t[1, 1] - r.P_t[2, 1]) < 1e-9 * max(1e-12, np.max(np.abs(r.P_t)))
+
+
+def _impact_summary(r, s):
+    out = {"kind": r.kind, "labels": r.labels, "solutions": sorted(str(x.labels) for x in r.solutions)}
+    if r.v_plus is not None:
+        out["v_plus"], out["P_n"], out["P_t"] = r.v_plus, r.P_n / s, r.P_t / s
+    return out
+
+
+def test_the_impact_does_not_depend_on_the_unit_of_mass(touchdowns):
+    """Mass in another unit multiplies M by s: v+ and the labels stay, the impulses become s P.
+    On three random touchdowns (sticking, rear toes sliding, RB separating) and the neutral pose
+    (LB and RB with identical lateral rows: a redundant labelling and its null-space shift), both
+    slip rules, mu 0.3 and 1.5, at s = 1e-9 and 1e9. Catches a tolerance, rank cut or SLSQP shift
+    that is absolute where it should be relative (the shift's SLSQP works in units of the impulse
+    scale since Dec 24 2026)."""
+    model, fids, states = touchdowns
+    from robots.minitaur import pinocchio_model as mm
+    q = mm.neutral_configuration(model)
+    v = impose_toe_velocities(model, fids, q, np.random.default_rng(3).normal(0, 0.3, model.nv), TOUCHDOWN)
+    cases = [(vv, t) for _, vv, t in states[:3]] + [(v, contact_terms(model, model.createData(), q, v, fids))]
+    compared = 0
+    for v, t in cases:
+        for rule in ("pre", "post"):
+            for mu in (0.3, 1.5):
+                ref = _impact_summary(touchdown_impact(t.M, t.J_n, t.J_t, v, mu, slip_rule=rule), 1.0)
+                for s in (1e-9, 1e9):
+                    got = _impact_summary(touchdown_impact(s * t.M, t.J_n, t.J_t, v, mu, slip_rule=rule), s)
+                    assert {k: got[k] for k in ("kind", "labels", "solutions")} == \
+                        {k: ref[k] for k in ("kind", "labels", "solutions")}, (rule, mu, s)
+                    for key in ("v_plus", "P_n", "P_t"):
+                        if key in ref:
+                            size = max(float(np.max(np.abs(ref[key]))), 1e-3)
+                            np.testing.assert_allclose(got[key], ref[key], rtol=1e-8, atol=1e-8 * size, err_msg=key)
+                            compared += 1
+    assert compared >= 3 * len(cases)
