@@ -381,3 +381,67 @@ def test_a_sliding_toe_without_friction_limit_is_named_alone():
     with pytest.raises(ValueError, match=r"toes \[1\] slide"):
         contact_forces(np.eye(6), np.zeros(6), np.zeros(6), J[[0, 3]], J[[1, 2, 4, 5]], [-1.0, -1.0],
                        np.zeros(4), np.array([0.0, 0.0, 0.0, 0.0, 0.7, 0.0]), np.inf)
+
+
+# -- the building blocks of robots.contact._core, by hand --
+
+def test_the_smooth_cone_margin_is_its_formula_and_the_normal_value_without_a_friction_limit():
+    """mu lambda_n - sqrt(|lambda_t|^2 + eps^2) + eps with eps = 1e-9 scale: at scale 1e9 (eps =
+    1) the smoothing is visible: lambda = (10, 3, 4), mu 0.8 gives 8 - sqrt(26) + 1; with no
+    tangential part exactly mu lambda_n; mu = inf gives lambda_n, whatever lambda_t."""
+    from robots.contact._core import smooth_cone_margin
+
+    lam = np.array([[10.0, 3.0, 4.0], [10.0, 0.0, 0.0], [7.0, 3.0, 4.0]])
+    m = smooth_cone_margin(lam, np.array([0.8, 0.8, np.inf]), 1e9)
+    np.testing.assert_allclose(m, [8.0 - np.sqrt(26.0) + 1.0, 8.0, 7.0], rtol=1e-15)
+    # at scale 1, eps^2 is below rounding and the margin is the plain one + eps
+    np.testing.assert_allclose(smooth_cone_margin(lam[:1], np.array([0.8]), 1.0), [3.0 + 1e-9], rtol=1e-15)
+
+
+@pytest.mark.parametrize("labels, lam, sigma, mu, holds", [
+    ((LEAVE,), [0.0, 0.0, 0.0], [-2e-9, 0.0, 0.0], [0.5], False),      # a leaving toe penetrating
+    ((LEAVE,), [0.0, 0.0, 0.0], [-0.5e-9, 0.0, 0.0], [0.5], True),     # within the rate tolerance
+    ((SLIDE,), [-2e-9, 0.0, 0.0], [0.0, 0.0, 0.0], [0.5], False),      # a pulling toe
+    ((STICK,), [1.0, 0.3, 0.4], [0.0, 0.0, 0.0], [0.5], True),         # on the cone
+    ((STICK,), [1.0, 0.3, 0.4 + 2e-9], [0.0, 0.0, 0.0], [0.5], False),  # just outside it
+    ((STICK,), [0.0, 1.0, 0.0], [0.0, 0.0, 0.0], [np.inf], False),     # no-slip friction without a normal force, along x
+    ((STICK,), [0.0, 0.0, 1.0], [0.0, 0.0, 0.0], [np.inf], False),     # ... along y
+    ((STICK,), [1.0, 5.0, 0.0], [0.0, 0.0, 0.0], [np.inf], True),      # no-slip friction with one
+])
+def test_labels_hold_checks_sign_and_cone_to_the_tolerance(labels, lam, sigma, mu, holds):
+    from robots.contact._core import labels_hold
+
+    assert labels_hold(labels, np.array([lam]), np.array([sigma]), np.array(mu), 1e-9, 1e-9) is holds
+
+
+def test_the_null_space_shift_keeps_the_motion_and_the_equations_and_meets_every_margin():
+    """The coincident toes of ``test_coincident_toes_share_the_load_by_a_shift_in_the_null_space``,
+    both sticking: the minimum-norm forces split evenly and leave toe 0's cone; the shift keeps
+    dv and sigma = G lambda + c = 0 (both toes at rest), stays "redundant", and puts every margin
+    (normal forces, smooth cone margins) at >= 0. A shift bounded far below the needed size finds
+    none."""
+    from robots.contact._core import DelassusProblem, smooth_cone_margin, stack_rows
+
+    m, F = 2.0, 0.3 * 2.0 * G0
+    J = np.vstack([np.eye(3), np.eye(3)])
+    Jn, Jt = J[[2, 5]], J[[0, 1, 3, 4]]
+    M = m * np.eye(3)
+    a_free = np.linalg.solve(M, np.array([F, 0.0, -m * G0]))
+    Jall = stack_rows(Jn, Jt)
+    mu = np.array([0.1, 1.0])
+    problem = DelassusProblem(M, Jall, Jall @ a_free, mu)
+    sol = problem.solve((STICK, STICK), (None, None))
+    assert sol.redundant and not sol.continuum
+    scale = m * G0
+
+    def margins(lam):
+        return np.concatenate([lam[:, 0], smooth_cone_margin(lam, mu, scale)])
+
+    assert margins(sol.lam).min() < 0            # toe 0 outside its cone
+    shifted = problem.shift_in_null_space(sol, margins, scale)
+    assert shifted is not None and shifted.redundant and shifted.labels == (STICK, STICK)
+    assert margins(shifted.lam).min() >= 0
+    np.testing.assert_allclose(shifted.dv, sol.dv, atol=1e-12 * np.abs(a_free).max())
+    np.testing.assert_allclose(shifted.sigma, 0.0, atol=1e-12 * G0)
+    np.testing.assert_allclose(shifted.lam.sum(axis=0), [m * G0, -F, 0.0], rtol=1e-12, atol=1e-12)
+    assert problem.shift_in_null_space(sol, margins, scale, bound=1e-6) is None
