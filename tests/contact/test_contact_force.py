@@ -173,6 +173,7 @@ def test_painleve_indeterminacy_and_inconsistency_are_named_not_picked():
     np.testing.assert_allclose(slide.lam_t[0], [-2.5, 0.0], rtol=1e-14, atol=1e-15)
     leave = next(s for s in r.solutions if s.labels == (LEAVE,))
     np.testing.assert_allclose(leave.a, 0.0, atol=0.0)
+    assert np.isnan(leave.slip_directions).all()    # a leaving toe has no slip direction, moving or not
     pressed = _painleve(2.0, -1.0)
     assert pressed.kind == "inconsistent" and pressed.solutions == []
 
@@ -254,6 +255,23 @@ def test_coincident_toes_share_the_load_by_a_shift_in_the_null_space():
     glide = next(s for s in r.solutions if s.labels == (SLIDE, LEAVE))
     np.testing.assert_allclose(glide.a, [(F - 0.1 * m * G0) / m, 0.0, 0.0], rtol=1e-12, atol=1e-12)
     np.testing.assert_allclose(glide.lam_n, [m * G0, 0.0], rtol=1e-12)
+
+
+def test_coincident_toes_that_cannot_hold_the_push_both_slide():
+    """The point mass on two coincident toes pushed with F = 0.3 m g, both with mu = 0.1: the
+    cones together hold at most 0.1 m g, so no force distribution lets either toe stick (the
+    both-sticking labelling is redundant, and no null-space shift meets its cones). The toes
+    slide along the push: a_x = (F - 0.1 m g) / m, lambda_n summing to m g, a unique motion."""
+    m, F = 2.0, 0.3 * 2.0 * G0
+    J = np.vstack([np.eye(3), np.eye(3)])
+    r = contact_forces(m * np.eye(3), np.array([0.0, 0.0, m * G0]), np.array([F, 0.0, 0.0]),
+                       J[[2, 5]], J[[0, 1, 3, 4]], np.zeros(2), np.zeros(4), np.zeros(3), [0.1, 0.1])
+    assert all(STICK not in s.labels for s in r.solutions)
+    assert len(r.solutions) == 1, [s.equivalent_labels for s in r.solutions]
+    s = r.solutions[0]
+    np.testing.assert_allclose(s.a, [(F - 0.1 * m * G0) / m, 0.0, 0.0], rtol=1e-12, atol=1e-12)
+    assert s.lam_n.sum() == pytest.approx(m * G0, rel=1e-12)
+    np.testing.assert_allclose(s.lam_t.sum(axis=0), [-0.1 * m * G0, 0.0], rtol=1e-12, atol=1e-12)
 
 
 def test_a_toe_with_a_given_direction_beside_a_toe_sliding_by_its_speed():
