@@ -119,6 +119,7 @@ import numpy as np
 from .checks import decay_rate
 from .fixed_points import fixed_point
 from .floquet import floquet_multipliers, max_modulus
+from .numeric_function import NumericFunction
 from .orbit import NoFixedPoint, section_points
 from .poincare import poincare_map, quiet_casadi
 from .simulate import SimulationError
@@ -392,36 +393,22 @@ def resolve_second_derivatives(choice: str, nx: int) -> str:
     return choice
 
 
-class _NumericOrbitMap(ca.Callback):
+class _NumericOrbitMap(NumericFunction):
     """w = (z, p_f) -> o = (z_next, T, vec X, vec J) from a numeric route (the variational
     equations, :class:`stability.variational.VariationalMap`): exact values and exact Jacobian J,
-    with the other parameters held at ``p0``. Its own Jacobian (:class:`_NumericOrbitMapJacobian`)
-    is exact in the z_next rows (J and the parameter Jacobian) and central differences of exact
-    values and Jacobians in the others (T, X and J: the map's second derivatives). ``vec`` is
-    column-major, as CasADi's reshape."""
+    with the other parameters held at ``p0``. Its own Jacobian (:meth:`jacobian`) is exact in the
+    z_next rows (J and the parameter Jacobian) and central differences of exact values and
+    Jacobians in the others (T, X and J: the map's second derivatives), with steps
+    ``step * w_scale``. ``vec`` is column-major, as CasADi's reshape."""
 
     def __init__(self, vmap, nz: int, nx: int, nseg: int, p0, free, durations0, w_scale, step: float):
-        ca.Callback.__init__(self)
         self.vmap, self.nz, self.nx, self.nseg = vmap, nz, nx, nseg
         self.p0, self.free = np.array(p0, float), list(free)
         self.durations0 = np.array(durations0, float)
         self.w_scale, self.step = np.asarray(w_scale, float), float(step)
         self.nw, self.no = nz + len(self.free), nz + nseg + nx * nseg + nz * nz
         self.evaluations = {"values": 0, "jacobians": 0}
-        self._jacobian = None
-        self.construct("numeric_orbit_map", {"enable_fd": False})
-
-    def get_n_in(self):
-        return 1
-
-    def get_n_out(self):
-        return 1
-
-    def get_sparsity_in(self, i):
-        return ca.Sparsity.dense(self.nw)
-
-    def get_sparsity_out(self, i):
-        return ca.Sparsity.dense(self.no)
+        super().__init__("numeric_orbit_map", self.nw, self.no, self.value, self.jacobian)
 
     def outputs(self, w, derivatives: str = "state"):
         """(o, the MapValue) at w. The duration guesses stay the start's, as in the exact route's
@@ -436,56 +423,60 @@ class _NumericOrbitMap(ca.Callback):
                             value.jacobian.reshape(-1, order="F")])
         return o, value
 
-    def eval(self, arg):
-        o, _ = self.outputs(np.array(arg[0]))
+    def value(self, w) -> np.ndarray:
+        o, _ = self.outputs(w)
         self.evaluations["values"] += 1
-        return [o]
+        return o
 
-    def has_jacobian(self):
-        return True
-
-    def get_jacobian(self, name, inames, onames, opts):
-        self._jacobian = _NumericOrbitMapJacobian(self, name, opts)   # kept: CasADi holds a weak reference
-        return self._jacobian
-
-
-class _NumericOrbitMapJacobian(ca.Callback):
-    """d o / d w of :class:`_NumericOrbitMap` (inputs w and the nominal o): central differences
-    with steps ``step * w_scale``, the z_next rows replaced by the exact J and parameter Jacobian."""
-
-    def __init__(self, parent: _NumericOrbitMap, name: str, opts: dict):
-        ca.Callback.__init__(self)
-        self.parent = parent
-        self.construct(name, {**opts, "enable_fd": False})
-
-    def get_n_in(self):
-        return 2
-
-    def get_n_out(self):
-        return 1
-
-    def get_sparsity_in(self, i):
-        return ca.Sparsity.dense(self.parent.nw if i == 0 else self.parent.no)
-
-    def get_sparsity_out(self, i):
-        return ca.Sparsity.dense(self.parent.no, self.parent.nw)
-
-    def eval(self, arg):
-        par = self.parent
-        w = np.array(arg[0], float).reshape(-1)
-        jac = np.empty((par.no, par.nw))
-        for j in range(par.nw):
-            h = par.step * par.w_scale[j]
-            e = np.zeros(par.nw)
+    def jacobian(self, w) -> np.ndarray:
+        w = np.asarray(w, float).reshape(-1)
+        jac = np.empty((self.no, self.nw))
+        for j in range(self.nw):
+            h = self.step * self.w_scale[j]
+            e = np.zeros(self.nw)
             e[j] = h
-            plus, _ = par.outputs(w + e)
-            minus, _ = par.outputs(w - e)
+            plus, _ = self.outputs(w + e)
+            minus, _ = self.outputs(w - e)
             jac[:, j] = (plus - minus) / (2 * h)
-        _, value = par.outputs(w, "all")
-        jac[:par.nz, :par.nz] = value.jacobian
-        jac[:par.nz, par.nz:] = value.parameter_jacobian[:, par.free]
-        par.evaluations["jacobians"] += 1
-        return [jac]
+        _, value = self.outputs(w, "all")
+        jac[:self.nz, :self.nz] = value.jacobian
+        jac[:self.nz, self.nz:] = value.parameter_jacobian[:, self.free]
+        self.evaluations["jacobians"] += 1
+        return jac
+
+
+def checked_start(system: HybridSystem, section: Section, sequence: ModeSequence, p0, z0, durations0, free,
+                  rho_max) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[int], float]:
+    """(p0, z0, durations0, free, rho_max) of an orbit NLP's start, checked and copied: the vectors'
+    sizes, distinct free parameter indices in range, rho_max a finite number > 0."""
+    if not (isinstance(rho_max, (int, float)) and math.isfinite(rho_max) and rho_max > 0):
+        raise ValueError(f"rho_max must be a finite number > 0, got {rho_max!r}")
+    p0 = as_vector(p0, system.np, "parameters").copy()
+    z0 = as_vector(z0, section.nz, "starting section point").copy()
+    durations0 = as_vector(durations0, len(sequence), "starting durations").copy()
+    free = [int(i) for i in free]
+    if not free or len(set(free)) != len(free) or not all(0 <= i < system.np for i in free):
+        raise ValueError(f"free parameter indices must be distinct and in 0..{system.np - 1}, got {free}")
+    return p0, z0, durations0, free, float(rho_max)
+
+
+def check_bounds(parameter_names, free, p0, bounds) -> list[tuple[float, float]]:
+    """The free parameters' (lo, hi) bounds, checked: one pair per free parameter (None: none),
+    lo <= hi, and the start value p0 inside. Errors name the parameter and the values."""
+    names = [parameter_names[i] for i in free]
+    if bounds is None:
+        bounds = [(-np.inf, np.inf)] * len(free)
+    if len(bounds) != len(free):
+        raise ValueError(f"bounds: expected {len(free)} (lo, hi) pairs, got {len(bounds)}")
+    out = []
+    for name, i, (lo, hi) in zip(names, free, bounds):
+        lo, hi = float(lo), float(hi)
+        if math.isnan(lo) or math.isnan(hi) or lo > hi:
+            raise ValueError(f"bounds of {name}: expected lo <= hi, got ({lo}, {hi})")
+        if not lo <= p0[i] <= hi:
+            raise ValueError(f"bounds of {name}: the start value {p0[i]:g} is outside [{lo:g}, {hi:g}]")
+        out.append((lo, hi))
+    return out
 
 
 class OrbitNLP:
@@ -503,16 +494,10 @@ class OrbitNLP:
                  spectral_constraint: str = "auto", stein_eps: float = STEIN_EPS,
                  second_derivatives: str = "auto", variational_options: dict | None = None,
                  fd_step: float = FD_SECOND_STEP, unfired_constraints: bool = True):
-        if not (isinstance(rho_max, (int, float)) and math.isfinite(rho_max) and rho_max > 0):
-            raise ValueError(f"rho_max must be a finite number > 0, got {rho_max!r}")
         self.system, self.section, self.sequence = system, section, sequence
-        self.p0 = as_vector(p0, system.np, "parameters").copy()
-        self.z0 = as_vector(z0, section.nz, "starting section point").copy()
-        self.durations0 = as_vector(durations0, len(sequence), "starting durations").copy()
-        self.free = [int(i) for i in free]
-        if not self.free or len(set(self.free)) != len(self.free) or not all(0 <= i < system.np for i in self.free):
-            raise ValueError(f"free parameter indices must be distinct and in 0..{system.np - 1}, got {self.free}")
-        self.rho_max, self.objective = float(rho_max), objective
+        self.p0, self.z0, self.durations0, self.free, self.rho_max = checked_start(
+            system, section, sequence, p0, z0, durations0, free, rho_max)
+        self.objective = objective
         nz = section.nz
         # a bad choice, or Jury's above 2 coordinates: ValueError before anything is built
         self.formulation = spectral_formulation(spectral_constraint, nz)
@@ -635,20 +620,7 @@ class OrbitNLP:
         return np.concatenate([np.zeros(self.section.nz + len(self.free)), self.aux0])
 
     def _check_bounds(self, bounds):
-        names = [self.system.parameter_names[i] for i in self.free]
-        if bounds is None:
-            bounds = [(-np.inf, np.inf)] * len(self.free)
-        if len(bounds) != len(self.free):
-            raise ValueError(f"bounds: expected {len(self.free)} (lo, hi) pairs, got {len(bounds)}")
-        out = []
-        for name, i, (lo, hi) in zip(names, self.free, bounds):
-            lo, hi = float(lo), float(hi)
-            if math.isnan(lo) or math.isnan(hi) or lo > hi:
-                raise ValueError(f"bounds of {name}: expected lo <= hi, got ({lo}, {hi})")
-            if not lo <= self.p0[i] <= hi:
-                raise ValueError(f"bounds of {name}: the start value {self.p0[i]:g} is outside [{lo:g}, {hi:g}]")
-            out.append((lo, hi))
-        return out
+        return check_bounds(self.system.parameter_names, self.free, self.p0, bounds)
 
     def _decode_symbolic(self, y):
         nz = self.section.nz

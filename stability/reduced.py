@@ -47,6 +47,7 @@ import numpy as np
 from .fixed_points import fixed_point
 from .floquet import floquet_multipliers, max_modulus
 from .map_value import MapError
+from .numeric_function import NumericFunction
 from .orbit import NoFixedPoint
 from .optimize import (
     Objective,
@@ -56,6 +57,8 @@ from .optimize import (
     _IterationLog,
     _quiet_casadi_but,
     bound_records_of,
+    check_bounds,
+    checked_start,
     constraint_records,
     nearest_the_circle,
     other_guards,
@@ -63,7 +66,7 @@ from .optimize import (
 )
 from .poincare import poincare_map
 from .simulate import SimulationError
-from .system import HybridSystem, ModeSequence, Section, as_vector
+from .system import HybridSystem, ModeSequence, Section
 
 __all__ = ["FD_STEP", "NEWTON_TOL", "SEQUENCE_EDGES", "OrbitPoint", "ReducedOrbitNLP", "optimize_following_sequences",
            "optimize_reduced", "reduced_gradient_check", "spectral_gap"]
@@ -116,18 +119,12 @@ class ReducedOrbitNLP:
                  free: Sequence[int], *, rho_max: float, objective: Objective,
                  bounds: Sequence[tuple[float, float]] | None = None, variational_options: dict | None = None,
                  fd_step: float = FD_STEP, unfired_constraints: bool = True):
-        if not (isinstance(rho_max, (int, float)) and math.isfinite(rho_max) and rho_max > 0):
-            raise ValueError(f"rho_max must be a finite number > 0, got {rho_max!r}")
+        self.system, self.section, self.sequence = system, section, sequence
+        self.p0, self.z0, self.durations0, self.free, self.rho_max = checked_start(
+            system, section, sequence, p0, z0, durations0, free, rho_max)
         if not (isinstance(fd_step, (int, float)) and math.isfinite(fd_step) and fd_step > 0):
             raise ValueError(f"fd_step must be a finite number > 0, got {fd_step!r}")
-        self.system, self.section, self.sequence = system, section, sequence
-        self.p0 = as_vector(p0, system.np, "parameters").copy()
-        self.z0 = as_vector(z0, section.nz, "starting section point").copy()
-        self.durations0 = as_vector(durations0, len(sequence), "starting durations").copy()
-        self.free = [int(i) for i in free]
-        if not self.free or len(set(self.free)) != len(self.free) or not all(0 <= i < system.np for i in self.free):
-            raise ValueError(f"free parameter indices must be distinct and in 0..{system.np - 1}, got {self.free}")
-        self.rho_max, self.objective, self.fd_step = float(rho_max), objective, float(fd_step)
+        self.objective, self.fd_step = objective, float(fd_step)
         self.bounds = self._check_bounds(bounds)
         self.q0 = self.p0[self.free].copy()
         self.p_scale = variable_scale(self.q0)
@@ -168,20 +165,7 @@ class ReducedOrbitNLP:
         self.lbg, self.ubg = np.zeros(len(self.constraint_names)), np.full(len(self.constraint_names), np.inf)
 
     def _check_bounds(self, bounds):
-        names = [self.system.parameter_names[i] for i in self.free]
-        if bounds is None:
-            bounds = [(-np.inf, np.inf)] * len(self.free)
-        if len(bounds) != len(self.free):
-            raise ValueError(f"bounds: expected {len(self.free)} (lo, hi) pairs, got {len(bounds)}")
-        out = []
-        for name, i, (lo, hi) in zip(names, self.free, bounds):
-            lo, hi = float(lo), float(hi)
-            if math.isnan(lo) or math.isnan(hi) or lo > hi:
-                raise ValueError(f"bounds of {name}: expected lo <= hi, got ({lo}, {hi})")
-            if not lo <= self.p0[i] <= hi:
-                raise ValueError(f"bounds of {name}: the start value {self.p0[i]:g} is outside [{lo:g}, {hi:g}]")
-            out.append((lo, hi))
-        return out
+        return check_bounds(self.system.parameter_names, self.free, self.p0, bounds)
 
     # -- orbits ---------------------------------------------------------------------------------
     def decode(self, v) -> np.ndarray:
@@ -283,59 +267,10 @@ class ReducedOrbitNLP:
         return lo, hi
 
 
-class _ReducedValues(ca.Callback):
+def _reduced_values(problem: ReducedOrbitNLP) -> NumericFunction:
     """v -> (f / objective_scale, g) of a :class:`ReducedOrbitNLP`, with its difference Jacobian."""
-
-    def __init__(self, problem: ReducedOrbitNLP):
-        ca.Callback.__init__(self)
-        self.problem = problem
-        self.n_in, self.n_out = len(problem.free), 1 + len(problem.constraint_names)
-        self._jac = None
-        self.construct("reduced_values", {"enable_fd": False})
-
-    def get_n_in(self):
-        return 1
-
-    def get_n_out(self):
-        return 1
-
-    def get_sparsity_in(self, i):
-        return ca.Sparsity.dense(self.n_in)
-
-    def get_sparsity_out(self, i):
-        return ca.Sparsity.dense(self.n_out)
-
-    def eval(self, arg):
-        return [self.problem.values(np.array(arg[0]))]
-
-    def has_jacobian(self):
-        return True
-
-    def get_jacobian(self, name, inames, onames, opts):
-        self._jac = _ReducedJacobian(self, name, opts)   # kept: CasADi holds a weak reference
-        return self._jac
-
-
-class _ReducedJacobian(ca.Callback):
-    def __init__(self, parent: _ReducedValues, name: str, opts: dict):
-        ca.Callback.__init__(self)
-        self.parent = parent
-        self.construct(name, {**opts, "enable_fd": False})
-
-    def get_n_in(self):
-        return 2
-
-    def get_n_out(self):
-        return 1
-
-    def get_sparsity_in(self, i):
-        return ca.Sparsity.dense(self.parent.n_in if i == 0 else self.parent.n_out)
-
-    def get_sparsity_out(self, i):
-        return ca.Sparsity.dense(self.parent.n_out, self.parent.n_in)
-
-    def eval(self, arg):
-        return [self.parent.problem.jacobian(np.array(arg[0]))]
+    return NumericFunction("reduced_values", len(problem.free), 1 + len(problem.constraint_names),
+                           problem.values, problem.jacobian)
 
 
 def optimize_reduced(problem: ReducedOrbitNLP, *, max_iter: int = 100, tol: float = 1e-8,
@@ -362,7 +297,7 @@ def optimize_reduced(problem: ReducedOrbitNLP, *, max_iter: int = 100, tol: floa
                              + "  ".join(f"{n} = {x:.10g}" for n, x in rec["free"].items()))
 
     on_iteration.log = log
-    values = _ReducedValues(problem)
+    values = _reduced_values(problem)
     v = ca.MX.sym("v", len(problem.free))
     out = values(v)
     nlp = {"x": v, "f": out[0], "g": out[1:]}

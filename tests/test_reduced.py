@@ -74,17 +74,22 @@ def test_the_reduced_gradients_and_the_orbits_derivative_check(hopper):
     assert abs(jac[1, 0]) > 1e-2          # the spectral row is not zero, so the comparison says something
 
 
-def test_a_guard_outside_the_held_sequence_bounds_the_reduced_optimum_too():
-    """As tests/test_optimize.py's: maximising the apex on impact -> apex stops at b_c, where the
-    sensor would fire first."""
+def _highest_apex_problem():
+    """The sensor ball from b = 1.2 on impact -> apex: maximise the apex height, b in [0, 3], rho <= 0.9."""
     from toy_systems import kicked_ball_with_sensor
 
     system, section = kicked_ball_with_sensor()
     p = np.array([G, E, 1.2, H, KAPPA])
     fp = fixed_point(system, section, p, [0.3], t_max=5.0, check=False)
     height = Objective("height", "minus the apex height (m)", lambda z, p: -z[0])
-    problem = ReducedOrbitNLP(system, section, fp.sequence, p, fp.z, fp.durations, [2], rho_max=0.9,
-                              objective=height, bounds=[(0.0, 3.0)])
+    return ReducedOrbitNLP(system, section, fp.sequence, p, fp.z, fp.durations, [2], rho_max=0.9,
+                           objective=height, bounds=[(0.0, 3.0)])
+
+
+def test_a_guard_outside_the_held_sequence_bounds_the_reduced_optimum_too():
+    """As tests/test_optimize.py's: maximising the apex on impact -> apex stops at b_c, where the
+    sensor would fire first."""
+    problem = _highest_apex_problem()
     opt = optimize_reduced(problem)
     assert opt.feasible and opt.parameters[2] == pytest.approx((1 - E) * np.sqrt(2 * G * H), rel=1e-8)
     assert opt.z[0] == pytest.approx(H, rel=1e-8)
@@ -104,14 +109,7 @@ def test_following_sequences_crosses_the_sensor_and_goes_on_to_the_bound():
     the closed form gives h and the multiplier. The switch records both sides: multiplier e = 0.5
     on the held side (the no-sensor branch's is e for every b), the sensor branch's just past b_c
     (its infimum kappa^2 e = 0.32 is at the graze)."""
-    from toy_systems import kicked_ball_with_sensor
-
-    system, section = kicked_ball_with_sensor()
-    p = np.array([G, E, 1.2, H, KAPPA])
-    fp = fixed_point(system, section, p, [0.3], t_max=5.0, check=False)
-    height = Objective("height", "minus the apex height (m)", lambda z, p: -z[0])
-    problem = ReducedOrbitNLP(system, section, fp.sequence, p, fp.z, fp.durations, [2], rho_max=0.9,
-                              objective=height, bounds=[(0.0, 3.0)])
+    problem = _highest_apex_problem()
     lines = []
     opt, switches, last = optimize_following_sequences(problem, log=lines.append, t_max=5.0)
     h3, lam3 = _sensor_branch(3.0)
@@ -125,7 +123,7 @@ def test_following_sequences_crosses_the_sensor_and_goes_on_to_the_bound():
     assert sw["at"]["b"] == pytest.approx(b_c, rel=1e-8) and b_c < sw["past"]["b"] < 1.01 * b_c
     assert sw["spectral_radius_before"] == pytest.approx(E, abs=1e-9)
     assert sw["spectral_radius_after"] == pytest.approx(_sensor_branch(sw["past"]["b"])[1], rel=1e-8)
-    assert opt.objective_start == pytest.approx(-fp.z[0]) and opt.cost["solves"] == 2
+    assert opt.objective_start == pytest.approx(-problem.z0[0]) and opt.cost["solves"] == 2
     assert sum(line.startswith("sequence switch") for line in lines) == 1
     # the summed cost has a single solve's keys, so the report can read it as one
     single = optimize_reduced(last, max_iter=3).cost
@@ -140,14 +138,7 @@ def test_following_sequences_crosses_the_sensor_and_goes_on_to_the_bound():
 
 
 def test_without_switches_allowed_the_sequence_is_held():
-    from toy_systems import kicked_ball_with_sensor
-
-    system, section = kicked_ball_with_sensor()
-    p = np.array([G, E, 1.2, H, KAPPA])
-    fp = fixed_point(system, section, p, [0.3], t_max=5.0, check=False)
-    height = Objective("height", "minus the apex height (m)", lambda z, p: -z[0])
-    problem = ReducedOrbitNLP(system, section, fp.sequence, p, fp.z, fp.durations, [2], rho_max=0.9,
-                              objective=height, bounds=[(0.0, 3.0)])
+    problem = _highest_apex_problem()
     opt, switches, last = optimize_following_sequences(problem, max_switches=0, t_max=5.0)
     assert switches == [] and last is problem and opt.binding == ["unfired[air[apex]: sensor]"]
     with pytest.raises(ValueError, match="max_switches"):
@@ -231,3 +222,21 @@ def test_a_numeric_objective_reaches_the_expressions_optimum_and_only_the_reduce
     nan = Objective("nan", "no value", numeric=lambda z, p: float("nan"))
     with pytest.raises(ValueError, match="'nan' is nan at the start"):
         ReducedOrbitNLP(system, section, fp.sequence, p, fp.z, fp.durations, [2], rho_max=0.9, objective=nan)
+
+
+def test_a_numeric_function_gives_casadi_its_own_jacobian():
+    """``stability.numeric_function.NumericFunction``: CasADi's Jacobian of the graph is the one
+    given (a deliberately wrong one shows through, so CasADi does not differentiate by itself),
+    and the value passes through unchanged."""
+    import casadi as ca
+
+    from stability.numeric_function import NumericFunction
+
+    value = lambda x: np.array([x[0] * x[1], np.sin(x[0]), x[1] ** 3])    # noqa: E731
+    given = lambda x: np.array([[x[1], x[0]], [np.cos(x[0]), 0.0], [0.0, 3 * x[1] ** 2]]) + 0.5  # noqa: E731
+    f = NumericFunction("f", 2, 3, value, given)
+    x = ca.MX.sym("x", 2)
+    jac = ca.Function("j", [x], [ca.jacobian(f(x), x)])
+    x0 = np.array([0.3, -1.2])
+    np.testing.assert_array_equal(np.array(ca.Function("v", [x], [f(x)])(x0)).ravel(), value(x0))
+    np.testing.assert_array_equal(np.array(jac(x0)), given(x0))

@@ -23,12 +23,13 @@ until the iterate first lies within 1e-6 (relative) of kt* with a residual below
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import sys
 import time
 
 import numpy as np
+
+from studies.benchmarks import emit
 
 START = {"kt": 5.0, "c": 11.9}
 RHO_MAX = 0.75
@@ -125,12 +126,7 @@ def main(argv=None) -> int:
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args(argv)
     result = run()
-    if args.json:
-        json.dump(result, sys.stdout, indent=2, default=str)
-        print()
-    else:
-        print(table(result))
-    return 0
+    return emit(result, args.json, table)
 
 
 if __name__ == "__main__":
