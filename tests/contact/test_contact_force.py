@@ -404,14 +404,14 @@ def test_a_sliding_toe_without_friction_limit_is_named_alone():
 # -- the building blocks of robots.contact._core, by hand --
 
 def test_the_smooth_cone_margin_is_its_formula_and_the_normal_value_without_a_friction_limit():
-    """mu lambda_n - sqrt(|lambda_t|^2 + eps^2) + eps with eps = 1e-9 scale: at scale 1e9 (eps =
-    1) the smoothing is visible: lambda = (10, 3, 4), mu 0.8 gives 8 - sqrt(26) + 1; with no
+    """mu lambda_n - sqrt(|lambda_t|^2 + eps^2) + eps with eps = 1e-9 scale: at scale 2e9 (eps =
+    2) the smoothing is visible: lambda = (10, 3, 4), mu 0.8 gives 8 - sqrt(29) + 2; with no
     tangential part exactly mu lambda_n; mu = inf gives lambda_n, whatever lambda_t."""
     from robots.contact._core import smooth_cone_margin
 
     lam = np.array([[10.0, 3.0, 4.0], [10.0, 0.0, 0.0], [7.0, 3.0, 4.0]])
-    m = smooth_cone_margin(lam, np.array([0.8, 0.8, np.inf]), 1e9)
-    np.testing.assert_allclose(m, [8.0 - np.sqrt(26.0) + 1.0, 8.0, 7.0], rtol=1e-15)
+    m = smooth_cone_margin(lam, np.array([0.8, 0.8, np.inf]), 2e9)
+    np.testing.assert_allclose(m, [8.0 - np.sqrt(29.0) + 2.0, 8.0, 7.0], rtol=1e-15)
     # at scale 1, eps^2 is below rounding and the margin is the plain one + eps
     np.testing.assert_allclose(smooth_cone_margin(lam[:1], np.array([0.8]), 1.0), [3.0 + 1e-9], rtol=1e-15)
 
@@ -425,6 +425,12 @@ def test_the_smooth_cone_margin_is_its_formula_and_the_normal_value_without_a_fr
     ((STICK,), [0.0, 1.0, 0.0], [0.0, 0.0, 0.0], [np.inf], False),     # no-slip friction without a normal force, along x
     ((STICK,), [0.0, 0.0, 1.0], [0.0, 0.0, 0.0], [np.inf], False),     # ... along y
     ((STICK,), [1.0, 5.0, 0.0], [0.0, 0.0, 0.0], [np.inf], True),      # no-slip friction with one
+    # exactly at each tolerance the condition still holds ("to the tolerance" is inclusive)
+    ((LEAVE,), [0.0, 0.0, 0.0], [-1e-9, 0.0, 0.0], [0.5], True),
+    ((SLIDE,), [-1e-9, 0.0, 0.0], [0.0, 0.0, 0.0], [0.5], True),
+    ((STICK,), [1.0, 0.5 * 1.0 + 1e-9, 0.0], [0.0, 0.0, 0.0], [0.5], True),
+    ((STICK,), [0.0, 1e-9, 0.0], [0.0, 0.0, 0.0], [np.inf], True),     # tangential part at the tolerance
+    ((STICK,), [1e-9, 1.0, 0.0], [0.0, 0.0, 0.0], [np.inf], False),    # normal part at the tolerance: none
 ])
 def test_labels_hold_checks_sign_and_cone_to_the_tolerance(labels, lam, sigma, mu, holds):
     from robots.contact._core import labels_hold
