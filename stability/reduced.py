@@ -393,19 +393,27 @@ def optimize_following_sequences(problem: ReducedOrbitNLP, *, max_switches: int 
     side's at the point past it). Stops without switching where the point past the edge has the
     same sequence, or no orbit (the record says why).
 
-    Returns (the last solve's optimum, with the first start's objective and spectral radius and
-    every solve's iterations and cost; the switches; the last problem)."""
+    Crossing an edge does not promise a better optimum: the spectral radius may jump up across it
+    (the robot's LF liftoff, by force or by extension), so a solve past the edge can end worse
+    than the held side's optimum at the edge. The result is the best feasible solve's (the least
+    objective; the last solve's where none is feasible), and each switch record carries the held
+    side's objective and feasibility, so the report shows both.
+
+    Returns (the kept solve's optimum, with the first start's objective and spectral radius and
+    every solve's iterations and cost; its ``cost["kept_solve"]`` the kept solve's index, 0 the
+    first, and ``cost["solve_objectives"]`` each solve's; the switches; the kept solve's problem)."""
     if not (isinstance(max_switches, int) and max_switches >= 0):
         raise ValueError(f"max_switches must be an integer >= 0, got {max_switches!r}")
     if not (isinstance(past, (int, float)) and 0 < past < 1):
         raise ValueError(f"past must be a number in (0, 1), got {past!r}")
-    first, switches, iterations, costs = None, [], [], []
+    first, switches, iterations, costs, solves = None, [], [], [], []
     names = [problem.system.parameter_names[i] for i in problem.free]
     while True:
         opt = optimize_reduced(problem, max_iter=max_iter, tol=tol, log=log, ipopt_options=ipopt_options)
         first = first or opt
         iterations += opt.iterations
         costs.append(opt.cost)
+        solves.append((opt, problem))
         k = _blocking_edge(problem, opt) if len(switches) < max_switches else None
         if k is None:
             break
@@ -414,6 +422,7 @@ def optimize_following_sequences(problem: ReducedOrbitNLP, *, max_switches: int 
         record = {"constraint": edge, "from": str(problem.sequence),
                   "at": dict(zip(names, map(float, opt.parameters[problem.free]))),
                   "spectral_radius_before": opt.spectral_radius,
+                  "objective_before": opt.objective, "feasible_before": bool(opt.feasible),
                   "multipliers_before": [m.as_dict() for m in opt.multipliers]}
         switches.append(record)
         if not np.all(np.isfinite(row)) or not np.any(row):
@@ -449,6 +458,14 @@ def optimize_following_sequences(problem: ReducedOrbitNLP, *, max_switches: int 
         for k, n in c["evaluations"].items():
             total["evaluations"][k] = total["evaluations"].get(k, 0) + n
     total["map_evaluation_equivalents"] = total["wall_s"] / total["map_seconds"]
+    feasible = [k for k, (o, _) in enumerate(solves) if o.feasible]
+    kept = min(feasible, key=lambda k: solves[k][0].objective) if feasible else len(solves) - 1
+    total["kept_solve"] = kept
+    total["solve_objectives"] = [o.objective for o, _ in solves]
+    opt, problem = solves[kept]
+    if log is not None and kept != len(solves) - 1:
+        log(f"kept solve {kept + 1} of {len(solves)}: its objective {opt.objective:.10g} is the least of the feasible "
+            f"solves' ({', '.join(f'{o.objective:.10g}' for o, _ in solves)}); the sequence past its edge led to a worse one")
     opt = dataclasses.replace(opt, objective_start=first.objective_start, spectral_radius_start=first.spectral_radius_start,
                               iterations=iterations, cost=total)
     return opt, switches, problem

@@ -272,6 +272,8 @@ def optimize_study(model: Model, params: Mapping[str, float], *, free: Sequence[
         "near_active": opt.near_active,
         "mode_sequence": str(nlp.sequence), "mode_sequence_start": str(fp.sequence),
         "sequence_switches": switches if used == "reduced" and follow_sequences else [],
+        "kept_solve": opt.cost.get("kept_solve") if used == "reduced" and follow_sequences else None,
+        "solve_objectives": opt.cost.get("solve_objectives", []) if used == "reduced" and follow_sequences else [],
         "parameters_start": dict(params),
         "parameters_optimum": {**dict(params), **{n: float(opt.parameters[i]) for n, i in zip(free, indices)}},
         "free": [{"name": n, "unit": model.parameter(n).unit, "start": float(p0[i]), "optimum": float(opt.parameters[i]),
@@ -415,11 +417,18 @@ def _switch_lines(result: dict) -> list[str]:
     for k, sw in enumerate(result.get("sequence_switches", []), 1):
         at = ", ".join(f"{n} = {v:.10g}" for n, v in sw["at"].items())
         if sw["switched"]:
+            held = "" if sw.get("objective_before") is None else (
+                f"; the held side's objective there {sw['objective_before']:.10g} "
+                f"({'feasible' if sw.get('feasible_before') else 'infeasible'})")
             out.append(f"sequence switch {k} at {at} ({sw['constraint']} binds): from [{sw['from']}] to [{sw['to']}]; "
                        f"rho {sw['spectral_radius_before']:.6g} on the held side at the edge, "
-                       f"{sw['spectral_radius_after']:.6g} past it")
+                       f"{sw['spectral_radius_after']:.6g} past it{held}")
         else:
             out.append(f"no sequence switch at {at} ({sw['constraint']} binds): {sw['reason']}")
+    kept = result.get("kept_solve")
+    if kept is not None and out and kept != len(result.get("solve_objectives", [])) - 1:
+        out.append(f"kept the optimum of solve {kept + 1} (before switch {kept + 1}): objectives by solve "
+                   + ", ".join(f"{x:.10g}" for x in result["solve_objectives"]) + "; the later sequences' were worse")
     return out
 
 

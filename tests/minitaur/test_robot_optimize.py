@@ -85,3 +85,40 @@ def test_followed_the_optimum_is_newtons_root_of_rho_on_the_next_sequence(start)
         q = opt.parameters.copy()
         q[free[0]] = kst + dk
         assert side * (_newton(model, q, opt.z).max_abs_multiplier - RHO_MAX) > 0
+
+
+CMA_POINT = {"kst": 6.40720700511791, "software_damping": 0.2634659833343064}   # studies.benchmarks.optimize_robot
+CMA_DISTANCE = 0.0015525615377422982
+
+
+def test_with_the_damping_free_the_held_sides_optimum_is_kept_when_the_next_sequence_is_worse(start):
+    """Free kst and software_damping: the held solve ends on the LF liftoff edge (rho = 0.6 and the
+    extension guard both binding) at distance 0.00142; past the edge rho jumps to 0.614 and the
+    solve there ends at 0.00229, worse. The result is the held side's (``kept_solve`` 0).
+
+    Independent route: CMA-ES on the penalised flow orbits (the benchmark) found a feasible point
+    of the held sequence, (6.4072, 0.26347), rho 0.59866, at distance 0.0015526; its orbit is
+    re-found here by Newton. The kept optimum must be at least as good, and Newton at it gives rho
+    = 0.6 on the held sequence."""
+    model, p, fp, _ = start
+    free = [model.system.parameter_names.index(n) for n in CMA_POINT]
+    problem = ReducedOrbitNLP(model.system, model.section, fp.sequence, p, fp.z, fp.durations, free,
+                              rho_max=RHO_MAX, objective=distance_objective(fp.z, p, free, state_weight=0.0),
+                              bounds=[(0.0, np.inf)] * 2, variational_options=dict(model.solve.integrator_options))
+    cma = p.copy()
+    cma[free] = list(CMA_POINT.values())
+    other = _newton(model, cma, fp.z)
+    assert other.sequence == fp.sequence and other.max_abs_multiplier <= RHO_MAX
+    v = (cma[free] - p[free]) / np.abs(p[free])
+    assert 0.5 * float(v @ v) == pytest.approx(CMA_DISTANCE, rel=1e-12)
+    opt, switches, last = optimize_following_sequences(problem, max_switches=2, t_max=model.max_period,
+                                                       integrator=model.solve.integrator,
+                                                       integrator_options=dict(model.solve.integrator_options))
+    assert switches and switches[0]["switched"] and switches[0]["feasible_before"]
+    assert opt.cost["kept_solve"] == 0 and len(opt.cost["solve_objectives"]) == 2
+    assert opt.cost["solve_objectives"][1] > opt.cost["solve_objectives"][0]
+    assert opt.feasible and opt.objective <= CMA_DISTANCE
+    assert last.sequence == fp.sequence
+    orbit = _newton(model, opt.parameters, opt.z)
+    assert orbit.sequence == fp.sequence
+    assert orbit.max_abs_multiplier == pytest.approx(RHO_MAX, abs=1e-7)
