@@ -469,3 +469,23 @@ def test_the_null_space_shift_keeps_the_motion_and_the_equations_and_meets_every
     np.testing.assert_allclose(shifted.sigma, 0.0, atol=1e-12 * G0)
     np.testing.assert_allclose(shifted.lam.sum(axis=0), [m * G0, -F, 0.0], rtol=1e-12, atol=1e-12)
     assert problem.shift_in_null_space(sol, margins, scale, bound=1e-6) is None
+
+
+@pytest.mark.parametrize("case", list(_unit_cases()))
+@pytest.mark.parametrize("s", [1e-6, 1e6])
+def test_the_contact_set_does_not_depend_on_the_unit_of_time(case, s):
+    """Time in another unit (seconds -> seconds * T, s = 1 / T^2): velocities times sqrt(s), and
+    accelerations, the bias h (gravity, Coriolis), the torques and the drifts J-dot v times s; M
+    stays. Then the labels stay and a and lambda become s a and s lambda. Catches a tolerance on
+    accelerations that is absolute where it should be relative (e.g. ``tol / max(c_scale, ...)``
+    for ``tol * max(...)``). Sliding speeds stay far above slip_speed_tol (1e-9 m/s)."""
+    M, h, tau, J_n, J_t, d_n, d_t, v, mu, kw = _unit_cases()[case]
+    ref = contact_forces(M, h, tau, J_n, J_t, d_n, d_t, v, mu, **kw)
+    got = contact_forces(M, s * np.asarray(h), s * np.asarray(tau), J_n, J_t, s * np.asarray(d_n), s * np.asarray(d_t),
+                         np.sqrt(s) * np.asarray(v), mu, **kw)
+    r, g = _summary(ref, 1.0), _summary(got, s)
+    assert g["kind"] == r["kind"] and g["labels"] == r["labels"] and g["solutions"] == r["solutions"]
+    if ref.kind == "unique":
+        for key, x, y in (("a", ref.a, got.a / s), ("lam_n", ref.lam_n, got.lam_n / s), ("lam_t", ref.lam_t, got.lam_t / s)):
+            scale = max(float(np.max(np.abs(x))), 1.0)
+            np.testing.assert_allclose(y, x, rtol=1e-9, atol=1e-9 * scale, err_msg=key)
