@@ -347,18 +347,23 @@ def other_guards(system: HybridSystem, sequence: ModeSequence, x_events, p) -> l
     there); a guard on its fired side there (crossed before the segment began and not re-armed,
     like the apex guard after the apex) or within UNFIRED_MIN of zero is left out."""
     X = np.asarray(x_events, float)
-    xs, ps = system.symbols()
     out = []
     for i, tr in enumerate(sequence):
         mode = system.modes[tr.mode]
         for h in mode.guards:
             if tr.guard == h.name or tr.guard.startswith(h.name + " "):
                 continue
-            value = float(ca.Function("h", [xs, ps], [h.function(xs, ps)])(X[:, i], p))
+            value = float(_guard_value(system, tr.mode, h.name)(X[:, i], p))
             side = _unfired_side(h, value)
             if side:
                 out.append((i, h.name, side, value))
     return out
+
+
+def _guard_value(system: HybridSystem, mode: str, guard: str) -> ca.Function:
+    """g(x, p), the value of one guard of a mode."""
+    x, p = system.symbols()
+    return ca.Function("h", [x, p], [system.modes[mode].guard(guard).function(x, p)])
 
 
 def _guard_rate(system: HybridSystem, mode: str, guard: str) -> ca.Function:
@@ -505,7 +510,7 @@ class OrbitNLP:
             raise ValueError(f"stein_eps must be a number in (0, 1), got {stein_eps!r}")
         self.stein_eps = float(stein_eps)
         self.n_aux = len(_lower(nz)) + 2 if self.formulation == "stein" else 0
-        self.bounds = self._check_bounds(bounds)
+        self.bounds = check_bounds(system.parameter_names, self.free, self.p0, bounds)
         self.z_scale, self.p_scale = variable_scale(self.z0), variable_scale(self.p0[self.free])
         self.second_derivatives = resolve_second_derivatives(second_derivatives, system.nx)
         if not (isinstance(fd_step, (int, float)) and math.isfinite(fd_step) and fd_step > 0):
@@ -557,9 +562,8 @@ class OrbitNLP:
         # every other guard of each segment's mode stays on its unfired side at the segment's end,
         # scaled by its start value (so each starts at +1)
         self.unfired = other_guards(system, sequence, X0, self.p0) if self.unfired_constraints else []
-        xs_, ps_ = system.symbols()
-        unfired = [ca.Function("h", [xs_, ps_], [system.modes[sequence.transitions[i].mode].guard(h).function(xs_, ps_)])(
-                   X[:, i], p) * (side / abs(h0)) for i, h, side, h0 in self.unfired]
+        unfired = [_guard_value(system, sequence.transitions[i].mode, h)(X[:, i], p) * (side / abs(h0))
+                   for i, h, side, h0 in self.unfired]
         Js = ca.MX.sym("J", nz, nz)
         spectral = self._spectral_expression(Js, y)
         self.spectral_of_jacobian = ca.Function("spectral", [Js, y], [spectral])   # J of any route
@@ -618,9 +622,6 @@ class OrbitNLP:
     def y0(self) -> np.ndarray:
         """The start in the scaled variables: (z0, p0_f) at 0, Stein's L and M at :func:`stein_start`'s."""
         return np.concatenate([np.zeros(self.section.nz + len(self.free)), self.aux0])
-
-    def _check_bounds(self, bounds):
-        return check_bounds(self.system.parameter_names, self.free, self.p0, bounds)
 
     def _decode_symbolic(self, y):
         nz = self.section.nz
@@ -803,9 +804,7 @@ def optimize_orbit(nlp: OrbitNLP, *, max_iter: int = 200, tol: float = 1e-10,
                "z": z.tolist(), "free": dict(zip(names, p[nlp.free].tolist()))}
         history.append(rec)
         if on_iteration.log is not None:
-            on_iteration.log(f"iter {rec['iteration']:3d}  objective {f:.6e}  |P(z)-z| {rec['fixed_point_residual']:.2e}  "
-                f"rho {rec['spectral_radius']:.6f} (<= {nlp.rho_max:g})  "
-                + "  ".join(f"{n} = {v:.8g}" for n, v in rec["free"].items()))
+            on_iteration.log(iteration_line(rec, nlp.rho_max, digits=8))
 
     on_iteration.log = log
     callback = _IterationLog(nlp.y0.size, nlp.lbg.size, on_iteration)
@@ -852,6 +851,14 @@ def optimize_orbit(nlp: OrbitNLP, *, max_iter: int = 200, tol: float = 1e-10,
                    max_modulus(floquet_multipliers(J0)), constraints, bound_records,
                    active if feasible else violated + active,
                    near, history, cost, nlp.formulation, certificate, y)
+
+
+def iteration_line(rec: dict, rho_max: float, digits: int) -> str:
+    """One progress line of an IPOPT iteration's record (objective, fixed-point residual, spectral
+    radius, the free parameters to ``digits`` significant digits)."""
+    return (f"iter {rec['iteration']:3d}  objective {rec['objective']:.6e}  |P(z)-z| {rec['fixed_point_residual']:.2e}  "
+            f"rho {rec['spectral_radius']:.6f} (<= {rho_max:g})  "
+            + "  ".join(f"{n} = {v:.{digits}g}" for n, v in rec["free"].items()))
 
 
 def constraint_records(names: Sequence[str], equality, g, lam_g, objective_scale: float,

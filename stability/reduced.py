@@ -54,12 +54,14 @@ from .optimize import (
     Optimum,
     _cost,
     _guard_rate,
+    _guard_value,
     _IterationLog,
     _quiet_casadi_but,
     bound_records_of,
     check_bounds,
     checked_start,
     constraint_records,
+    iteration_line,
     nearest_the_circle,
     other_guards,
     variable_scale,
@@ -125,7 +127,7 @@ class ReducedOrbitNLP:
         if not (isinstance(fd_step, (int, float)) and math.isfinite(fd_step) and fd_step > 0):
             raise ValueError(f"fd_step must be a finite number > 0, got {fd_step!r}")
         self.objective, self.fd_step = objective, float(fd_step)
-        self.bounds = self._check_bounds(bounds)
+        self.bounds = check_bounds(system.parameter_names, self.free, self.p0, bounds)
         self.q0 = self.p0[self.free].copy()
         self.p_scale = variable_scale(self.q0)
         self.variational_options, self.unfired_constraints = variational_options, bool(unfired_constraints)
@@ -141,9 +143,7 @@ class ReducedOrbitNLP:
         self.newton_solves = 0
         start = self.orbit(self.q0, guess=self.z0)
         self.unfired = other_guards(system, sequence, start.x_events, self.p0) if unfired_constraints else []
-        xs, pp = system.symbols()
-        self._unfired_fns = [ca.Function("h", [xs, pp], [system.modes[sequence.transitions[i].mode].guard(h).function(xs, pp)])
-                             for i, h, _, _ in self.unfired]
+        self._unfired_fns = [_guard_value(system, sequence.transitions[i].mode, h) for i, h, _, _ in self.unfired]
         self.duration_scale = np.where(start.durations > 0, start.durations, 1.0)
         rate0 = self._rate_values(start)
         self.rate_scale = np.where(rate0 != 0, rate0, 1.0)
@@ -163,9 +163,6 @@ class ReducedOrbitNLP:
                                     for i, h, _, _ in self.unfired])
         self.equality = np.zeros(len(self.constraint_names), bool)
         self.lbg, self.ubg = np.zeros(len(self.constraint_names)), np.full(len(self.constraint_names), np.inf)
-
-    def _check_bounds(self, bounds):
-        return check_bounds(self.system.parameter_names, self.free, self.p0, bounds)
 
     # -- orbits ---------------------------------------------------------------------------------
     def decode(self, v) -> np.ndarray:
@@ -292,9 +289,7 @@ def optimize_reduced(problem: ReducedOrbitNLP, *, max_iter: int = 100, tol: floa
                "spectral_radius": rho, "free": dict(zip(names, q.tolist()))}
         history.append(rec)
         if on_iteration.log is not None:
-            on_iteration.log(f"iter {rec['iteration']:3d}  objective {rec['objective']:.6e}  |P(z)-z| {res:.2e}  "
-                             f"rho {rho:.6f} (<= {problem.rho_max:g})  "
-                             + "  ".join(f"{n} = {x:.10g}" for n, x in rec["free"].items()))
+            on_iteration.log(iteration_line(rec, problem.rho_max, digits=10))
 
     on_iteration.log = log
     values = _reduced_values(problem)

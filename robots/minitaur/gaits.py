@@ -355,8 +355,8 @@ def _model_table(table: Any, origin: str) -> dict[str, Any]:
     if not isinstance(params, Mapping):
         raise GaitError(f"{origin}: [model.parameters] = {params!r} must be a table")
     entries = []
+    gait_fields = {*_CONTROL, *_LEG} | {f"{k}_{leg}" for k in _LEG for leg in LEG_NAMES}
     for name, entry in params.items():
-        gait_fields = {*_CONTROL, *_LEG} | {f"{k}_{leg}" for k in _LEG for leg in LEG_NAMES}
         if name in gait_fields:
             raise GaitError(f"{origin}: 'model.parameters.{name}' belongs in [control] or [legs.<LEG>], not [model]")
         if not isinstance(entry, Mapping) or "unit" not in entry:
@@ -385,7 +385,6 @@ def gait_document(gait: Gait, values: Mapping[str, float], units: Mapping[str, s
     def setting(v):
         return f"{{ value = {text(v)}, source = {text(source)} }}"
 
-    legs_fields = {k for k in _LEG}
     lines = ["# Written by tripedal (robots.minitaur.gaits.gait_document); load it with --gait PATH.",
              "# Format: the shipped gait files' ([gait], [control], [legs.<LEG>]) plus [model]: the force",
              "# calibration, the ground and every other model parameter, the model's defaults when loaded.",
@@ -401,7 +400,7 @@ def gait_document(gait: Gait, values: Mapping[str, float], units: Mapping[str, s
             lines.append(f"{key} = {entry(values[f'{key}_{leg}'], unit)}")
     lines += ["", "[model]", f"calibration = {setting(calibration)}", f"contact = {setting(contact)}", "",
               "[model.parameters]"]
-    own = set(_CONTROL) | {f"{k}_{leg}" for k in legs_fields for leg in gait.legs}
+    own = set(_CONTROL) | {f"{k}_{leg}" for k in _LEG for leg in gait.legs}
     for name, v in values.items():
         if name not in own:
             lines.append(f"{name} = {entry(v, units[name])}")
