@@ -125,7 +125,7 @@ from .poincare import poincare_map, quiet_casadi
 from .simulate import SimulationError
 from .system import FALLING, RISING, HybridSystem, ModeSequence, Section, as_vector
 
-__all__ = ["SPECTRAL_CONSTRAINTS", "STEIN_EPS", "Objective", "Optimum", "OrbitNLP", "constraint_gradient_check",
+__all__ = ["SPECTRAL_CONSTRAINTS", "STEIN_EPS", "NumericConstraint", "Objective", "Optimum", "OrbitNLP", "constraint_gradient_check",
            "distance_objective", "jury_conditions", "nearest_the_circle", "optimize_orbit", "other_guards",
            "spectral_formulation",
            "stein_residuals", "stein_start", "variable_scale", "verify_optimum"]
@@ -164,6 +164,27 @@ class Objective:
     def __post_init__(self):
         if (self.expression is None) == (self.numeric is None):
             raise ValueError(f"objective {self.name!r}: give an expression or a numeric function, not both or neither")
+
+
+@dataclass(frozen=True)
+class NumericConstraint:
+    """A constraint of the reduced NLP (:mod:`stability.reduced`) beyond its own: ``value(z, p)``
+    of an orbit's section point and its full parameter vector (NumPy, e.g. the least normal
+    force of a simulated period), feasible where it is >= 0 (``equality``: == 0). The value is
+    what IPOPT sees, so give it in a stated scale of order 1 (``description`` says which);
+    differentiated by central differences of exact orbits, like the reduced NLP's own. A NaN
+    value means no value there (IPOPT cuts its step back)."""
+
+    name: str
+    description: str
+    value: Callable[[np.ndarray, np.ndarray], float] = field(compare=False)
+    equality: bool = False
+
+    def __post_init__(self):
+        if not (isinstance(self.name, str) and self.name.strip()):
+            raise ValueError(f"a numeric constraint needs a name, got {self.name!r}")
+        if not callable(self.value):
+            raise ValueError(f"constraint {self.name!r}: value must be callable, got {self.value!r}")
 
 
 def variable_scale(values) -> np.ndarray:

@@ -12,6 +12,7 @@ q = q0 + s v), and every function value is one of an exact orbit:
                 T_i(z(q), q) / T_i0 >= 0               no segment of the held sequence shrinks away
                 s_i dg_i/dt (x_i^-) / |rate_i0| >= 0   no event grazes its guard
                 s_ih h(x_i^-) / |h_0| >= 0             no other guard has fired (stability.optimize.other_guards)
+                c_k(z(q), q) >= 0 (or == 0)            the caller's numeric constraints (stability.optimize.NumericConstraint)
                 lo <= q <= hi
 
 z(q) solves P(z, q) = z by Newton with the exact Jacobian of the variational route (a cached
@@ -50,6 +51,7 @@ from .map_value import MapError
 from .numeric_function import NumericFunction
 from .orbit import NoFixedPoint
 from .optimize import (
+    NumericConstraint,
     Objective,
     Optimum,
     _cost,
@@ -120,7 +122,8 @@ class ReducedOrbitNLP:
     def __init__(self, system: HybridSystem, section: Section, sequence: ModeSequence, p0, z0, durations0,
                  free: Sequence[int], *, rho_max: float, objective: Objective,
                  bounds: Sequence[tuple[float, float]] | None = None, variational_options: dict | None = None,
-                 fd_step: float = FD_STEP, unfired_constraints: bool = True):
+                 fd_step: float = FD_STEP, unfired_constraints: bool = True,
+                 constraints: Sequence[NumericConstraint] = ()):
         self.system, self.section, self.sequence = system, section, sequence
         self.p0, self.z0, self.durations0, self.free, self.rho_max = checked_start(
             system, section, sequence, p0, z0, durations0, free, rho_max)
@@ -131,6 +134,10 @@ class ReducedOrbitNLP:
         self.q0 = self.p0[self.free].copy()
         self.p_scale = variable_scale(self.q0)
         self.variational_options, self.unfired_constraints = variational_options, bool(unfired_constraints)
+        self.constraints = tuple(constraints)
+        for c in self.constraints:
+            if not isinstance(c, NumericConstraint):
+                raise ValueError(f"constraints: expected NumericConstraint items, got {c!r}")
         self.pmap = poincare_map(system, section, sequence, "variational", variational_options)
         zs, ps = ca.MX.sym("z", section.nz), ca.MX.sym("p", system.np)
         if objective.expression is not None:
@@ -160,9 +167,16 @@ class ReducedOrbitNLP:
                                  + [f"positive_duration[{tr.mode}[{tr.guard}]]" for tr in sequence.transitions]
                                  + [f"transversal[{tr.mode}[{tr.guard}]]" for tr in sequence.transitions]
                                  + [f"unfired[{sequence.transitions[i].mode}[{sequence.transitions[i].guard}]: {h}]"
-                                    for i, h, _, _ in self.unfired])
-        self.equality = np.zeros(len(self.constraint_names), bool)
-        self.lbg, self.ubg = np.zeros(len(self.constraint_names)), np.full(len(self.constraint_names), np.inf)
+                                    for i, h, _, _ in self.unfired]
+                                 + [c.name for c in self.constraints])
+        n_own = len(self.constraint_names) - len(self.constraints)
+        self.equality = np.concatenate([np.zeros(n_own, bool), [c.equality for c in self.constraints]]).astype(bool)
+        self.lbg = np.zeros(len(self.constraint_names))
+        self.ubg = np.where(self.equality, 0.0, np.inf)
+        for c in self.constraints:
+            c0 = float(c.value(start.z, start.parameters))
+            if not math.isfinite(c0):
+                raise ValueError(f"constraint {c.name!r} is {c0} at the start ({self._named(self.q0)})")
 
     # -- orbits ---------------------------------------------------------------------------------
     def decode(self, v) -> np.ndarray:
@@ -231,8 +245,9 @@ class ReducedOrbitNLP:
         f = self._objective(point.z, point.parameters)
         unfired = [side * float(fn(point.x_events[:, i], point.parameters)) / abs(h0)
                    for fn, (i, _, side, h0) in zip(self._unfired_fns, self.unfired)]
+        extra = [float(c.value(point.z, point.parameters)) for c in self.constraints]
         g = np.concatenate([[1 - point.spectral_radius / self.rho_max], point.durations / self.duration_scale,
-                            self._rate_values(point) / self.rate_scale, unfired])
+                            self._rate_values(point) / self.rate_scale, unfired, extra])
         return f, g
 
     def values(self, v) -> np.ndarray:
@@ -376,7 +391,9 @@ def optimize_following_sequences(problem: ReducedOrbitNLP, *, max_switches: int 
                                  max_iter: int = 100, tol: float = 1e-8, log: Callable[[str], None] | None = None,
                                  ipopt_options: dict | None = None, t_max: float = 10.0,
                                  integrator: str = "variational", integrator_options: dict | None = None,
-                                 events_per_return: int = 20) -> tuple[Optimum, list[dict], ReducedOrbitNLP]:
+                                 events_per_return: int = 20,
+                                 refuse_sequence: Callable[[ModeSequence], str | None] | None = None
+                                 ) -> tuple[Optimum, list[dict], ReducedOrbitNLP]:
     """:func:`optimize_reduced`, and where a sequence edge (an unfired guard about to fire, an
     event about to graze, a segment about to vanish) stops the solve, on across it: the free
     parameters are moved past the edge along its constraint's gradient (to a scaled value of
@@ -386,7 +403,8 @@ def optimize_following_sequences(problem: ReducedOrbitNLP, *, max_switches: int 
     so nothing is differentiated across it: each switch is an event, recorded with both sides'
     sequences, parameters, spectral radii and multipliers (the held side's at the edge, the new
     side's at the point past it). Stops without switching where the point past the edge has the
-    same sequence, or no orbit (the record says why).
+    same sequence, or no orbit, or a sequence that ``refuse_sequence`` refuses (it returns the
+    reason, e.g. a toe sliding where slip is not allowed; None to accept): the record says why.
 
     Crossing an edge does not promise a better optimum: the spectral radius may jump up across it
     (the robot's LF liftoff, by force or by extension), so a solve past the edge can end worse
@@ -437,6 +455,11 @@ def optimize_following_sequences(problem: ReducedOrbitNLP, *, max_switches: int 
         if fp.sequence == problem.sequence:
             record.update(switched=False, reason="the point past the edge has the same sequence")
             break
+        refused = refuse_sequence(fp.sequence) if refuse_sequence is not None else None
+        if refused:
+            record.update(switched=False, to=str(fp.sequence), spectral_radius_after=fp.max_abs_multiplier,
+                          reason=f"the sequence past the edge is refused: {refused}")
+            break
         record.update(switched=True, to=str(fp.sequence), spectral_radius_after=fp.max_abs_multiplier,
                       multipliers_after=[m.as_dict() for m in fp.multipliers])
         if log is not None:
@@ -445,7 +468,7 @@ def optimize_following_sequences(problem: ReducedOrbitNLP, *, max_switches: int 
         problem = ReducedOrbitNLP(problem.system, problem.section, fp.sequence, p, fp.z, fp.durations, problem.free,
                                   rho_max=problem.rho_max, objective=problem.objective, bounds=problem.bounds,
                                   variational_options=problem.variational_options, fd_step=problem.fd_step,
-                                  unfired_constraints=problem.unfired_constraints)
+                                  unfired_constraints=problem.unfired_constraints, constraints=problem.constraints)
     total = {"wall_s": sum(c["wall_s"] for c in costs), "map_seconds": costs[0]["map_seconds"],
              "iterations": sum(c["iterations"] for c in costs), "newton_solves": sum(c["newton_solves"] for c in costs),
              "solves": len(costs), "evaluations": {}}

@@ -240,3 +240,76 @@ def test_a_numeric_function_gives_casadi_its_own_jacobian():
     x0 = np.array([0.3, -1.2])
     np.testing.assert_array_equal(np.array(ca.Function("v", [x], [f(x)])(x0)).ravel(), value(x0))
     np.testing.assert_array_equal(np.array(jac(x0)), given(x0))
+
+
+def _apex_problem(constraints, objective=None, b=1.2):
+    """The sensor ball on impact -> apex (apex h(b) = (b / (1 - e))^2 / 2g, closed form) with
+    numeric constraints; maximise the apex unless told otherwise."""
+    from toy_systems import kicked_ball_with_sensor
+
+    system, section = kicked_ball_with_sensor()
+    p = np.array([G, E, b, H, KAPPA])
+    fp = fixed_point(system, section, p, [0.3], t_max=5.0, check=False)
+    goal = objective or Objective("height", "minus the apex height (m)", lambda z, p: -z[0])
+    return ReducedOrbitNLP(system, section, fp.sequence, p, fp.z, fp.durations, [2], rho_max=0.9,
+                           objective=goal, bounds=[(0.0, 3.0)], constraints=constraints)
+
+
+def test_a_numeric_inequality_bounds_the_reduced_optimum_at_its_closed_form():
+    """A cap on the apex (0.4 m, below the sensor's 0.5 m) stops the highest-apex solve at the kick
+    whose closed-form apex is the cap; the cap binds, not the sensor; its multiplier is the
+    objective's slope there (d(-h)/db over d(g)/db, both closed forms)."""
+    from stability.optimize import NumericConstraint
+
+    cap = NumericConstraint("apex_cap[h <= 0.4 m]", "(0.4 m - h) / 0.4 m", lambda z, p: (0.4 - z[0]) / 0.4)
+    opt = optimize_reduced(_apex_problem([cap]))
+    b_cap = (1 - E) * np.sqrt(2 * G * 0.4)
+    assert opt.feasible and opt.parameters[2] == pytest.approx(b_cap, rel=1e-8)
+    assert opt.z[0] == pytest.approx(0.4, rel=1e-8)
+    assert opt.binding == ["apex_cap[h <= 0.4 m]"]
+    (rec,) = [c for c in opt.constraints if c["name"].startswith("apex_cap")]
+    assert rec["kind"] == "inequality >= 0" and rec["active"]
+    # d(-h)/db = -b / ((1 - e)^2 g) and dg/db = -(dh/db) / 0.4: the multiplier is their ratio
+    slope_f, slope_g = -b_cap / ((1 - E) ** 2 * G), b_cap / ((1 - E) ** 2 * G) / 0.4
+    assert abs(rec["multiplier"]) == pytest.approx(abs(slope_f / slope_g), rel=1e-4)
+
+
+def test_a_numeric_equality_holds_at_the_optimum_whatever_the_objective():
+    """An equality h = 0.3 m fixes the kick at its closed form, whether the objective pushes the
+    apex up or stays at the start."""
+    from stability.optimize import NumericConstraint
+
+    fix = NumericConstraint("apex[h = 0.3 m]", "(h - 0.3 m) / 0.3 m", lambda z, p: (z[0] - 0.3) / 0.3, equality=True)
+    b_fix = (1 - E) * np.sqrt(2 * G * 0.3)
+    for goal in (None, Objective("kick", "the kick squared", lambda z, p: p[2] ** 2)):
+        problem = _apex_problem([fix], goal)
+        assert list(problem.equality) == [False] * (len(problem.equality) - 1) + [True]
+        assert problem.ubg[-1] == 0.0 == problem.lbg[-1]
+        opt = optimize_reduced(problem)
+        assert opt.feasible and opt.parameters[2] == pytest.approx(b_fix, rel=1e-8)
+        assert opt.constraints[-1]["kind"] == "equality" and abs(opt.constraints[-1]["value"]) < 1e-8   # FEASIBILITY_TOL
+
+
+def test_numeric_constraints_are_checked_and_carried_across_a_switch():
+    """A constraint with no value at the start is refused, naming it; the constraints are kept on
+    the next sequence's problem; ``refuse_sequence`` stops a switch into a refused sequence and
+    the record says why."""
+    from stability.optimize import NumericConstraint
+
+    nan = NumericConstraint("nothing", "no value", lambda z, p: float("nan"))
+    with pytest.raises(ValueError, match="'nothing' is nan at the start"):
+        _apex_problem([nan])
+    with pytest.raises(ValueError, match="NumericConstraint items"):
+        _apex_problem([lambda z, p: 0.0])
+    with pytest.raises(ValueError, match="needs a name"):
+        NumericConstraint(" ", "x", lambda z, p: 0.0)
+    loose = NumericConstraint("apex_cap[h <= 2 m]", "(2 m - h) / 2 m", lambda z, p: (2.0 - z[0]) / 2.0)
+    opt, switches, last = optimize_following_sequences(_apex_problem([loose]), t_max=5.0)
+    assert "sensor" in str(last.sequence) and last.constraints == (loose,)
+    assert last.constraint_names[-1] == "apex_cap[h <= 2 m]"
+    refuse = lambda seq: "it passes the sensor" if "sensor" in str(seq) else None    # noqa: E731
+    opt, switches, last = optimize_following_sequences(_apex_problem([loose]), t_max=5.0, refuse_sequence=refuse)
+    (sw,) = switches
+    assert not sw["switched"] and sw["reason"] == "the sequence past the edge is refused: it passes the sensor"
+    assert "sensor" in sw["to"] and str(last.sequence) == "air[impact] -> air[apex]"
+    assert opt.parameters[2] == pytest.approx((1 - E) * np.sqrt(2 * G * H), rel=1e-8)
