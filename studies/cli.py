@@ -366,6 +366,13 @@ def cmd_optimize(args) -> int:
                                               args.second_derivatives)
         job.check_follow(args.follow_sequences, formulation)
         job.check_objective_nlp(args.objective, formulation)
+        job.check_constraints(model, formulation, args.constraints, args.friction_margin, args.allow_slip,
+                              args.speed_min, args.speed)
+        if job.is_robot(model):   # the option values (margin, speeds) before any orbit
+            from studies.analysis.orbit_constraints import robot_constraints
+
+            robot_constraints(model, params, names=[], friction_margin=args.friction_margin,
+                              speed_min=args.speed_min, speed=args.speed)
     except ValueError as exc:
         if isinstance(exc, ParameterError):
             raise
@@ -375,12 +382,17 @@ def cmd_optimize(args) -> int:
     print(f"tripedal: {model.name}: the start orbit ({model.solve.description}), then IPOPT over {over} "
           f"(one line per iteration), then the checks", file=sys.stderr)
     log = None if args.quiet else (lambda line: print(f"tripedal: optimize: {line}", file=sys.stderr, flush=True))
-    result, files = job.run_optimize(model, params, args.out, command=" ".join(["tripedal", *sys.argv[1:]]),
-                                 free=args.free, rho_max=args.max_spectral_radius, objective=args.objective,
-                                 bounds=bounds, state_weight=args.state_weight, returns=args.returns,
-                                 max_iter=args.max_iter, spectral_constraint=args.spectral_constraint,
-                                 second_derivatives=args.second_derivatives, formulation=args.nlp,
-                                 follow_sequences=args.follow_sequences, log=log)
+    try:
+        result, files = job.run_optimize(
+            model, params, args.out, command=" ".join(["tripedal", *sys.argv[1:]]), free=args.free,
+            rho_max=args.max_spectral_radius, objective=args.objective, bounds=bounds, state_weight=args.state_weight,
+            returns=args.returns, max_iter=args.max_iter, spectral_constraint=args.spectral_constraint,
+            second_derivatives=args.second_derivatives, formulation=args.nlp, follow_sequences=args.follow_sequences,
+            constraints=args.constraints, friction_margin=args.friction_margin, allow_slip=args.allow_slip,
+            speed_min=args.speed_min, speed=args.speed, log=log)
+    except job.InadmissibleStart as exc:
+        print(f"tripedal: optimize: the start orbit is not admissible: {exc}", file=sys.stderr)
+        return EXIT_NO_ORBIT
     if args.json:
         _print_json(result)
     else:
@@ -677,6 +689,18 @@ def build_parser() -> argparse.ArgumentParser:
                    help="reduced NLP: where a change of the mode sequence (a guard outside it about to fire, an event "
                         "about to graze) stops the solve, step past it, find the orbit there and solve again on the "
                         "new sequence, at most N times; each switch is reported (default 0: hold the start's sequence)")
+    p.add_argument("--constraints", nargs="+", default=None, metavar="NAME",
+                   help="the robot's contact and hardware constraints, numbers of a sampled period (reduced NLP): "
+                        "normal_force, normal_impulse, friction, reach, current, static_margin (default: all), or "
+                        "none")
+    p.add_argument("--friction-margin", type=float, default=0.1, metavar="M",
+                   help="robot: sticking toes use at most 1 - M of the friction cone (default 0.1)")
+    p.add_argument("--allow-slip", action="store_true",
+                   help="robot: allow a mode sequence in which a toe slides (default: refused)")
+    speed = p.add_mutually_exclusive_group()
+    speed.add_argument("--speed-min", type=float, default=None, metavar="V",
+                       help="robot: the fore-aft speed at least V m/s")
+    speed.add_argument("--speed", type=float, default=None, metavar="V", help="robot: the fore-aft speed V m/s")
     p.add_argument("--state-weight", type=float, default=1.0,
                    help="distance: the weight of the section state's relative change (default 1)")
     p.add_argument("--returns", type=int, default=60,

@@ -313,3 +313,10 @@ def test_numeric_constraints_are_checked_and_carried_across_a_switch():
     assert not sw["switched"] and sw["reason"] == "the sequence past the edge is refused: it passes the sensor"
     assert "sensor" in sw["to"] and str(last.sequence) == "air[impact] -> air[apex]"
     assert opt.parameters[2] == pytest.approx((1 - E) * np.sqrt(2 * G * H), rel=1e-8)
+
+
+def test_the_robots_constraint_options_are_refused_for_another_model(capsys, tmp_path):
+    code = main(["optimize", "hopper", "--set", "kt=5", "--set", "c=11.9", "--free", "kt", "--speed-min", "0.1",
+                 "--out", str(tmp_path / "o"), "--quiet"])
+    err = capsys.readouterr().err
+    assert code == 2 and "--speed-min: the robot's contact, hardware and speed constraints; hopper has none" in err

@@ -43,7 +43,9 @@ def diagnostics(h: MinitaurRobot, trajectory, params: Mapping[str, float]) -> di
     of the touchdown impacts; pinned and coulomb, the compliant ground has no impacts: None),
     ``max_friction_utilisation`` max |F_t| / (mu F_n) over stance samples whose normal force is at
     least NORMAL_FORCE_FLOOR of the weight (> 1: the orbit needs more friction than mu; the
-    compliant law keeps it < 1), ``sliding`` (per toe and interval, compliant only: where
+    compliant law keeps it < 1), ``max_sticking_friction_utilisation`` the same over sticking toes
+    only (coulomb: toes labelled ``stick``, a sliding toe's is 1 by the law; pinned: every stance
+    toe; compliant: every stance toe, the law has no sticking), ``sliding`` (per toe and interval, compliant only: where
     |u_t| > ground.SLIDING_RATIO v_s, friction within 1 % of the cone; coulomb: where the mode
     labels the toe ``slip``; the pinned toes cannot slide), ``max_creep_speed_m_s`` (compliant:
     the largest tangential toe speed while not sliding; coulomb: of a sticking toe, ~0), ``events_per_hop`` (events / apexes) and ``max_events_per_hop``,
@@ -63,7 +65,7 @@ def diagnostics(h: MinitaurRobot, trajectory, params: Mapping[str, float]) -> di
     compliant = h.contact == "compliant"
     coulomb = h.contact == "coulomb"
     slip_speed = float(params["slip_speed"]) if compliant else None
-    mu_needed, mu_all, f_min, f_min_at = 0.0, 0.0, math.inf, None
+    mu_needed, mu_all, f_min, f_min_at, stick_needed = 0.0, 0.0, math.inf, None, 0.0
     creep, sliding, open_slides = 0.0, [], {}
     for seg in trajectory.segments:
         stance = mode_sets(seg.mode)[0]
@@ -71,9 +73,11 @@ def diagnostics(h: MinitaurRobot, trajectory, params: Mapping[str, float]) -> di
             for leg in list(open_slides):
                 sliding.append(open_slides.pop(leg))
             continue
+        labels = {}
         if coulomb:
-            from robots.minitaur.coulomb import mode_labels
+            from robots.minitaur.coulomb import STICK, mode_labels
             labels = mode_labels(seg.mode)[0]
+        sticking = {leg for leg in stance if not coulomb or labels.get(leg) == STICK}
         fn = h.mode_outputs(seg.mode)
         for t, x in zip(seg.t, seg.x):
             lam = h.unpack_outputs(seg.mode, fn(x, p))["lambda"]
@@ -85,6 +89,8 @@ def diagnostics(h: MinitaurRobot, trajectory, params: Mapping[str, float]) -> di
                     mu_all = max(mu_all, ratio)
                 if f[2] >= floor:
                     mu_needed = max(mu_needed, ratio)
+                    if leg in sticking:
+                        stick_needed = max(stick_needed, ratio)
             if compliant or coulomb:
                 # a toe slides where the mode labels it so (coulomb) or where its tangential speed
                 # passes SLIDING_RATIO v_s (compliant); elsewhere its speed is creep
@@ -135,6 +141,7 @@ def diagnostics(h: MinitaurRobot, trajectory, params: Mapping[str, float]) -> di
         "min_normal_force_at": f_min_at,
         "min_normal_impulse_Ns": min(impulses) if impulses else None,
         "max_friction_utilisation": mu_needed / mu,
+        "max_sticking_friction_utilisation": stick_needed / mu,
         "sliding": sliding,
         "max_creep_speed_m_s": creep if (compliant or coulomb) else None,
         "events_per_hop": len(trajectory.events) / apex_count if apex_count else float(len(trajectory.events)),

@@ -18,6 +18,7 @@ the engine's own stepper) on top of the orbit's Newton solve.
 from __future__ import annotations
 
 import math
+from collections import OrderedDict
 from collections.abc import Callable, Mapping
 
 import numpy as np
@@ -25,7 +26,7 @@ import numpy as np
 from robots.model import Model
 from stability.optimize import Objective
 from studies.analysis.cost_of_transport import MIN_SPEED, energetics
-from studies.analysis.robot_cycle import sample_orbit
+from studies.analysis.robot_cycle import orbit_period, sample_orbit
 
 #: name -> (description, the number minimised from energetics' dict)
 ROBOT_OBJECTIVES: dict[str, tuple[str, Callable[[dict], float]]] = {
@@ -38,13 +39,42 @@ ROBOT_OBJECTIVES: dict[str, tuple[str, Callable[[dict], float]]] = {
 }
 
 
+#: Sampled periods kept (the objective and every constraint of one trial point read the same one).
+PERIOD_CACHE_SIZE = 64
+_PERIODS: OrderedDict = OrderedDict()
+
+
+def period_facts(model: Model, params: Mapping[str, float], z, p) -> dict:
+    """One simulated period of the orbit through section point z at the parameter vector p (the
+    other settings from ``params``), and what the objectives and constraints read from it:
+    ``energetics`` (:func:`studies.analysis.cost_of_transport.energetics`), ``samples``
+    (:class:`studies.analysis.robot_cycle.OrbitSamples`), ``contact`` (the contact block of
+    :func:`robots.minitaur.diagnostics.diagnostics`) and ``parameters`` (the settings used).
+    Cached on (model, z, p), so an objective and its constraints simulate a trial point once."""
+    from robots.minitaur.diagnostics import diagnostics
+    from robots.minitaur.hybrid import hybrid_of
+
+    z, p = np.asarray(z, float).reshape(-1), np.asarray(p, float).reshape(-1)
+    key = (id(model), tuple(sorted((k, repr(v)) for k, v in params.items())), z.tobytes(), p.tobytes())
+    if key in _PERIODS and _PERIODS[key]["model"] is model:     # the same model, not one at a reused id
+        _PERIODS.move_to_end(key)
+        return _PERIODS[key]
+    at = {**dict(params), **dict(zip(model.system.parameter_names, p.tolist()))}
+    robot = hybrid_of(model)
+    trajectory = orbit_period(model, at, z)
+    samples = sample_orbit(model, at, z, trajectory=trajectory)
+    facts = {"model": model, "parameters": at, "samples": samples, "energetics": energetics(samples, at, robot),
+             "contact": diagnostics(robot, trajectory, at)["contact"]}
+    _PERIODS[key] = facts
+    if len(_PERIODS) > PERIOD_CACHE_SIZE:
+        _PERIODS.popitem(last=False)
+    return facts
+
+
 def robot_energetics(model: Model, params: Mapping[str, float], z, p) -> dict:
     """``energetics`` of the orbit through section point z at the parameter vector p (the other
     settings from ``params``)."""
-    from robots.minitaur.hybrid import hybrid_of
-
-    at = {**dict(params), **dict(zip(model.system.parameter_names, np.asarray(p, float).tolist()))}
-    return energetics(sample_orbit(model, at, z), at, hybrid_of(model))
+    return period_facts(model, params, z, p)["energetics"]
 
 
 def robot_objective(name: str) -> Callable[..., Objective]:

@@ -63,14 +63,22 @@ class OrbitSamples:
         return np.any(np.vstack([self.in_stance[l] for l in self.legs]), axis=0)
 
 
-def sample_orbit(model: Model, params: Mapping[str, float], z, points: int = CYCLE_POINTS) -> OrbitSamples:
-    """Sample one period of the orbit through the apex point ``z`` of the robot ``model``."""
-    h = hybrid_of(model)
+def orbit_period(model: Model, params: Mapping[str, float], z, points: int = CYCLE_POINTS):
+    """The simulated return from the apex point ``z`` (``stability.first_return``), each segment
+    sampled on ``points`` instants: what :func:`sample_orbit` tabulates."""
     if points < 2:
         raise ValueError(f"points = {points!r} must be >= 2")
+    return first_return(model.system, model.section, np.asarray(z, float), model.vector(params),
+                        t_max=model.max_period, dense_points=points, rtol=1e-10)
+
+
+def sample_orbit(model: Model, params: Mapping[str, float], z, points: int = CYCLE_POINTS,
+                 trajectory=None) -> OrbitSamples:
+    """Sample one period of the orbit through the apex point ``z`` of the robot ``model``
+    (``trajectory``: :func:`orbit_period`'s, if already simulated)."""
+    h = hybrid_of(model)
     p = model.vector(params)
-    traj = first_return(model.system, model.section, np.asarray(z, float), p, t_max=model.max_period,
-                        dense_points=points, rtol=1e-10)
+    traj = trajectory if trajectory is not None else orbit_period(model, params, z, points)
     legs = tuple(h.legs)
     idx = {leg: leg_indices(h.pin_model, leg) for leg in legs}
     data = h.pin_model.createData()

@@ -135,6 +135,41 @@ def check_follow(follow_sequences: int, used: str) -> None:
                          f"(--nlp reduced); the full NLP holds the start's sequence")
 
 
+class InadmissibleStart(RuntimeError):
+    """The start orbit breaks a rule the optimisation holds to (a toe slides without --allow-slip)."""
+
+
+def is_robot(model: Model) -> bool:
+    """The robot offers the sampled-period objectives and constraints (its motor powers)."""
+    return bool(model.motor_power)
+
+
+def check_constraints(model: Model, used: str, constraints: Sequence[str] | None, friction_margin: float,
+                      allow_slip: bool, speed_min: float | None, speed: float | None) -> list[str]:
+    """The robot constraints' names to build (``constraints`` None: the robot's default set, none
+    for other models); ValueError naming an option given where it does not apply."""
+    from studies.analysis.orbit_constraints import CONTACT_AND_HARDWARE, DEFAULT_FRICTION_MARGIN
+
+    if not is_robot(model):
+        given = [label for label, v in (("--constraints", constraints), ("--speed-min", speed_min),
+                                        ("--speed", speed), ("--allow-slip", allow_slip or None),
+                                        ("--friction-margin", None if friction_margin == DEFAULT_FRICTION_MARGIN
+                                         else friction_margin)) if v]
+        if given:
+            raise ValueError(f"{', '.join(given)}: the robot's contact, hardware and speed constraints; "
+                             f"{model.name} has none")
+        return []
+    names = list(CONTACT_AND_HARDWARE if constraints is None else [n for n in constraints if n != "none"])
+    if constraints is not None and "none" in constraints and len(constraints) > 1:
+        raise ValueError(f"--constraints {' '.join(constraints)}: 'none' stands alone")
+    if len(set(names)) != len(names):
+        raise ValueError(f"--constraints {' '.join(names)}: a name given twice")
+    if (names or speed_min is not None or speed is not None) and used != "reduced":
+        raise ValueError("the robot's contact, hardware and speed constraints are numbers of a sampled period, "
+                         "taken by the reduced NLP only (--nlp reduced or auto; --constraints none to drop them)")
+    return names
+
+
 def check_spectral_constraint(choice: str) -> str:
     """``--spectral-constraint``'s value checked without a model (jury, stein or auto); ValueError naming it."""
     if choice not in SPECTRAL_CONSTRAINTS:
@@ -204,15 +239,36 @@ def optimize_study(model: Model, params: Mapping[str, float], *, free: Sequence[
                    objective: str = "distance", bounds: Mapping[str, tuple[float, float]] | None = None,
                    state_weight: float = 1.0, returns: int = DEFAULT_RETURNS, max_iter: int = DEFAULT_MAX_ITER,
                    spectral_constraint: str = "auto", second_derivatives: str = "auto", formulation: str = "auto",
-                   follow_sequences: int = 0, orbit=None, log: Callable[[str], None] | None = None) -> dict:
+                   follow_sequences: int = 0, constraints: Sequence[str] | None = None,
+                   friction_margin: float | None = None, allow_slip: bool = False, speed_min: float | None = None,
+                   speed: float | None = None, orbit=None, log: Callable[[str], None] | None = None) -> dict:
     """The study's result (module docstring). ``orbit``: the start's FixedPoint at ``params``
-    instead of solving for one. Raises NoFixedPoint / SimulationError when there is no start orbit."""
+    instead of solving for one. ``constraints`` (robot: names of
+    :data:`studies.analysis.orbit_constraints.CONTACT_AND_HARDWARE`, None its default: all of
+    them), ``friction_margin``, ``allow_slip``, ``speed_min`` / ``speed``: the robot's numeric
+    constraints (:mod:`studies.analysis.orbit_constraints`). Raises NoFixedPoint /
+    SimulationError when there is no start orbit, InadmissibleStart when it slides without
+    ``allow_slip``."""
     indices, box = check_options(model, params, free, rho_max, objective, bounds, state_weight, returns, max_iter,
                                  spectral_constraint)
     used = resolve_formulation(formulation, model.system.nx, spectral_constraint, second_derivatives)
     check_follow(follow_sequences, used)
     check_objective_nlp(objective, used)
+    from studies.analysis.orbit_constraints import (
+        DEFAULT_FRICTION_MARGIN,
+        refuse_slip,
+        robot_constraints,
+        slip_segments,
+    )
+
+    margin = DEFAULT_FRICTION_MARGIN if friction_margin is None else friction_margin
+    names = check_constraints(model, used, constraints, margin, allow_slip, speed_min, speed)
+    extra = (robot_constraints(model, params, names=names, friction_margin=margin, speed_min=speed_min, speed=speed)
+             if is_robot(model) else [])
     fp = orbit if orbit is not None else find_orbit(model, params)
+    if is_robot(model) and not allow_slip and slip_segments(fp.sequence):
+        raise InadmissibleStart(f"the start orbit's toes slide ({refuse_slip(fp.sequence)}); its sequence is "
+                                f"{fp.sequence}")
     p0 = model.vector(params)
     options = {"state_weight": state_weight} if objective == "distance" else {}
     goal = objectives_of(model)[objective](model, params, fp, indices, **options)
@@ -221,13 +277,17 @@ def optimize_study(model: Model, params: Mapping[str, float], *, free: Sequence[
                  else dict(model.solve.integrator_options)}
     variational = route["integrator_options"] if route["integrator"] == "variational" else None
     switches: list[dict] = []
+    start_values = np.zeros(0)
     if used == "reduced":
         nlp = ReducedOrbitNLP(model.system, model.section, fp.sequence, p0, fp.z, fp.durations, indices,
-                              rho_max=rho_max, objective=goal, bounds=box, variational_options=variational)
+                              rho_max=rho_max, objective=goal, bounds=box, variational_options=variational,
+                              constraints=extra)
+        start_values = nlp.values_of(nlp.orbit(nlp.q0))[1]
         if follow_sequences:
             opt, switches, nlp = optimize_following_sequences(
                 nlp, max_switches=follow_sequences, max_iter=max_iter, log=log, t_max=model.max_period,
-                events_per_return=model.solve.max_events_per_return, **route)
+                events_per_return=model.solve.max_events_per_return,
+                refuse_sequence=None if (allow_slip or not is_robot(model)) else refuse_slip, **route)
         else:
             opt = optimize_reduced(nlp, max_iter=max_iter, log=log)
         try:
@@ -291,10 +351,18 @@ def optimize_study(model: Model, params: Mapping[str, float], *, free: Sequence[
         "constraint_gradient_check": {k: gradient[k] for k in ("step", "route", "max_rel_err", "dz_dq_max_rel_err", "error")
                                       if k in gradient},
         "verification": check,
-        "not_covered": ["the robot's objectives cot, heat, speed",
-                        "the robot's contact and hardware constraints (friction cone, torque, current)",
-                        "a guard outside the held mode sequence that crosses and comes back within a segment "
-                        "(the unfired constraints are checked at segment ends; the simulation check finds it)"],
+        "numeric_constraints": [
+            {"name": c.name, "description": c.description, "kind": "equality" if c.equality else "inequality >= 0",
+             "start": float(start_values[len(start_values) - len(extra) + k]),
+             "optimum": next(r["value"] for r in opt.constraints if r["name"] == c.name)}
+            for k, c in enumerate(extra)],
+        "friction_margin": margin if is_robot(model) else None, "allow_slip": bool(allow_slip),
+        "not_covered": ["a guard outside the held mode sequence that crosses and comes back within a segment "
+                        "(the unfired constraints are checked at segment ends; the simulation check finds it)",
+                        "the robot's sampled-period constraints are minima over 200 samples a segment (a minimum "
+                        "between samples is missed) and not smooth where the minimising toe or sample changes "
+                        "(the central differences see one side)",
+                        "the full NLP takes no numeric constraints (the robot's need the reduced one)"],
     }
     return result
 
@@ -455,6 +523,8 @@ def format_optimize(result: dict) -> str:
                      f"rate {s['fitted_rate_per_return']:.6g}")
         if _pose_line(v):
             lines.append(f"  check: {_pose_line(v)}")
+    for c in result.get("numeric_constraints", []):
+        lines.append(f"  {c['name']}: {c['start']:.6g} -> {c['optimum']:.6g} ({c['description']})")
     c = result["cost"]
     lines.append(f"  cost: {c['iterations']} iterations, {c['wall_s']:.3g} s = {c['map_evaluation_equivalents']:.0f} map "
                  f"evaluations; constraint gradient vs FD {_number(result['constraint_gradient_check']['max_rel_err'])}")
@@ -488,6 +558,13 @@ def report_markdown(result: dict, command: str | None = None) -> str:
     for c in result["constraints"]:
         md.append(f"| {c['name']} | {c['kind']} | {c['value']:.3g} | {c['multiplier']:.3g} | {c['active']} | "
                   f"{c['near']} | {c['violated']} |")
+    if result.get("numeric_constraints"):
+        md += ["", "## Contact, hardware and speed constraints (the robot's; feasible >= 0, an equality = 0)", "",
+               (f"Friction margin {result['friction_margin']:g}; sliding toes "
+                f"{'allowed' if result['allow_slip'] else 'not allowed (a sequence with a sliding toe is refused)'}."),
+               "", "| constraint | kind | start | optimum | scaled value |", "|---|---|---|---|---|"]
+        for c in result["numeric_constraints"]:
+            md.append(f"| {c['name']} | {c['kind']} | {c['start']:.6g} | {c['optimum']:.6g} | {c['description']} |")
     cert = result["spectral_constraint"]["stein_certificate"]
     if cert is not None:
         md += ["", (f"Stein's certificate at the optimum: certified radius {cert['certified_radius']:.10g}, m = "

@@ -210,3 +210,115 @@ def test_the_robots_optimisation_objectives_on_the_orbit(orbit):
                           integrator_options=dict(model.solve.integrator_options), check=False,
                           t_max=model.max_period, tol=model.solve.newton_tol)
         assert abs(heat.numeric(fp2.z, softer) - value) > 1.0
+
+
+def test_the_robots_contact_and_hardware_constraints_on_the_orbit(orbit):
+    """``tripedal optimize minitaur``'s constraints (studies.analysis.orbit_constraints) at the
+    orbit, against independent routes: the toe forces and touchdown impulses they read close the
+    period's vertical momentum balance (integral of sum F_n + the impacts' momentum jumps, from
+    Pinocchio's CoM velocity, = m g T: the ground carries the weight on average), and each toe
+    impulse set sums to its impact's jump; the normal-force and friction values are the minima of
+    those forces; the static margin is the statics' start procedure's for the gait's table
+    (40.3 mm, robots.minitaur.statics); reach and current from the sampled extensions and currents.
+    The pinned ground fails the contact ones here: the ground pulls (min F_n -0.55 m g) and the
+    toes need mu ~ 49 (utilisation 61 at mu 0.8); the currents pass 60 A."""
+    import pinocchio as pin
+    from scipy.integrate import simpson
+
+    from robots.minitaur.diagnostics import NORMAL_FORCE_FLOOR, normalised_q
+    from robots.minitaur.hybrid import hybrid_of
+    from robots.minitaur.modes import mode_sets
+    from robots.minitaur.statics import start_procedure
+    from studies.analysis.orbit_constraints import robot_constraints
+    from studies.analysis.orbit_objectives import period_facts
+    from studies.analysis.robot_cycle import orbit_period
+
+    model, params, p, fp = orbit
+    h = hybrid_of(model)
+    m, g = h.params.total_mass_kg, h.params.gravity_m_s2
+    with policy_override("never"):
+        cons = {c.name.split("[")[0]: c for c in robot_constraints(model, params, speed_min=0.05)}
+        values = {k: c.value(fp.z, p) for k, c in cons.items()}
+        facts = period_facts(model, params, fp.z, p)
+        traj = orbit_period(model, params, fp.z)
+        assert period_facts(model, params, fp.z, p) is facts       # one simulation for all of them
+        forces, integral, f_min, util = [], 0.0, np.inf, 0.0
+        for seg in traj.segments:
+            stance = mode_sets(seg.mode)[0]
+            if not stance:
+                continue
+            fn = h.mode_outputs(seg.mode)
+            lam = np.array([h.unpack_outputs(seg.mode, fn(x, p))["lambda"][leg] for x in seg.x for leg in stance])
+            lam = lam.reshape(len(seg.t), len(stance), 3)
+            integral += simpson(lam[:, :, 2].sum(axis=1), x=seg.t)
+            f_min = min(f_min, lam[:, :, 2].min())
+            loaded = lam[:, :, 2] >= NORMAL_FORCE_FLOOR * m * g
+            util = max(util, (np.hypot(lam[:, :, 0], lam[:, :, 1])[loaded] / lam[:, :, 2][loaded]).max(initial=0.0))
+        data = h.pin_model.createData()
+
+        def momentum_z(x):
+            pin.centerOfMass(h.pin_model, data, normalised_q(h, x), np.asarray(x[h.nq:]))
+            return m * float(data.vcom[0][2])
+
+        jumps, impulse_min = 0.0, np.inf
+        for e in traj.events:
+            if e.guard.startswith("touchdown_"):
+                jump = momentum_z(e.state_after) - momentum_z(e.state_before)
+                legs_after = mode_sets(e.next_mode)[0]
+                _, imp = h.impulse_function(legs_after)(e.state_before[: h.nq], e.state_before[h.nq:])
+                normal = np.asarray(imp).reshape(-1)[2::3]
+                assert normal.sum() == pytest.approx(jump, rel=1e-9)     # the impulses are the momentum jump
+                jumps += jump
+                impulse_min = min(impulse_min, normal.min())
+    T = traj.t[-1] - traj.t[0]
+    assert integral + jumps == pytest.approx(m * g * T, rel=1e-5)
+    assert values["normal_force"] == pytest.approx(f_min / (m * g), rel=1e-12)
+    assert values["normal_force"] == pytest.approx(-0.5488, abs=1e-3)
+    assert values["normal_impulse"] == pytest.approx(impulse_min / m, rel=1e-9) and values["normal_impulse"] < 0
+    assert values["friction"] == pytest.approx(0.9 - util / params["friction"], rel=1e-12)
+    assert values["friction"] < -50
+    tables = start_procedure(h.pin_model, h.params, h.gait)[-1]
+    assert values["static_margin"] == pytest.approx(tables["margin_m"] / 0.01, rel=1e-9)
+    assert values["static_margin"] == pytest.approx(4.03, abs=0.01)
+    s = facts["samples"]
+    r = np.concatenate([s.extension[leg] for leg in s.legs])
+    assert values["reach"] == pytest.approx(min(r.min() - 0.1, 0.3 - r.max()) / 0.01, rel=1e-9) and values["reach"] > 0
+    i_max = max(np.abs(s.currents[leg]).max() for leg in s.legs)
+    assert values["current"] == pytest.approx((60 - i_max) / 60, rel=1e-12) and i_max > 60
+    assert values["speed"] == pytest.approx((abs(s.forward_per_hop) / s.period - 0.05) / 0.05, rel=1e-9)
+    assert not cons["speed"].equality and values["speed"] < 0
+
+
+def test_the_robots_constraint_options_are_checked_before_any_orbit(orbit):
+    """The options' errors name them; a toe sliding in a coulomb mode is what --allow-slip permits."""
+    from types import SimpleNamespace
+
+    from studies.analysis.orbit_constraints import CONTACT_AND_HARDWARE, refuse_slip, robot_constraints, slip_segments
+    from studies.jobs.optimize import check_constraints
+
+    model, params, _, _ = orbit
+    assert check_constraints(model, "reduced", None, 0.1, False, None, None) == list(CONTACT_AND_HARDWARE)
+    assert check_constraints(model, "full", ["none"], 0.1, False, None, None) == []
+    with pytest.raises(ValueError, match="reduced NLP only"):
+        check_constraints(model, "full", None, 0.1, False, None, None)
+    with pytest.raises(ValueError, match="reduced NLP only"):
+        check_constraints(model, "full", ["none"], 0.1, False, 0.2, None)
+    with pytest.raises(ValueError, match="'none' stands alone"):
+        check_constraints(model, "reduced", ["none", "reach"], 0.1, False, None, None)
+    with pytest.raises(ValueError, match="given twice"):
+        check_constraints(model, "reduced", ["reach", "reach"], 0.1, False, None, None)
+    with pytest.raises(ValueError, match="--constraints grip: unknown"):
+        robot_constraints(model, params, names=["grip"])
+    with pytest.raises(ValueError, match=r"--friction-margin must be a number in \[0, 1\), got 1.0"):
+        robot_constraints(model, params, friction_margin=1.0)
+    with pytest.raises(ValueError, match="give one of the two"):
+        robot_constraints(model, params, speed_min=0.1, speed=0.2)
+    with pytest.raises(ValueError, match="--speed must be a finite speed > 0"):
+        robot_constraints(model, params, speed=-0.1)
+    (fixed,) = robot_constraints(model, params, names=[], speed=0.2)
+    assert fixed.equality and fixed.name == "speed[|v| = 0.2 m/s]"
+    seq = SimpleNamespace(transitions=[SimpleNamespace(mode=m) for m in (
+        "flight", "LF:stick+LB:stick/LF+LB", "LF:stick+LB:slip+RB:stick/LF+LB+RB", "air/swing")])
+    assert slip_segments(seq) == ["LF:stick+LB:slip+RB:stick/LF+LB+RB"]
+    assert "LB:slip" in refuse_slip(seq) and "--allow-slip" in refuse_slip(seq)
+    assert refuse_slip(SimpleNamespace(transitions=seq.transitions[:2])) is None
