@@ -19,6 +19,12 @@ model offers in :attr:`robots.model.Model.objectives`; for the robot also ``heat
 ``cot`` and ``speed`` (:mod:`studies.analysis.orbit_objectives`: numbers of a sampled period,
 for the reduced NLP).
 
+The robot's contact, hardware and speed constraints (``--constraints``, default all;
+``--friction-margin``, ``--allow-slip``, ``--speed-min`` / ``--speed``;
+:mod:`studies.analysis.orbit_constraints`) are numeric constraints of the reduced NLP; without
+``--allow-slip`` a start orbit with a sliding toe is refused (:class:`InadmissibleStart`, exit 3)
+and so is a sequence switch into one.
+
 The optimum is then checked without the NLP (:func:`stability.optimize.verify_optimum`): Newton
 along the model's own route at the optimum's parameters with the engine's cross-checks, the
 ordinary multipliers against rho_max, ``returns`` returns simulated from the start's section
