@@ -13,6 +13,11 @@ q = q0 + s v), and every function value is one of an exact orbit:
                 s_i dg_i/dt (x_i^-) / |rate_i0| >= 0   no event grazes its guard
                 s_ih h(x_i^-) / |h_0| >= 0             no other guard has fired (stability.optimize.other_guards)
                 c_k(z(q), q) >= 0 (or == 0)            the caller's numeric constraints (stability.optimize.NumericConstraint)
+
+With ``edge_margin`` m in [0, 1) the three sequence-edge rows (durations, transversality, unfired
+guards) are held at m instead of 0: each keeps at least the fraction m of its value at the start,
+so an optimum cannot sit on an edge (a grazing orbit, where the map's Jacobian jumps); their
+reported values are then the excess over m.
                 lo <= q <= hi
 
 z(q) solves P(z, q) = z by Newton with the exact Jacobian of the variational route (a cached
@@ -123,7 +128,7 @@ class ReducedOrbitNLP:
                  free: Sequence[int], *, rho_max: float, objective: Objective,
                  bounds: Sequence[tuple[float, float]] | None = None, variational_options: dict | None = None,
                  fd_step: float = FD_STEP, unfired_constraints: bool = True,
-                 constraints: Sequence[NumericConstraint] = ()):
+                 constraints: Sequence[NumericConstraint] = (), edge_margin: float = 0.0):
         self.system, self.section, self.sequence = system, section, sequence
         self.p0, self.z0, self.durations0, self.free, self.rho_max = checked_start(
             system, section, sequence, p0, z0, durations0, free, rho_max)
@@ -135,6 +140,9 @@ class ReducedOrbitNLP:
         self.p_scale = variable_scale(self.q0)
         self.variational_options, self.unfired_constraints = variational_options, bool(unfired_constraints)
         self.constraints = tuple(constraints)
+        if not (isinstance(edge_margin, (int, float)) and 0 <= edge_margin < 1):
+            raise ValueError(f"edge_margin must be a number in [0, 1), got {edge_margin!r}")
+        self.edge_margin = float(edge_margin)
         for c in self.constraints:
             if not isinstance(c, NumericConstraint):
                 raise ValueError(f"constraints: expected NumericConstraint items, got {c!r}")
@@ -246,8 +254,9 @@ class ReducedOrbitNLP:
         unfired = [side * float(fn(point.x_events[:, i], point.parameters)) / abs(h0)
                    for fn, (i, _, side, h0) in zip(self._unfired_fns, self.unfired)]
         extra = [float(c.value(point.z, point.parameters)) for c in self.constraints]
-        g = np.concatenate([[1 - point.spectral_radius / self.rho_max], point.durations / self.duration_scale,
-                            self._rate_values(point) / self.rate_scale, unfired, extra])
+        edges = np.concatenate([point.durations / self.duration_scale, self._rate_values(point) / self.rate_scale,
+                                unfired]) - self.edge_margin
+        g = np.concatenate([[1 - point.spectral_radius / self.rho_max], edges, extra])
         return f, g
 
     def values(self, v) -> np.ndarray:
@@ -442,7 +451,8 @@ def optimize_following_sequences(problem: ReducedOrbitNLP, *, max_switches: int 
             record.update(switched=False, reason=f"the gradient of {edge} is {row.tolist()} there")
             break
         lo, hi = problem.y_bounds()
-        v = np.clip(opt.y - (opt.constraints[k]["value"] + past) * row / float(row @ row), lo, hi)
+        # past the edge itself (value -past of the start's), not past the margin kept before it
+        v = np.clip(opt.y - (opt.constraints[k]["value"] + problem.edge_margin + past) * row / float(row @ row), lo, hi)
         q = problem.decode(v)
         p = problem.parameters(q)
         record["past"] = dict(zip(names, map(float, q)))
@@ -468,7 +478,8 @@ def optimize_following_sequences(problem: ReducedOrbitNLP, *, max_switches: int 
         problem = ReducedOrbitNLP(problem.system, problem.section, fp.sequence, p, fp.z, fp.durations, problem.free,
                                   rho_max=problem.rho_max, objective=problem.objective, bounds=problem.bounds,
                                   variational_options=problem.variational_options, fd_step=problem.fd_step,
-                                  unfired_constraints=problem.unfired_constraints, constraints=problem.constraints)
+                                  unfired_constraints=problem.unfired_constraints, constraints=problem.constraints,
+                                  edge_margin=problem.edge_margin)
     total = {"wall_s": sum(c["wall_s"] for c in costs), "map_seconds": costs[0]["map_seconds"],
              "iterations": sum(c["iterations"] for c in costs), "newton_solves": sum(c["newton_solves"] for c in costs),
              "solves": len(costs), "evaluations": {}}

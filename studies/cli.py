@@ -365,6 +365,7 @@ def cmd_optimize(args) -> int:
         formulation = job.resolve_formulation(args.nlp, model.system.nx, args.spectral_constraint,
                                               args.second_derivatives)
         job.check_follow(args.follow_sequences, formulation)
+        job.check_edge_margin(args.edge_margin, formulation)
         job.check_objective_nlp(args.objective, formulation)
         job.check_constraints(model, formulation, args.constraints, args.friction_margin, args.allow_slip,
                               args.speed_min, args.speed)
@@ -389,7 +390,7 @@ def cmd_optimize(args) -> int:
             returns=args.returns, max_iter=args.max_iter, spectral_constraint=args.spectral_constraint,
             second_derivatives=args.second_derivatives, formulation=args.nlp, follow_sequences=args.follow_sequences,
             constraints=args.constraints, friction_margin=args.friction_margin, allow_slip=args.allow_slip,
-            speed_min=args.speed_min, speed=args.speed, log=log)
+            speed_min=args.speed_min, speed=args.speed, edge_margin=args.edge_margin, log=log)
     except job.InadmissibleStart as exc:
         print(f"tripedal: optimize: the start orbit is not admissible: {exc}", file=sys.stderr)
         return EXIT_NO_ORBIT
@@ -689,6 +690,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="reduced NLP: where a change of the mode sequence (a guard outside it about to fire, an event "
                         "about to graze) stops the solve, step past it, find the orbit there and solve again on the "
                         "new sequence, at most N times; each switch is reported (default 0: hold the start's sequence)")
+    p.add_argument("--edge-margin", type=float, default=0.0, metavar="M",
+                   help="reduced NLP: keep each sequence-edge constraint (segment duration, event transversality, "
+                        "an unfired guard) at least M of its start value, so the optimum is not a grazing orbit "
+                        "(default 0)")
     p.add_argument("--constraints", nargs="+", default=None, metavar="NAME",
                    help="the robot's contact and hardware constraints, numbers of a sampled period (reduced NLP): "
                         "normal_force, normal_impulse, friction, reach, current, static_margin (default: all), or "

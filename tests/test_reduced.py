@@ -320,3 +320,42 @@ def test_the_robots_constraint_options_are_refused_for_another_model(capsys, tmp
                  "--out", str(tmp_path / "o"), "--quiet"])
     err = capsys.readouterr().err
     assert code == 2 and "--speed-min: the robot's contact, hardware and speed constraints; hopper has none" in err
+
+
+def test_an_edge_margin_keeps_the_optimum_off_the_sequence_edge():
+    """With ``edge_margin`` m the highest apex on impact -> apex stops short of the sensor: the
+    sensor guard's value at the apex keeps the fraction m of its start value, H - h = m (H - h0),
+    so h = H - m (H - h0) and b from the closed form h = (b / (1 - e))^2 / 2g. Following the
+    sequences then crosses the real edge (not the margin) and goes on to b's bound."""
+    problem = _highest_apex_problem()
+    h0 = problem.z0[0]
+    margin = 0.2
+    held = ReducedOrbitNLP(problem.system, problem.section, problem.sequence, problem.p0, problem.z0,
+                           problem.durations0, problem.free, rho_max=0.9, objective=problem.objective,
+                           bounds=problem.bounds, edge_margin=margin)
+    opt = optimize_reduced(held)
+    h = H - margin * (H - h0)
+    assert opt.feasible and opt.z[0] == pytest.approx(h, rel=1e-8)
+    assert opt.parameters[2] == pytest.approx((1 - E) * np.sqrt(2 * G * h), rel=1e-8)
+    assert opt.binding == ["unfired[air[apex]: sensor]"]
+    opt, switches, last = optimize_following_sequences(held, t_max=5.0)
+    assert switches[0]["switched"] and last.edge_margin == margin
+    assert opt.parameters[2] == pytest.approx(3.0, rel=1e-8)
+    with pytest.raises(ValueError, match=r"edge_margin must be a number in \[0, 1\), got 1"):
+        ReducedOrbitNLP(problem.system, problem.section, problem.sequence, problem.p0, problem.z0,
+                        problem.durations0, problem.free, rho_max=0.9, objective=problem.objective, edge_margin=1)
+
+
+def test_the_edge_margin_through_the_command(capsys, tmp_path):
+    """``--edge-margin``: the hopper's reduced optimum is the same (no edge binds there), the
+    result records the margin; the full NLP refuses it, naming it."""
+    base = ["optimize", "hopper", "--set", "kt=5", "--set", "c=11.9", "--free", "kt", "--max-spectral-radius", "0.75",
+            "--quiet"]
+    code = main(base + ["--nlp", "reduced", "--edge-margin", "0.1", "--out", str(tmp_path / "r")])
+    capsys.readouterr()
+    result = json.loads((tmp_path / "r" / "result.json").read_text())
+    assert code == 0 and result["edge_margin"] == 0.1
+    assert result["parameters_optimum"]["kt"] == pytest.approx(2.75469031, rel=1e-7)
+    assert "kept at 0.1 of their start values" in (tmp_path / "r" / "report.md").read_text()
+    code = main(base + ["--nlp", "full", "--edge-margin", "0.1", "--out", str(tmp_path / "f")])
+    assert code == 2 and "--edge-margin 0.1: the reduced NLP's" in capsys.readouterr().err

@@ -132,6 +132,15 @@ def check_objective_nlp(objective: str, used: str) -> None:
                          f"NLP only (--nlp reduced or auto)")
 
 
+def check_edge_margin(edge_margin: float, used: str) -> None:
+    """``--edge-margin M``: a number in [0, 1), and only with the reduced NLP; ValueError naming it."""
+    if not (isinstance(edge_margin, (int, float)) and 0 <= edge_margin < 1):
+        raise ValueError(f"--edge-margin must be a number in [0, 1), got {edge_margin!r}")
+    if edge_margin and used != "reduced":
+        raise ValueError(f"--edge-margin {edge_margin:g}: the reduced NLP's (--nlp reduced); the full NLP holds "
+                         f"its sequence-edge constraints at 0")
+
+
 def check_follow(follow_sequences: int, used: str) -> None:
     """``--follow-sequences N``: an integer >= 0, and only with the reduced NLP; ValueError naming it."""
     if not (isinstance(follow_sequences, int) and follow_sequences >= 0):
@@ -247,18 +256,21 @@ def optimize_study(model: Model, params: Mapping[str, float], *, free: Sequence[
                    spectral_constraint: str = "auto", second_derivatives: str = "auto", formulation: str = "auto",
                    follow_sequences: int = 0, constraints: Sequence[str] | None = None,
                    friction_margin: float | None = None, allow_slip: bool = False, speed_min: float | None = None,
-                   speed: float | None = None, orbit=None, log: Callable[[str], None] | None = None) -> dict:
+                   speed: float | None = None, edge_margin: float = 0.0, orbit=None,
+                   log: Callable[[str], None] | None = None) -> dict:
     """The study's result (module docstring). ``orbit``: the start's FixedPoint at ``params``
     instead of solving for one. ``constraints`` (robot: names of
     :data:`studies.analysis.orbit_constraints.CONTACT_AND_HARDWARE`, None its default: all of
     them), ``friction_margin``, ``allow_slip``, ``speed_min`` / ``speed``: the robot's numeric
     constraints (:mod:`studies.analysis.orbit_constraints`). Raises NoFixedPoint /
     SimulationError when there is no start orbit, InadmissibleStart when it slides without
-    ``allow_slip``."""
+    ``allow_slip``. ``edge_margin``: the reduced NLP's (stability.reduced), the sequence-edge
+    constraints held at that fraction of their start values."""
     indices, box = check_options(model, params, free, rho_max, objective, bounds, state_weight, returns, max_iter,
                                  spectral_constraint)
     used = resolve_formulation(formulation, model.system.nx, spectral_constraint, second_derivatives)
     check_follow(follow_sequences, used)
+    check_edge_margin(edge_margin, used)
     check_objective_nlp(objective, used)
     from studies.analysis.orbit_constraints import (
         DEFAULT_FRICTION_MARGIN,
@@ -287,7 +299,7 @@ def optimize_study(model: Model, params: Mapping[str, float], *, free: Sequence[
     if used == "reduced":
         nlp = ReducedOrbitNLP(model.system, model.section, fp.sequence, p0, fp.z, fp.durations, indices,
                               rho_max=rho_max, objective=goal, bounds=box, variational_options=variational,
-                              constraints=extra)
+                              constraints=extra, edge_margin=edge_margin)
         start_values = nlp.values_of(nlp.orbit(nlp.q0))[1]
         if follow_sequences:
             opt, switches, nlp = optimize_following_sequences(
@@ -363,6 +375,7 @@ def optimize_study(model: Model, params: Mapping[str, float], *, free: Sequence[
              "optimum": next(r["value"] for r in opt.constraints if r["name"] == c.name)}
             for k, c in enumerate(extra)],
         "friction_margin": margin if is_robot(model) else None, "allow_slip": bool(allow_slip),
+        "edge_margin": float(edge_margin),
         "not_covered": ["a guard outside the held mode sequence that crosses and comes back within a segment "
                         "(the unfired constraints are checked at segment ends; the simulation check finds it)",
                         "the robot's sampled-period constraints are minima over 200 samples a segment (a minimum "
@@ -537,6 +550,11 @@ def format_optimize(result: dict) -> str:
     return "\n".join(lines)
 
 
+def _cell(text: str) -> str:
+    """A markdown table cell: its pipes escaped (|F_t| in a constraint's name)."""
+    return str(text).replace("|", "\\|")
+
+
 def report_markdown(result: dict, command: str | None = None) -> str:
     ok, line = outcome(result)
     md = [f"# tripedal optimize: {result['model']}", ""]
@@ -548,7 +566,10 @@ def report_markdown(result: dict, command: str | None = None) -> str:
            (f"Constraint: spectral radius of the exact Poincaré-map Jacobian <= {result['max_spectral_radius']:g} "
            f"(`--spectral-constraint {result['spectral_constraint']['requested']}`: "
            f"{result['spectral_constraint']['description']}), the orbit a fixed point, the mode sequence "
-           f"{result['mode_sequence']} held."), "",
+           f"{result['mode_sequence']} held"
+           + (f", its edges (segment durations, event transversality, unfired guards) kept at "
+              f"{result['edge_margin']:g} of their start values (--edge-margin)" if result.get("edge_margin") else "")
+           + "."), "",
            *[f"- {line}" for line in _switch_lines(result)], "",
            "| | start | optimum | change |", "|---|---|---|---|"]
     for f in result["free"]:
@@ -562,7 +583,7 @@ def report_markdown(result: dict, command: str | None = None) -> str:
                f"Binding: {', '.join(result['binding']) or 'none'}."), "", "## Constraints at the optimum", "",
            "| constraint | kind | value | multiplier | active | near | violated |", "|---|---|---|---|---|---|---|"]
     for c in result["constraints"]:
-        md.append(f"| {c['name']} | {c['kind']} | {c['value']:.3g} | {c['multiplier']:.3g} | {c['active']} | "
+        md.append(f"| {_cell(c['name'])} | {c['kind']} | {c['value']:.3g} | {c['multiplier']:.3g} | {c['active']} | "
                   f"{c['near']} | {c['violated']} |")
     if result.get("numeric_constraints"):
         md += ["", "## Contact, hardware and speed constraints (the robot's; feasible >= 0, an equality = 0)", "",
@@ -570,7 +591,8 @@ def report_markdown(result: dict, command: str | None = None) -> str:
                 f"{'allowed' if result['allow_slip'] else 'not allowed (a sequence with a sliding toe is refused)'}."),
                "", "| constraint | kind | start | optimum | scaled value |", "|---|---|---|---|---|"]
         for c in result["numeric_constraints"]:
-            md.append(f"| {c['name']} | {c['kind']} | {c['start']:.6g} | {c['optimum']:.6g} | {c['description']} |")
+            md.append(f"| {_cell(c['name'])} | {c['kind']} | {c['start']:.6g} | {c['optimum']:.6g} | "
+                      f"{_cell(c['description'])} |")
     cert = result["spectral_constraint"]["stein_certificate"]
     if cert is not None:
         md += ["", (f"Stein's certificate at the optimum: certified radius {cert['certified_radius']:.10g}, m = "

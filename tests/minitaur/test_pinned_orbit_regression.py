@@ -322,3 +322,6 @@ def test_the_robots_constraint_options_are_checked_before_any_orbit(orbit):
     assert slip_segments(seq) == ["LF:stick+LB:slip+RB:stick/LF+LB+RB"]
     assert "LB:slip" in refuse_slip(seq) and "--allow-slip" in refuse_slip(seq)
     assert refuse_slip(SimpleNamespace(transitions=seq.transitions[:2])) is None
+    from studies.jobs.optimize import _cell
+
+    assert _cell("friction[sticking |F_t| / (mu F_n) <= 0.9]") == "friction[sticking \\|F_t\\| / (mu F_n) <= 0.9]"
