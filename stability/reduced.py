@@ -385,15 +385,43 @@ SEQUENCE_EDGES = ("unfired", "transversal", "positive_duration")
 PAST_EDGE = 0.02
 
 
+#: IPOPT's statuses of a solve that ended at a solution (any other ended where it could not go on)
+SOLVED = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
+
+
 def _blocking_edge(problem: ReducedOrbitNLP, opt: Optimum) -> int | None:
-    """The index of the sequence-edge constraint that stops ``opt`` (active, or violated, with the
-    largest multiplier among them; None if none is)."""
+    """The index of the sequence-edge constraint that stops ``opt``: active, or violated, with the
+    largest multiplier among them; or, where IPOPT stopped without a solution (e.g.
+    ``Invalid_Number_Detected``: its trial steps crossed a graze, where the held sequence has no
+    orbit), the edge constraint nearest its limit among those near it. None if none is."""
     best = None
     for k, c in enumerate(opt.constraints):
         if c["name"].startswith(SEQUENCE_EDGES) and (c["active"] or c["violated"]):
             if best is None or abs(c["multiplier"]) > abs(opt.constraints[best]["multiplier"]):
                 best = k
+    if best is None and opt.status not in SOLVED:
+        near = [k for k, c in enumerate(opt.constraints) if c["name"].startswith(SEQUENCE_EDGES) and c["near"]]
+        best = min(near, key=lambda k: opt.constraints[k]["value"]) if near else None
     return best
+
+
+def _edge_gradient(problem: ReducedOrbitNLP, v, k: int) -> np.ndarray:
+    """d g_k / dv at v: central differences, or one-sided ones along a direction whose far point
+    has no value (the edge lies within a difference step: beyond a graze the held sequence has
+    no orbit)."""
+    row = problem.jacobian(v)[1 + k]
+    if np.all(np.isfinite(row)):
+        return row
+    v = np.asarray(v, float).reshape(-1)
+    g0, h = problem.values(v)[1 + k], problem.fd_step
+    out = np.empty(v.size)
+    for j in range(v.size):
+        e = np.zeros(v.size)
+        e[j] = h
+        up, down = problem.values(v + e)[1 + k], problem.values(v - e)[1 + k]
+        out[j] = (up - down) / (2 * h) if np.isfinite(up) and np.isfinite(down) else (
+            (up - g0) / h if np.isfinite(up) else (g0 - down) / h)
+    return out
 
 
 def optimize_following_sequences(problem: ReducedOrbitNLP, *, max_switches: int = 3, past: float = PAST_EDGE,
@@ -411,7 +439,9 @@ def optimize_following_sequences(problem: ReducedOrbitNLP, *, max_switches: int 
     same objective and bounds; at most ``max_switches`` times. The map is not smooth at the edge,
     so nothing is differentiated across it: each switch is an event, recorded with both sides'
     sequences, parameters, spectral radii and multipliers (the held side's at the edge, the new
-    side's at the point past it). Stops without switching where the point past the edge has the
+    side's at the point past it). An edge stops the solve when its constraint is active or violated
+there, or, where IPOPT ended without a solution (trial steps across a graze have no value), when
+it is the edge constraint nearest its limit. Stops without switching where the point past the edge has the
     same sequence, or no orbit, or a sequence that ``refuse_sequence`` refuses (it returns the
     reason, e.g. a toe sliding where slip is not allowed; None to accept): the record says why.
 
@@ -440,7 +470,7 @@ def optimize_following_sequences(problem: ReducedOrbitNLP, *, max_switches: int 
         if k is None:
             break
         edge = opt.constraints[k]["name"]
-        row = problem.jacobian(opt.y)[1 + k]
+        row = _edge_gradient(problem, opt.y, k)
         record = {"constraint": edge, "from": str(problem.sequence),
                   "at": dict(zip(names, map(float, opt.parameters[problem.free]))),
                   "spectral_radius_before": opt.spectral_radius,

@@ -359,3 +359,31 @@ def test_the_edge_margin_through_the_command(capsys, tmp_path):
     assert "kept at 0.1 of their start values" in (tmp_path / "r" / "report.md").read_text()
     code = main(base + ["--nlp", "full", "--edge-margin", "0.1", "--out", str(tmp_path / "f")])
     assert code == 2 and "--edge-margin 0.1: the reduced NLP's" in capsys.readouterr().err
+
+
+def test_following_crosses_a_graze_where_the_solve_stops_without_a_value_and_keeps_the_better_side():
+    """From the sensor side (b = 2, impact -> sensor -> apex), the least kick with rho <= 0.45: the
+    sensor branch's multiplier falls toward kappa^2 e = 0.32 at the graze b_c, so the solve runs
+    into the graze, where IPOPT's trial steps have no orbit (Invalid_Number_Detected) a hair
+    above b_c. The edge nearest its limit is crossed there, with one-sided differences (the other
+    side has no value); past it, on impact -> apex, rho = e = 0.5 > 0.45 everywhere, so that solve
+    is infeasible, and the first solve's point (feasible, at the graze) is the one kept."""
+    from toy_systems import kicked_ball_with_sensor
+
+    system, section = kicked_ball_with_sensor()
+    p = np.array([G, E, 2.0, H, KAPPA])
+    fp = fixed_point(system, section, p, [0.8], t_max=5.0, check=False)
+    kick = Objective("kick", "the kick (m/s)", lambda z, p: p[2])
+    problem = ReducedOrbitNLP(system, section, fp.sequence, p, fp.z, fp.durations, [2], rho_max=0.45,
+                              objective=kick, bounds=[(0.0, 3.0)])
+    b_c = (1 - E) * np.sqrt(2 * G * H)
+    lines = []
+    opt, switches, last = optimize_following_sequences(problem, t_max=5.0, log=lines.append)
+    (sw,) = switches
+    assert sw["switched"] and sw["to"] == "air[impact] -> air[apex]" and sw["past"]["b"] < b_c < sw["at"]["b"]
+    assert sw["spectral_radius_before"] == pytest.approx(KAPPA**2 * E, abs=1e-5)
+    assert sw["spectral_radius_after"] == pytest.approx(E, abs=1e-12)
+    assert opt.cost["solves"] == 2 and opt.cost["kept_solve"] == 0 and last is problem   # the sensor side's
+    assert opt.feasible and opt.parameters[2] == pytest.approx(b_c, rel=1e-5) and opt.parameters[2] > b_c
+    assert opt.objective == pytest.approx(opt.cost["solve_objectives"][0]) and opt.objective_start == 2.0
+    assert sum(line.startswith("kept solve 1 of 2") for line in lines) == 1
