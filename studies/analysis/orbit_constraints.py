@@ -61,15 +61,10 @@ def _weight(model: Model) -> float:
 
 def slip_segments(sequence) -> list[str]:
     """The modes of a sequence in which a toe slides (coulomb labels slip or slip0)."""
-    out = []
-    for tr in sequence.transitions:
-        if tr.mode == "flight" or "/" not in tr.mode:
-            continue
-        from robots.minitaur.coulomb import STICK, mode_labels
+    from robots.minitaur.coulomb import STICK, mode_labels
 
-        if any(label != STICK for label in mode_labels(tr.mode)[0].values()):
-            out.append(tr.mode)
-    return out
+    return [tr.mode for tr in sequence.transitions if "/" in tr.mode
+            and any(label != STICK for label in mode_labels(tr.mode)[0].values())]
 
 
 def refuse_slip(sequence) -> str | None:
@@ -92,8 +87,8 @@ def _static_margin_m(model: Model, at: Mapping[str, float]) -> float:
     return support_margin(pose)
 
 
-def _values(model: Model, params: Mapping[str, float]) -> dict:
-    """name -> (description, value(z, p))."""
+def _values(model: Model, params: Mapping[str, float], keep: float) -> dict:
+    """name -> (label, description, value(z, p)); ``keep`` = 1 - the friction margin."""
     h = _robot(model)
     weight = _weight(model)
     r_min, r_max = h.params.min_extension_m, h.params.max_extension_m
@@ -120,17 +115,25 @@ def _values(model: Model, params: Mapping[str, float]) -> dict:
         f = contact(z, p)["min_normal_force_N"]
         return math.nan if f is None else f / weight
 
+    def friction(z, p):
+        return keep - contact(z, p)["max_sticking_friction_utilisation"]
+
     def margin(z, p):
         at = {**dict(params), **dict(zip(model.system.parameter_names, np.asarray(p, float).tolist()))}
         return _static_margin_m(model, at) / LENGTH_UNIT_M
 
+    mu = float(params["friction"])
     return {
-        "normal_force": ("min F_n / (m g) over the stance toes and the period", force),
-        "normal_impulse": ("min toe normal impulse at touchdown / (m * 1 m/s)", impulse),
-        "friction": (None, None),     # needs the margin: built in robot_constraints
-        "reach": (f"min over legs and samples of min(r - {r_min:.4g} m, {r_max:.4g} m - r) / 1 cm", reach),
-        "current": (f"({i_max:g} A - max |I|) / {i_max:g} A over every motor and sample", current),
-        "static_margin": ("the touchdown pose's static stability margin / 1 cm", margin),
+        "normal_force": ("normal_force[min F_n >= 0]", "min F_n / (m g) over the stance toes and the period", force),
+        "normal_impulse": ("normal_impulse[min >= 0]", "min toe normal impulse at touchdown / (m * 1 m/s)", impulse),
+        "friction": (f"friction[sticking |F_t| / (mu F_n) <= {keep:g}]",
+                     f"{keep:g} - max |F_t| / ({mu:g} F_n) over the sticking toes' loaded samples", friction),
+        "reach": ("reach[5-bar]", f"min over legs and samples of min(r - {r_min:.4g} m, {r_max:.4g} m - r) / 1 cm",
+                  reach),
+        "current": ("current[|I| <= I_max]", f"({i_max:g} A - max |I|) / {i_max:g} A over every motor and sample",
+                    current),
+        "static_margin": ("static_margin[touchdown pose]", "the touchdown pose's static stability margin / 1 cm",
+                          margin),
     }
 
 
@@ -146,10 +149,10 @@ def robot_constraints(model: Model, params: Mapping[str, float], *, names: Seque
     for label, v in (("--speed-min", speed_min), ("--speed", speed)):
         if v is not None and not (math.isfinite(v) and v > 0):
             raise ValueError(f"{label} must be a finite speed > 0 (m/s), got {v}")
-    table = _values(model, params)
-    unknown = [n for n in names if n not in table]
+    unknown = [n for n in names if n not in CONTACT_AND_HARDWARE]
     if unknown:
         raise ValueError(f"--constraints {', '.join(unknown)}: unknown; known: {', '.join(CONTACT_AND_HARDWARE)}")
+    table = _values(model, params, 1.0 - friction_margin)
     h = _robot(model)
     out = []
     for name in names:
@@ -157,21 +160,7 @@ def robot_constraints(model: Model, params: Mapping[str, float], *, names: Seque
             continue    # no impacts on the compliant ground
         if name == "static_margin" and len(h.legs) != 3:
             continue    # the margin of a triangle of stance toes (statics): three-legged models only
-        if name == "friction":
-            mu, keep = float(params["friction"]), 1.0 - friction_margin
-
-            def friction(z, p, keep=keep):
-                return keep - period_facts(model, params, z, p)["contact"]["max_sticking_friction_utilisation"]
-
-            out.append(NumericConstraint(f"friction[sticking |F_t| / (mu F_n) <= {keep:g}]",
-                                         f"{keep:g} - max |F_t| / ({mu:g} F_n) over the sticking toes' loaded samples",
-                                         friction))
-            continue
-        description, fn = table[name]
-        label = {"normal_force": "normal_force[min F_n >= 0]", "normal_impulse": "normal_impulse[min >= 0]",
-                 "reach": "reach[5-bar]", "current": "current[|I| <= I_max]",
-                 "static_margin": "static_margin[touchdown pose]"}[name]
-        out.append(NumericConstraint(label, description, fn))
+        out.append(NumericConstraint(*table[name]))
     target = speed if speed is not None else speed_min
     if target is not None:
         def fore_aft(z, p, v=target):
