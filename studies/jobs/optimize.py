@@ -43,6 +43,7 @@ import numpy as np
 
 from robots.model import Model, ParameterError
 from stability.map_value import MapError
+from stability.simulate import SimulationError
 from stability.optimize import (
     EXACT_MAX_STATES,
     RHO_SLACK,
@@ -331,6 +332,7 @@ def optimize_study(model: Model, params: Mapping[str, float], *, free: Sequence[
         at = {**dict(params), **{n: float(opt.parameters[i]) for n, i in zip(free, indices)}}
         check["from_start_pose"] = pose_check(model, at, check["z"])
     coords = model.section.coordinate_names
+    gait_numbers = _gait_numbers(model, params, fp.z, p0, opt.z, opt.parameters) if is_robot(model) else None
     result = {
         "model": model.name, "options": {k: str(v) for k, v in model.options.items()},
         "objective": {"name": goal.name, "description": goal.description, "start": opt.objective_start,
@@ -375,7 +377,7 @@ def optimize_study(model: Model, params: Mapping[str, float], *, free: Sequence[
              "optimum": next(r["value"] for r in opt.constraints if r["name"] == c.name)}
             for k, c in enumerate(extra)],
         "friction_margin": margin if is_robot(model) else None, "allow_slip": bool(allow_slip),
-        "edge_margin": float(edge_margin),
+        "edge_margin": float(edge_margin), "gait_numbers": gait_numbers,
         "not_covered": ["a guard outside the held mode sequence that crosses and comes back within a segment "
                         "(the unfired constraints are checked at segment ends; the simulation check finds it)",
                         "the robot's sampled-period constraints are minima over 200 samples a segment (a minimum "
@@ -384,6 +386,29 @@ def optimize_study(model: Model, params: Mapping[str, float], *, free: Sequence[
                         "the full NLP takes no numeric constraints (the robot's need the reduced one)"],
     }
     return result
+
+
+#: the robot's numbers of a sampled period shown at the start and the optimum: key of
+#: studies.analysis.cost_of_transport.energetics -> label
+GAIT_NUMBERS = {"fore_aft_speed_m_s": "fore-aft speed (m/s)", "period_s": "period (s)",
+                "sigma_physical": "specific resistance, physical", "sigma_paper": "specific resistance, paper's (eq. specific)",
+                "joule_power_W": "Joule heat (W)", "physical_power_W": "physical power (W)",
+                "energy_balance_rel_err": "energy balance, relative error"}
+
+
+def _gait_numbers(model: Model, params, z0, p0, z, p) -> dict:
+    """GAIT_NUMBERS at the start orbit and at the optimum (each one sampled period; a failure is
+    recorded, not raised)."""
+    from studies.analysis.orbit_objectives import period_facts
+
+    out = {}
+    for side, (zz, pp) in (("start", (z0, p0)), ("optimum", (z, p))):
+        try:
+            e = period_facts(model, params, zz, pp)["energetics"]
+            out[side] = {k: e[k] for k in GAIT_NUMBERS}
+        except (MapError, SimulationError, ValueError) as exc:
+            out[side] = {"error": f"{type(exc).__name__}: {exc}"}
+    return out
 
 
 #: hops simulated from the model's start pose at the optimum's parameters (issue 13's check)
@@ -397,7 +422,6 @@ def pose_check(model: Model, params: Mapping[str, float], orbit_z, hops: int = P
     quasi-static pose) at ``params`` reach the orbit through ``orbit_z`` within ``hops`` returns?
     Reported, not required: the start pose may lie in another basin."""
     from stability import section_points
-    from stability.simulate import SimulationError
 
     z0 = model.start_point(params)
     try:
@@ -494,6 +518,10 @@ def _number(v) -> str:
     return "n/a" if v is None else f"{v:.3g}"
 
 
+def _digits(v) -> str:
+    return "n/a" if v is None else f"{v:.6g}"
+
+
 def _changes(result: dict) -> str:
     return ", ".join(f"{f['name']} {f['start']:.8g} -> {f['optimum']:.8g} {f['unit']}" for f in result["free"])
 
@@ -585,6 +613,15 @@ def report_markdown(result: dict, command: str | None = None) -> str:
     for c in result["constraints"]:
         md.append(f"| {_cell(c['name'])} | {c['kind']} | {c['value']:.3g} | {c['multiplier']:.3g} | {c['active']} | "
                   f"{c['near']} | {c['violated']} |")
+    if result.get("gait_numbers"):
+        g0, g1 = result["gait_numbers"]["start"], result["gait_numbers"]["optimum"]
+        md += ["", "## The gait at the start and at the optimum (one sampled period each)", "",
+               "| | start | optimum |", "|---|---|---|"]
+        for key, label in GAIT_NUMBERS.items():
+            md.append(f"| {label} | {_digits(g0.get(key))} | {_digits(g1.get(key))} |")
+        for side, g in (("start", g0), ("optimum", g1)):
+            if "error" in g:
+                md.append(f"\nAt the {side}: {g['error']}")
     if result.get("numeric_constraints"):
         md += ["", "## Contact, hardware and speed constraints (the robot's; feasible >= 0, an equality = 0)", "",
                (f"Friction margin {result['friction_margin']:g}; sliding toes "

@@ -122,3 +122,29 @@ def test_with_the_damping_free_the_held_sides_optimum_is_kept_when_the_next_sequ
     orbit = _newton(model, opt.parameters, opt.z)
     assert orbit.sequence == fp.sequence
     assert orbit.max_abs_multiplier == pytest.approx(RHO_MAX, abs=1e-7)
+
+
+def test_under_the_contact_and_hardware_constraints_the_pinned_gait_is_infeasible_and_says_why(start, tmp_path):
+    """``tripedal optimize minitaur --contact pinned --free kst --max-spectral-radius 0.6`` with the
+    default constraints: the pinned ground pulls, its toes need mu ~ 49 and the motors draw 87 A,
+    and no kst changes that, so the solve is infeasible (exit 3) and names them; the report has
+    the constraints' table (pipes escaped) and the gait's numbers at both ends, whose start
+    column is the sampled period's (studies.analysis.orbit_objectives.period_facts)."""
+    from studies.analysis.orbit_objectives import period_facts
+    from studies.jobs.optimize import outcome, run_optimize
+
+    model, p, fp, free = start
+    params = model.resolve({})
+    result, files = run_optimize(model, params, tmp_path, free=["kst"], rho_max=RHO_MAX, orbit=fp, max_iter=30,
+                                 returns=5)
+    ok, line = outcome(result)
+    assert not ok and not result["feasible"]
+    for name in ("normal_force[min F_n >= 0]", "friction[sticking |F_t| / (mu F_n) <= 0.9]", "current[|I| <= I_max]"):
+        assert name in result["binding"] and name in line
+    start_values = {c["name"]: c["start"] for c in result["numeric_constraints"]}
+    assert start_values["normal_force[min F_n >= 0]"] == pytest.approx(-0.5488, abs=1e-3)
+    assert start_values["static_margin[touchdown pose]"] == pytest.approx(4.03, abs=0.01)
+    e = period_facts(model, params, fp.z, p)["energetics"]
+    assert result["gait_numbers"]["start"]["joule_power_W"] == pytest.approx(e["joule_power_W"], rel=1e-12)
+    report = (tmp_path / "report.md").read_text()
+    assert "| friction[sticking \\|F_t\\| / (mu F_n) <= 0.9] |" in report and "## The gait at the start" in report
