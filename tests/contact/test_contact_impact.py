@@ -214,3 +214,25 @@ def test_the_impact_does_not_depend_on_the_unit_of_mass(touchdowns):
                             np.testing.assert_allclose(got[key], ref[key], rtol=1e-8, atol=1e-8 * size, err_msg=key)
                             compared += 1
     assert compared >= 3 * len(cases)
+
+
+def test_the_mixed_rule_at_zero_speed_is_the_pre_rule_and_the_result_reports_energy_and_uniqueness():
+    """A toe at zero tangential speed (the box dropped straight down, its toe off the centre of
+    mass): under "mixed" its only direction is the zero-speed rule's, so the impact is "pre"'s.
+    The result's kinetic energy before is 0.5 v M v (closed form: 0.5 x 3 kg x (1 m/s)^2), the
+    plastic impact takes energy, and ``unique`` says kind == "unique"."""
+    model, f = box_on_toe()
+    q = pin.neutral(model)
+    v = np.array([0.0, 0.0, -1.0, 0.0, 0.0, 0.0])
+    t = contact_terms(model, model.createData(), q, v, [f])
+    stuck = touchdown_impact(t.M, t.J_n, t.J_t, v, np.inf)
+    mu = 0.5 * np.linalg.norm(stuck.P_t[0]) / stuck.P_n[0]
+    pre = touchdown_impact(t.M, t.J_n, t.J_t, v, mu, slip_rule="pre")
+    mixed = touchdown_impact(t.M, t.J_n, t.J_t, v, mu, slip_rule="mixed")
+    assert mixed.labels == pre.labels == (SLIDE,) and mixed.unique and pre.unique
+    np.testing.assert_allclose(mixed.v_plus, pre.v_plus, atol=1e-14)
+    np.testing.assert_allclose(mixed.P_t, pre.P_t, atol=1e-14)
+    assert mixed.kinetic_energy_before == pytest.approx(1.5, rel=1e-14)
+    assert 0 < mixed.kinetic_energy_after < mixed.kinetic_energy_before
+    with pytest.raises(ValueError, match="slip_rule = 'either'"):
+        touchdown_impact(t.M, t.J_n, t.J_t, v, mu, slip_rule="either")
