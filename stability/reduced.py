@@ -121,8 +121,7 @@ class ReducedOrbitNLP:
     segment durations ``durations0`` along ``sequence``). Builds nothing symbolic but the
     objective; every value is a Newton solve (cached)."""
 
-    second_derivatives = "fd"
-    formulation = "reduced"
+    second_derivatives = "fd"      #: how the study reports the constraints' derivatives (as OrbitNLP's)
 
     def __init__(self, system: HybridSystem, section: Section, sequence: ModeSequence, p0, z0, durations0,
                  free: Sequence[int], *, rho_max: float, objective: Objective,

@@ -181,6 +181,7 @@ def test_reduced_and_full_nlps_reach_the_same_hopper_optimum_through_the_command
         results[nlp] = json.loads(out)
     full, reduced = results["full"], results["reduced"]
     assert reduced["nlp"]["used"] == "reduced" and full["nlp"]["used"] == "full"
+    assert reduced["second_derivatives"]["used"] == "fd" and "central differences" in reduced["second_derivatives"]["description"]
     assert reduced["free"][0]["optimum"] == pytest.approx(full["free"][0]["optimum"], rel=1e-7)
     assert reduced["verification"]["verified"] and reduced["constraint_gradient_check"]["max_rel_err"] < 1e-6
     report = (tmp_path / "reduced" / "report.md").read_text()
@@ -341,6 +342,10 @@ def test_an_edge_margin_keeps_the_optimum_off_the_sequence_edge():
     opt, switches, last = optimize_following_sequences(held, t_max=5.0)
     assert switches[0]["switched"] and last.edge_margin == margin
     assert opt.parameters[2] == pytest.approx(3.0, rel=1e-8)
+    for step in (0.0, float("nan"), -1e-5):
+        with pytest.raises(ValueError, match=f"fd_step must be a finite number > 0, got {step}"):
+            ReducedOrbitNLP(problem.system, problem.section, problem.sequence, problem.p0, problem.z0,
+                            problem.durations0, problem.free, rho_max=0.9, objective=problem.objective, fd_step=step)
     with pytest.raises(ValueError, match=r"edge_margin must be a number in \[0, 1\), got 1"):
         ReducedOrbitNLP(problem.system, problem.section, problem.sequence, problem.p0, problem.z0,
                         problem.durations0, problem.free, rho_max=0.9, objective=problem.objective, edge_margin=1)
@@ -381,6 +386,10 @@ def test_following_crosses_a_graze_where_the_solve_stops_without_a_value_and_kee
     opt, switches, last = optimize_following_sequences(problem, t_max=5.0, log=lines.append)
     (sw,) = switches
     assert sw["switched"] and sw["to"] == "air[impact] -> air[apex]" and sw["past"]["b"] < b_c < sw["at"]["b"]
+    # the three edge constraints of the graze tie; the first of them is crossed
+    assert sw["constraint"] == "positive_duration[air[apex]]"
+    assert set(opt.near_active) == {"positive_duration[air[apex]]", "transversal[air[sensor]]",
+                                    "unfired[air[sensor]: apex]"}
     assert sw["spectral_radius_before"] == pytest.approx(KAPPA**2 * E, abs=1e-5)
     assert sw["spectral_radius_after"] == pytest.approx(E, abs=1e-12)
     assert opt.cost["solves"] == 2 and opt.cost["kept_solve"] == 0 and last is problem   # the sensor side's
