@@ -184,6 +184,8 @@ def test_reduced_and_full_nlps_reach_the_same_hopper_optimum_through_the_command
     assert reduced["second_derivatives"]["used"] == "fd" and "central differences" in reduced["second_derivatives"]["description"]
     assert reduced["free"][0]["optimum"] == pytest.approx(full["free"][0]["optimum"], rel=1e-7)
     assert reduced["verification"]["verified"] and reduced["constraint_gradient_check"]["max_rel_err"] < 1e-6
+    check = reduced["constraint_gradient_check"]
+    assert check["step"] == 1e-5 and check["route"] == "reduced: differences at 10x the step"
     report = (tmp_path / "reduced" / "report.md").read_text()
     assert "Reduced gradients" in report and "Verified optimum" in report
 
@@ -268,6 +270,8 @@ def test_a_numeric_inequality_bounds_the_reduced_optimum_at_its_closed_form():
     assert opt.feasible and opt.parameters[2] == pytest.approx(b_cap, rel=1e-8)
     assert opt.z[0] == pytest.approx(0.4, rel=1e-8)
     assert opt.binding == ["apex_cap[h <= 0.4 m]"]
+    # the log's objective is unscaled: the start's apex (this objective has a slope, so a scale != 1)
+    assert opt.iterations[0]["objective"] == pytest.approx(opt.objective_start, rel=1e-12)
     (rec,) = [c for c in opt.constraints if c["name"].startswith("apex_cap")]
     assert rec["kind"] == "inequality >= 0" and rec["active"]
     # d(-h)/db = -b / ((1 - e)^2 g) and dg/db = -(dh/db) / 0.4: the multiplier is their ratio
@@ -298,7 +302,7 @@ def test_numeric_constraints_are_checked_and_carried_across_a_switch():
     from stability.optimize import NumericConstraint
 
     nan = NumericConstraint("nothing", "no value", lambda z, p: float("nan"))
-    with pytest.raises(ValueError, match="'nothing' is nan at the start"):
+    with pytest.raises(ValueError, match=r"'nothing' is nan at the start \(b = 1.2\)"):
         _apex_problem([nan])
     with pytest.raises(ValueError, match="NumericConstraint items"):
         _apex_problem([lambda z, p: 0.0])
@@ -396,3 +400,35 @@ def test_following_crosses_a_graze_where_the_solve_stops_without_a_value_and_kee
     assert opt.feasible and opt.parameters[2] == pytest.approx(b_c, rel=1e-5) and opt.parameters[2] > b_c
     assert opt.objective == pytest.approx(opt.cost["solve_objectives"][0]) and opt.objective_start == 2.0
     assert sum(line.startswith("kept solve 1 of 2") for line in lines) == 1
+
+
+def test_the_reduced_solves_log_cost_and_options_are_its_own(hopper):
+    """The iteration log starts at the start's objective (unscaled), the cost counts this solve's
+    Newton solves and plausible times, IPOPT's options reach it, and at the start every
+    sequence-edge row is 1 (each scaled by its start value)."""
+    model, params, fp, problem, opt, lines = hopper
+    assert opt.iterations[0]["objective"] == pytest.approx(opt.objective_start, rel=1e-12)
+    assert opt.certificate["spectral_gap"] == np.inf and opt.certificate["newton_iterations"] <= 3   # one multiplier
+    assert 0 < opt.cost["map_seconds"] < opt.cost["wall_s"] < 120
+    before = problem.newton_solves
+    short = optimize_reduced(problem, ipopt_options={"max_iter": 1})
+    assert short.status == "Maximum_Iterations_Exceeded" and short.cost["iterations"] == 1
+    assert short.cost["newton_solves"] == problem.newton_solves - before
+    g = problem.values_of(problem.orbit(problem.q0))[1]
+    n = len(problem.sequence.transitions)
+    np.testing.assert_allclose(g[1:1 + 2 * n + len(problem.unfired)], 1.0, rtol=1e-12)
+
+
+def test_two_free_parameters_reach_the_full_nlps_optimum(capsys, tmp_path):
+    """The hopper with kt and c free (distance, rho <= 0.75): the reduced NLP's optimum is the full
+    NLP's (exact second derivatives), to 1e-6 in each parameter."""
+    argv = ["optimize", "hopper", "--set", "kt=5", "--set", "c=11.9", "--free", "kt", "c", "--max-spectral-radius",
+            "0.75", "--json", "--quiet"]
+    results = {}
+    for nlp in ("full", "reduced"):
+        assert main([*argv, "--nlp", nlp, "--out", str(tmp_path / nlp)]) == 0
+        results[nlp] = json.loads(capsys.readouterr().out)
+    for a, b in zip(results["full"]["free"], results["reduced"]["free"]):
+        assert a["name"] == b["name"] and b["optimum"] == pytest.approx(a["optimum"], rel=1e-6)
+        assert b["optimum"] != pytest.approx(b["start"], rel=1e-3)        # both moved
+    assert results["reduced"]["spectral_radius_optimum"] == pytest.approx(0.75, abs=1e-7)
