@@ -432,3 +432,37 @@ def test_two_free_parameters_reach_the_full_nlps_optimum(capsys, tmp_path):
         assert a["name"] == b["name"] and b["optimum"] == pytest.approx(a["optimum"], rel=1e-6)
         assert b["optimum"] != pytest.approx(b["start"], rel=1e-3)        # both moved
     assert results["reduced"]["spectral_radius_optimum"] == pytest.approx(0.75, abs=1e-7)
+
+
+def test_an_edges_gradient_is_one_sided_where_one_difference_point_has_no_value():
+    """``_edge_gradient``: central differences where both points have values, else the one-sided
+    difference toward the side that has one (exact for a quadratic: 2 v + 1 + h forward)."""
+    from stability.reduced import _edge_gradient
+
+    class Edge:
+        fd_step = 1e-3
+
+        def values(self, v):
+            x = float(np.asarray(v).reshape(-1)[0])
+            return np.array([0.0, 7.0, x * x + x if x >= 0 else np.nan])    # (objective, g_0, g_1)
+
+        def jacobian(self, v):
+            h = self.fd_step
+            return np.array([(self.values(v + h) - self.values(v - h)) / (2 * h)]).T
+
+    edge = Edge()
+    assert _edge_gradient(edge, np.array([0.5]), 1) == pytest.approx([2 * 0.5 + 1], rel=1e-12)
+    assert _edge_gradient(edge, np.array([5e-4]), 1) == pytest.approx([2 * 5e-4 + 1 + 1e-3], rel=1e-12)
+
+
+def test_a_solved_problem_with_an_edge_near_but_not_binding_is_not_switched():
+    """A cap 1 mm below the sensor binds the highest apex: the sensor's unfired row is near its
+    limit (0.005 of its start value) but not active, and IPOPT solved the problem, so following
+    makes no switch."""
+    from stability.optimize import NumericConstraint
+
+    cap = NumericConstraint("apex_cap[h <= 0.499 m]", "(0.499 m - h) / 0.499 m", lambda z, p: (0.499 - z[0]) / 0.499)
+    opt, switches, last = optimize_following_sequences(_apex_problem([cap]), t_max=5.0)
+    assert opt.status == "Solve_Succeeded" and opt.binding == ["apex_cap[h <= 0.499 m]"]
+    assert "unfired[air[apex]: sensor]" in opt.near_active
+    assert switches == [] and opt.z[0] == pytest.approx(0.499, rel=1e-7)
