@@ -123,6 +123,11 @@ def test_following_sequences_crosses_the_sensor_and_goes_on_to_the_bound():
     assert sw["at"]["b"] == pytest.approx(b_c, rel=1e-8) and b_c < sw["past"]["b"] < 1.01 * b_c
     assert sw["spectral_radius_before"] == pytest.approx(E, abs=1e-9)
     assert sw["spectral_radius_after"] == pytest.approx(_sensor_branch(sw["past"]["b"])[1], rel=1e-8)
+    assert sw["objective_before"] == pytest.approx(-H, rel=1e-8) and sw["feasible_before"] is True
+    assert sw["multipliers_before"] == [{"re": pytest.approx(E), "im": 0.0, "abs": pytest.approx(E)}]
+    assert not any(line.startswith("kept solve") for line in lines)      # the last solve is the best
+    assert opt.cost["map_evaluation_equivalents"] == pytest.approx(opt.cost["wall_s"] / opt.cost["map_seconds"])
+    assert all(n >= 0 for n in opt.cost["evaluations"].values()) and opt.cost["evaluations"]["nlp_f"] > 0
     assert opt.objective_start == pytest.approx(-problem.z0[0]) and opt.cost["solves"] == 2
     assert sum(line.startswith("sequence switch") for line in lines) == 1
     # the summed cost has a single solve's keys, so the report can read it as one
@@ -444,7 +449,7 @@ def test_an_edges_gradient_is_one_sided_where_one_difference_point_has_no_value(
 
         def values(self, v):
             x = float(np.asarray(v).reshape(-1)[0])
-            return np.array([0.0, 7.0, x * x + x if x >= 0 else np.nan])    # (objective, g_0, g_1)
+            return np.array([0.0, 7.0, x * x + x if 0 <= x <= 1 else np.nan])    # (objective, g_0, g_1)
 
         def jacobian(self, v):
             h = self.fd_step
@@ -453,6 +458,7 @@ def test_an_edges_gradient_is_one_sided_where_one_difference_point_has_no_value(
     edge = Edge()
     assert _edge_gradient(edge, np.array([0.5]), 1) == pytest.approx([2 * 0.5 + 1], rel=1e-12)
     assert _edge_gradient(edge, np.array([5e-4]), 1) == pytest.approx([2 * 5e-4 + 1 + 1e-3], rel=1e-12)
+    assert _edge_gradient(edge, np.array([1 - 5e-4]), 1) == pytest.approx([2 * (1 - 5e-4) + 1 - 1e-3], rel=1e-12)
 
 
 def test_a_solved_problem_with_an_edge_near_but_not_binding_is_not_switched():
@@ -466,3 +472,21 @@ def test_a_solved_problem_with_an_edge_near_but_not_binding_is_not_switched():
     assert opt.status == "Solve_Succeeded" and opt.binding == ["apex_cap[h <= 0.499 m]"]
     assert "unfired[air[apex]: sensor]" in opt.near_active
     assert switches == [] and opt.z[0] == pytest.approx(0.499, rel=1e-7)
+
+
+def test_where_no_solve_is_feasible_the_last_one_is_returned():
+    """From the sensor side with rho <= 0.1, below both branches' multipliers (at least 0.32 and
+    0.5): the first solve runs into the graze infeasible, the switch is made, the second is
+    infeasible too, and the result is the last solve's, infeasible, naming the spectral radius."""
+    from toy_systems import kicked_ball_with_sensor
+
+    system, section = kicked_ball_with_sensor()
+    p = np.array([G, E, 2.0, H, KAPPA])
+    fp = fixed_point(system, section, p, [0.8], t_max=5.0, check=False)
+    kick = Objective("kick", "the kick (m/s)", lambda z, p: p[2])
+    problem = ReducedOrbitNLP(system, section, fp.sequence, p, fp.z, fp.durations, [2], rho_max=0.1,
+                              objective=kick, bounds=[(0.0, 3.0)])
+    opt, switches, last = optimize_following_sequences(problem, t_max=5.0, max_switches=1)
+    assert len(switches) == 1 and switches[0]["switched"] and not switches[0]["feasible_before"]
+    assert opt.cost["solves"] == 2 and opt.cost["kept_solve"] == 1 and last is not problem
+    assert not opt.feasible and any(name.startswith("spectral_radius") for name in opt.binding)
