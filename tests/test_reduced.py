@@ -490,3 +490,14 @@ def test_where_no_solve_is_feasible_the_last_one_is_returned():
     assert len(switches) == 1 and switches[0]["switched"] and not switches[0]["feasible_before"]
     assert opt.cost["solves"] == 2 and opt.cost["kept_solve"] == 1 and last is not problem
     assert not opt.feasible and any(name.startswith("spectral_radius") for name in opt.binding)
+
+
+def test_an_active_lower_bound_holds_the_reduced_optimum():
+    """The least kick on impact -> apex (rho = e for every kick) with b >= 0.5: the bound is where
+    it stops, named as active (the bound's scaling into the NLP's variables is checked)."""
+    problem = _apex_problem([], Objective("kick", "the kick (m/s)", lambda z, p: p[2]))
+    problem.bounds = [(0.5, 3.0)]
+    opt = optimize_reduced(problem)
+    # IPOPT relaxes bounds by 1e-8 relative (its bound_relax_factor)
+    assert opt.feasible and opt.parameters[2] == pytest.approx(0.5, rel=1e-7)
+    assert opt.binding == ["bound[b >= 0.5]"] and opt.z[0] == pytest.approx((0.5 / (1 - E)) ** 2 / (2 * G), rel=1e-7)
