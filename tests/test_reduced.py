@@ -148,6 +148,9 @@ def test_without_switches_allowed_the_sequence_is_held():
     assert switches == [] and last is problem and opt.binding == ["unfired[air[apex]: sensor]"]
     with pytest.raises(ValueError, match="max_switches"):
         optimize_following_sequences(problem, max_switches=-1)
+    for past in (0, 0.0, 1, 1.5, float("nan"), "0.1"):
+        with pytest.raises(ValueError, match=r"past must be a number in \(0, 1\)"):
+            optimize_following_sequences(problem, past=past)
 
 
 def test_where_the_held_sequence_has_no_orbit_the_values_are_nan():
