@@ -378,6 +378,18 @@ def test_the_edge_margin_through_the_command(capsys, tmp_path):
     assert code == 2 and "--edge-margin 0.1: the reduced NLP's" in capsys.readouterr().err
 
 
+def _least_kick_from_the_sensor_side(rho_max):
+    """The sensor ball from b = 2 on impact -> sensor -> apex: the least kick in [0, 3], rho <= rho_max."""
+    from toy_systems import kicked_ball_with_sensor
+
+    system, section = kicked_ball_with_sensor()
+    p = np.array([G, E, 2.0, H, KAPPA])
+    fp = fixed_point(system, section, p, [0.8], t_max=5.0, check=False)
+    kick = Objective("kick", "the kick (m/s)", lambda z, p: p[2])
+    return ReducedOrbitNLP(system, section, fp.sequence, p, fp.z, fp.durations, [2], rho_max=rho_max,
+                           objective=kick, bounds=[(0.0, 3.0)]), fp
+
+
 def test_following_crosses_a_graze_where_the_solve_stops_without_a_value_and_keeps_the_better_side():
     """From the sensor side (b = 2, impact -> sensor -> apex), the least kick with rho <= 0.45: the
     sensor branch's multiplier falls toward kappa^2 e = 0.32 at the graze b_c, so the solve runs
@@ -385,14 +397,7 @@ def test_following_crosses_a_graze_where_the_solve_stops_without_a_value_and_kee
     above b_c. The edge nearest its limit is crossed there, with one-sided differences (the other
     side has no value); past it, on impact -> apex, rho = e = 0.5 > 0.45 everywhere, so that solve
     is infeasible, and the first solve's point (feasible, at the graze) is the one kept."""
-    from toy_systems import kicked_ball_with_sensor
-
-    system, section = kicked_ball_with_sensor()
-    p = np.array([G, E, 2.0, H, KAPPA])
-    fp = fixed_point(system, section, p, [0.8], t_max=5.0, check=False)
-    kick = Objective("kick", "the kick (m/s)", lambda z, p: p[2])
-    problem = ReducedOrbitNLP(system, section, fp.sequence, p, fp.z, fp.durations, [2], rho_max=0.45,
-                              objective=kick, bounds=[(0.0, 3.0)])
+    problem, fp = _least_kick_from_the_sensor_side(0.45)
     b_c = (1 - E) * np.sqrt(2 * G * H)
     lines = []
     opt, switches, last = optimize_following_sequences(problem, t_max=5.0, log=lines.append)
@@ -481,14 +486,7 @@ def test_where_no_solve_is_feasible_the_last_one_is_returned():
     """From the sensor side with rho <= 0.1, below both branches' multipliers (at least 0.32 and
     0.5): the first solve runs into the graze infeasible, the switch is made, the second is
     infeasible too, and the result is the last solve's, infeasible, naming the spectral radius."""
-    from toy_systems import kicked_ball_with_sensor
-
-    system, section = kicked_ball_with_sensor()
-    p = np.array([G, E, 2.0, H, KAPPA])
-    fp = fixed_point(system, section, p, [0.8], t_max=5.0, check=False)
-    kick = Objective("kick", "the kick (m/s)", lambda z, p: p[2])
-    problem = ReducedOrbitNLP(system, section, fp.sequence, p, fp.z, fp.durations, [2], rho_max=0.1,
-                              objective=kick, bounds=[(0.0, 3.0)])
+    problem, _ = _least_kick_from_the_sensor_side(0.1)
     opt, switches, last = optimize_following_sequences(problem, t_max=5.0, max_switches=1)
     assert len(switches) == 1 and switches[0]["switched"] and not switches[0]["feasible_before"]
     assert opt.cost["solves"] == 2 and opt.cost["kept_solve"] == 1 and last is not problem
