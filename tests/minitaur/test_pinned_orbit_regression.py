@@ -271,7 +271,7 @@ def test_the_robots_contact_and_hardware_constraints_on_the_orbit(orbit):
                 jumps += jump
                 impulse_min = min(impulse_min, normal.min())
     T = traj.t[-1] - traj.t[0]
-    assert integral + jumps == pytest.approx(m * g * T, rel=1e-5)
+    assert integral + jumps == pytest.approx(m * g * T, rel=3e-7)     # measured 2.9e-8 (Simpson, 200 samples)
     assert values["normal_force"] == pytest.approx(f_min / (m * g), rel=1e-12)
     assert values["normal_force"] == pytest.approx(-0.5488, abs=1e-3)
     assert values["normal_impulse"] == pytest.approx(impulse_min / m, rel=1e-9) and values["normal_impulse"] < 0
