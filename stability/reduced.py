@@ -408,18 +408,18 @@ def _edge_gradient(problem: ReducedOrbitNLP, v, k: int) -> np.ndarray:
     """d g_k / dv at v: central differences, or one-sided ones along a direction whose far point
     has no value (the edge lies within a difference step: beyond a graze the held sequence has
     no orbit)."""
-    row = problem.jacobian(v)[1 + k]
-    if np.all(np.isfinite(row)):
-        return row
     v = np.asarray(v, float).reshape(-1)
-    g0, h = problem.values(v)[1 + k], problem.fd_step
+    h, row, g0 = problem.fd_step, 1 + k, None
     out = np.empty(v.size)
     for j in range(v.size):
         e = np.zeros(v.size)
         e[j] = h
-        up, down = problem.values(v + e)[1 + k], problem.values(v - e)[1 + k]
-        out[j] = (up - down) / (2 * h) if np.isfinite(up) and np.isfinite(down) else (
-            (up - g0) / h if np.isfinite(up) else (g0 - down) / h)
+        up, down = problem.values(v + e)[row], problem.values(v - e)[row]
+        if np.isfinite(up) and np.isfinite(down):
+            out[j] = (up - down) / (2 * h)
+            continue
+        g0 = problem.values(v)[row] if g0 is None else g0
+        out[j] = (up - g0) / h if np.isfinite(up) else (g0 - down) / h
     return out
 
 

@@ -459,10 +459,6 @@ def test_an_edges_gradient_is_one_sided_where_one_difference_point_has_no_value(
             x = float(np.asarray(v).reshape(-1)[0])
             return np.array([0.0, 7.0, x * x + x if 0 <= x <= 1 else np.nan])    # (objective, g_0, g_1)
 
-        def jacobian(self, v):
-            h = self.fd_step
-            return np.array([(self.values(v + h) - self.values(v - h)) / (2 * h)]).T
-
     edge = Edge()
     assert _edge_gradient(edge, np.array([0.5]), 1) == pytest.approx([2 * 0.5 + 1], rel=1e-12)
     assert _edge_gradient(edge, np.array([5e-4]), 1) == pytest.approx([2 * 5e-4 + 1 + 1e-3], rel=1e-12)

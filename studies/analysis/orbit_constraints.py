@@ -1,6 +1,6 @@
 """The robot's constraints for ``tripedal optimize minitaur`` (issue 13): contact admissibility,
 hardware limits and the fore-aft speed, each a number of one sampled period of the orbit
-(:func:`studies.analysis.orbit_objectives.period_facts`, shared with the objective) or of the
+(:func:`studies.analysis.orbit_objectives.period_facts` and ``period_contact``, shared with the objective) or of the
 parameters, as :class:`stability.optimize.NumericConstraint` for the reduced NLP (feasible where
 >= 0; differentiated by central differences of exact orbits).
 
@@ -36,7 +36,7 @@ import numpy as np
 
 from robots.model import Model
 from stability.optimize import NumericConstraint
-from studies.analysis.orbit_objectives import period_facts
+from studies.analysis.orbit_objectives import period_contact, period_facts
 
 #: --friction-margin's default: sticking toes use at most 90 % of the friction cone.
 DEFAULT_FRICTION_MARGIN = 0.1
@@ -97,7 +97,7 @@ def _values(model: Model, params: Mapping[str, float], keep: float) -> dict:
     i_max = float(actuator_from_parameters(h.params).saturation_current_A[-1])
 
     def contact(z, p):
-        return period_facts(model, params, z, p)["contact"]
+        return period_contact(model, params, z, p)
 
     def reach(z, p):
         ext = period_facts(model, params, z, p)["samples"].extension

@@ -48,10 +48,9 @@ def period_facts(model: Model, params: Mapping[str, float], z, p) -> dict:
     """One simulated period of the orbit through section point z at the parameter vector p (the
     other settings from ``params``), and what the objectives and constraints read from it:
     ``energetics`` (:func:`studies.analysis.cost_of_transport.energetics`), ``samples``
-    (:class:`studies.analysis.robot_cycle.OrbitSamples`), ``contact`` (the contact block of
-    :func:`robots.minitaur.diagnostics.diagnostics`) and ``parameters`` (the settings used).
+    (:class:`studies.analysis.robot_cycle.OrbitSamples`), ``trajectory`` (the simulated return)
+    and ``parameters`` (the settings used); the contact block is :func:`period_contact`'s.
     Cached on (model, z, p), so an objective and its constraints simulate a trial point once."""
-    from robots.minitaur.diagnostics import diagnostics
     from robots.minitaur.hybrid import hybrid_of
 
     z, p = np.asarray(z, float).reshape(-1), np.asarray(p, float).reshape(-1)
@@ -63,12 +62,25 @@ def period_facts(model: Model, params: Mapping[str, float], z, p) -> dict:
     robot = hybrid_of(model)
     trajectory = orbit_period(model, at, z)
     samples = sample_orbit(model, at, z, trajectory=trajectory)
-    facts = {"model": model, "parameters": at, "samples": samples, "energetics": energetics(samples, at, robot),
-             "contact": diagnostics(robot, trajectory, at)["contact"]}
+    facts = {"model": model, "parameters": at, "trajectory": trajectory, "samples": samples,
+             "energetics": energetics(samples, at, robot)}
     _PERIODS[key] = facts
     if len(_PERIODS) > PERIOD_CACHE_SIZE:
         _PERIODS.popitem(last=False)
     return facts
+
+
+def period_contact(model: Model, params: Mapping[str, float], z, p) -> dict:
+    """The contact block of :func:`robots.minitaur.diagnostics.diagnostics` on :func:`period_facts`'s
+    period (forces and impulses at every sample: computed on first use only, so an objective
+    without contact constraints does not pay for it)."""
+    from robots.minitaur.diagnostics import diagnostics
+    from robots.minitaur.hybrid import hybrid_of
+
+    facts = period_facts(model, params, z, p)
+    if "contact" not in facts:
+        facts["contact"] = diagnostics(hybrid_of(model), facts["trajectory"], facts["parameters"])["contact"]
+    return facts["contact"]
 
 
 def robot_energetics(model: Model, params: Mapping[str, float], z, p) -> dict:
