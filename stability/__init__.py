@@ -11,7 +11,8 @@ from .simulate import (FailureEvent, GuardNotReached, SimulationError, TooManyEv
 from .poincare import MapError, PoincareMap, poincare_map
 from .floquet import (Multiplier, finite_difference_jacobian, floquet_multipliers,
                       liouville_multiplier, saltation_jacobian)
-from .orbit import FixedPoint, NoFixedPoint, SequenceChanged, first_return, section_points, simulated_map
+from .orbit import (FixedPoint, NoFixedPoint, SequenceChanged, first_return, section_points, section_returns,
+                    simulated_map)
 from .checks import cross_checks, decay_check, match_multipliers
 from .fixed_points import fixed_point, fixed_points
 from .sweep import Grid, PointResult, iter_sweep, sweep

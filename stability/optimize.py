@@ -120,7 +120,7 @@ from .checks import decay_rate
 from .fixed_points import fixed_point
 from .floquet import floquet_multipliers, max_modulus
 from .numeric_function import NumericFunction
-from .orbit import NoFixedPoint, section_points
+from .orbit import NoFixedPoint, section_points, section_returns
 from .poincare import poincare_map, quiet_casadi
 from .simulate import SimulationError
 from .system import FALLING, RISING, HybridSystem, ModeSequence, Section, as_vector
@@ -995,11 +995,14 @@ def verify_optimum(system: HybridSystem, section: Section, optimum: Optimum, seq
     and returns simulated from ``z_start`` at those parameters: does the flow converge to the
     orbit (last deviation <= ``converge_tol``, section units)? At least ``returns`` of them, more
     where the start's deviation d0 needs them at the orbit's own rate (d0 rho^N <= converge_tol,
-    plus 10), at most 10 x ``returns``."""
+    plus 10), at most 10 x ``returns``. A ``sequence`` spanning k returns (a period-k orbit, a
+    fixed point of P^k): Newton on P^k, rho per k returns, the simulated returns a multiple of k,
+    and the deviation read at every k-th return (the orbit's own phase)."""
     out: dict = {"route": integrator}
+    k = section_returns(sequence, section)
     try:
         fp = fixed_point(system, section, optimum.parameters, optimum.z, t_max=t_max, integrator=integrator,
-                         integrator_options=integrator_options, check=True)
+                         integrator_options=integrator_options, check=True, returns=k)
     except (NoFixedPoint, SimulationError) as exc:
         out.update(newton_ok=False, reason=f"{type(exc).__name__}: {exc}", verified=False)
         return out
@@ -1010,16 +1013,21 @@ def verify_optimum(system: HybridSystem, section: Section, optimum: Optimum, seq
                within_rho_max=bool(rho <= rho_max * (1 + RHO_SLACK)), sequence_held=fp.sequence == sequence,
                sequence=str(fp.sequence), checks=fp.checks)
     d0 = float(np.abs(np.asarray(z_start, float) - fp.z).max())
-    if 0 < rho < 1 and d0 > converge_tol:   # enough returns for d0 rho^N to reach converge_tol, and 10 more
-        returns = min(max(returns, math.ceil(math.log(converge_tol / d0) / math.log(rho)) + 10), 10 * returns)
-    zs, traj = section_points(system, section, z_start, optimum.parameters, returns, t_max_per_return=t_max,
-                              events_per_return=events_per_return)
+    periods = math.ceil(returns / k)
+    if 0 < rho < 1 and d0 > converge_tol:   # enough periods for d0 rho^N to reach converge_tol, and 10 more
+        periods = min(max(periods, math.ceil(math.log(converge_tol / d0) / math.log(rho)) + 10), 10 * periods)
+    returns = k * periods
+    every, traj = section_points(system, section, z_start, optimum.parameters, returns, t_max_per_return=t_max,
+                                 events_per_return=events_per_return)
+    zs = every[k - 1::k]       # the orbit's own phase: every k-th return
     deviation = np.abs(zs - fp.z).max(axis=1) if len(zs) else np.array([np.inf])
-    converged = bool(len(zs) == returns and deviation[-1] <= converge_tol)
-    out["simulation"] = {"from": np.asarray(z_start, float), "returns": returns, "reached": len(zs),
-                         "stopped": traj.reason if len(zs) < returns else "", "first_deviation": float(deviation[0]),
+    converged = bool(len(zs) == periods and deviation[-1] <= converge_tol)
+    out["simulation"] = {"from": np.asarray(z_start, float), "returns": returns, "reached": len(every),
+                         "returns_per_period": k,
+                         "stopped": traj.reason if len(zs) < periods else "", "first_deviation": float(deviation[0]),
                          "last_deviation": float(deviation[-1]), "converge_tol": converge_tol, "converged": converged,
-                         "fitted_rate_per_return": decay_rate(deviation, skip=max(3, returns // 2))}
+                         "fitted_rate_per_period": (rate := decay_rate(deviation, skip=max(3, periods // 2))),
+                         "fitted_rate_per_return": rate ** (1.0 / k) if rate > 0 else rate}
     # an orbit with rho >= 1 (a rho_max >= 1 asked for) repels: its simulation is reported, not required to converge
     out["simulation"]["convergence_expected"] = bool(rho < 1)
     out["verified"] = bool(out["within_rho_max"] and out["sequence_held"] and (converged or rho >= 1))

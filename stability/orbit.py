@@ -15,6 +15,16 @@ from .floquet import Multiplier, is_stable, max_modulus
 from .simulate import FailureEvent, GuardNotReached, Trajectory, simulate
 from .system import HybridSystem, ModeSequence, Section, numeric_section
 
+def section_returns(sequence: ModeSequence, section: Section) -> int:
+    """Returns to ``section`` that ``sequence`` spans: its transitions through the section's guard
+    (1 for a fixed point of P, k for one of P^k; the last transition is always one). ValueError
+    where the sequence does not end on the section."""
+    transitions = tuple(sequence)
+    if not transitions or (transitions[-1].mode, transitions[-1].guard) != (section.mode, section.guard):
+        raise ValueError(f"sequence {sequence} does not end on the section {section.mode}[{section.guard}]")
+    return sum((t.mode, t.guard) == (section.mode, section.guard) for t in transitions)
+
+
 class NoFixedPoint(RuntimeError):
     """Newton did not converge (the message carries the last residual)."""
 

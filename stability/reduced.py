@@ -22,7 +22,9 @@ reported values are then the excess over m.
 
 z(q) solves P(z, q) = z by Newton with the exact Jacobian of the variational route (a cached
 neighbour's orbit, moved by the implicit-function predictor dz/dq = (I - J)^-1 dP/dq, as its
-start), to :data:`NEWTON_TOL` in section units. A point where Newton fails or the held
+start), to :data:`NEWTON_TOL` in section units. A held sequence spanning k returns to the section
+is a period-k orbit: P is then the k-th return map P^k, and rho the spectral radius of its
+Jacobian (per k returns). A point where Newton fails or the held
 sequence's map fails (an event missed) has no value: IPOPT gets NaN there and cuts its step back.
 
 **Derivatives.** The orbit's own derivative dz/dq is exact (the implicit function theorem, exact
@@ -54,7 +56,7 @@ from .fixed_points import fixed_point
 from .floquet import floquet_multipliers, max_modulus
 from .map_value import MapError
 from .numeric_function import NumericFunction
-from .orbit import NoFixedPoint
+from .orbit import NoFixedPoint, section_returns
 from .optimize import (
     NumericConstraint,
     Objective,
@@ -134,6 +136,8 @@ class ReducedOrbitNLP:
         if not (isinstance(fd_step, (int, float)) and math.isfinite(fd_step) and fd_step > 0):
             raise ValueError(f"fd_step must be a finite number > 0, got {fd_step!r}")
         self.objective, self.fd_step = objective, float(fd_step)
+        #: returns to the section per period of the held sequence (k: a fixed point of P^k)
+        self.returns = section_returns(sequence, section)
         self.bounds = check_bounds(system.parameter_names, self.free, self.p0, bounds)
         self.q0 = self.p0[self.free].copy()
         self.p_scale = variable_scale(self.q0)
@@ -434,8 +438,8 @@ def optimize_following_sequences(problem: ReducedOrbitNLP, *, max_switches: int 
     event about to graze, a segment about to vanish) stops the solve, on across it: the free
     parameters are moved past the edge along its constraint's gradient (to a scaled value of
     ``-past``), the orbit there is found by simulation and Newton (:func:`stability.fixed_points.fixed_point`,
-    so the flow picks the next sequence), and the solve starts again on that sequence, with the
-    same objective and bounds; at most ``max_switches`` times. The map is not smooth at the edge,
+    so the flow picks the next sequence; a period-k problem's as a fixed point of P^k), and the solve
+    starts again on that sequence, with the same objective and bounds; at most ``max_switches`` times. The map is not smooth at the edge,
     so nothing is differentiated across it: each switch is an event, recorded with both sides'
     sequences, parameters, spectral radii and multipliers (the held side's at the edge, the new
     side's at the point past it). An edge stops the solve when its constraint is active or violated
@@ -487,7 +491,8 @@ it is the edge constraint nearest its limit. Stops without switching where the p
         record["past"] = dict(zip(names, map(float, q)))
         try:
             fp = fixed_point(problem.system, problem.section, p, opt.z, t_max=t_max, integrator=integrator,
-                             integrator_options=integrator_options, events_per_return=events_per_return, check=False)
+                             integrator_options=integrator_options, events_per_return=events_per_return, check=False,
+                             returns=problem.returns)
         except (NoFixedPoint, SimulationError, MapError) as exc:
             record.update(switched=False, reason=f"no orbit past the edge: {type(exc).__name__}: {exc}")
             break

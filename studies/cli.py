@@ -361,7 +361,7 @@ def cmd_optimize(args) -> int:
     try:   # bad names, values or counts: exit 2 before any orbit
         bounds = job.parse_bounds(args.bound)
         job.check_options(model, params, args.free, args.max_spectral_radius, args.objective, bounds,
-                      args.state_weight, args.returns, args.max_iter, args.spectral_constraint)
+                      args.state_weight, args.returns, args.max_iter, args.spectral_constraint, args.period)
         formulation = job.resolve_formulation(args.nlp, model.system.nx, args.spectral_constraint,
                                               args.second_derivatives)
         job.check_follow(args.follow_sequences, formulation)
@@ -390,7 +390,7 @@ def cmd_optimize(args) -> int:
             returns=args.returns, max_iter=args.max_iter, spectral_constraint=args.spectral_constraint,
             second_derivatives=args.second_derivatives, formulation=args.nlp, follow_sequences=args.follow_sequences,
             constraints=args.constraints, friction_margin=args.friction_margin, allow_slip=args.allow_slip,
-            speed_min=args.speed_min, speed=args.speed, edge_margin=args.edge_margin, log=log)
+            speed_min=args.speed_min, speed=args.speed, edge_margin=args.edge_margin, period=args.period, log=log)
     except job.InadmissibleStart as exc:
         print(f"tripedal: optimize: the start orbit is not admissible: {exc}", file=sys.stderr)
         return EXIT_NO_ORBIT
@@ -711,6 +711,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--returns", type=int, default=60,
                    help="returns simulated from the start's section point at the optimum: at least this many, more "
                         "where the orbit's rate needs them to reach 1e-6 (default 60)")
+    p.add_argument("--period", type=int, default=1, metavar="K",
+                   help="a period-K orbit: a fixed point of the K-th return map P^K, found as fixed-point --returns K "
+                        "finds it; the spectral radius is P^K's (default 1)")
     p.add_argument("--max-iter", type=int, default=100, help="IPOPT iterations at most (default 100)")
     p.add_argument("--out", default="optimize", metavar="DIR", help="report.md and result.json (default ./optimize)")
     p.add_argument("--json", action="store_true", help="print the whole result as JSON on stdout")

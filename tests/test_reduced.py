@@ -198,12 +198,38 @@ def test_reduced_and_full_nlps_reach_the_same_hopper_optimum_through_the_command
     assert "Reduced gradients" in report and "Verified optimum" in report
 
 
+def test_a_period_two_command_on_the_hopper_is_its_period_one_optimum_with_rho_squared(capsys, tmp_path):
+    """``--period 2`` on the hopper's period-1 orbit: P^2's spectral radius is rho^2, so rho_max
+    0.75^2 has the --period 1 problem's optimum (both NLPs: the full one holds the two-return
+    sequence as well), the report says the orbit is period 2, and the checks ran on P^2."""
+    argv = ["optimize", "hopper", "--set", "kt=5", "--set", "c=11.9", "--free", "kt", "--quiet", "--json"]
+    results = {}
+    for name, extra in (("one", ["--max-spectral-radius", str(RHO_MAX)]),
+                        ("two", ["--max-spectral-radius", str(RHO_MAX**2), "--period", "2"]),
+                        ("two_full", ["--max-spectral-radius", str(RHO_MAX**2), "--period", "2", "--nlp", "full"])):
+        assert main([*argv, *extra, "--out", str(tmp_path / name)]) == 0
+        results[name] = json.loads(capsys.readouterr()[0])
+    one, two, full = results["one"], results["two"], results["two_full"]
+    assert two["period_returns"] == 2 and one["period_returns"] == 1
+    assert two["mode_sequence"] == f"{one['mode_sequence']} -> {one['mode_sequence']}"
+    assert two["free"][0]["optimum"] == pytest.approx(one["free"][0]["optimum"], rel=1e-7)
+    assert full["free"][0]["optimum"] == pytest.approx(one["free"][0]["optimum"], rel=1e-7)
+    for r in (two, full):
+        assert r["spectral_radius_optimum"] == pytest.approx(RHO_MAX**2, abs=1e-7)
+        assert r["verification"]["verified"] and r["verification"]["simulation"]["returns_per_period"] == 2
+        assert r["verification"]["spectral_radius"] == pytest.approx(RHO_MAX**2, abs=1e-7)
+        assert r["verification"]["from_start_pose"]["reaches_orbit"]
+    report = (tmp_path / "two" / "report.md").read_text()
+    assert "A period-2 orbit (`--period 2`): a fixed point of P^2" in report and "--returns 2" in report
+
+
 @pytest.mark.parametrize("extra, needle", [
     (["--nlp", "reduced", "--spectral-constraint", "jury"], "--spectral-constraint jury"),
     (["--nlp", "reduced", "--second-derivatives", "exact"], "--second-derivatives exact"),
     (["--nlp", "full", "--follow-sequences", "1"], "--follow-sequences 1"),
     (["--objective", "heat"], "are the robot's"),
     (["--nlp", "reduced", "--follow-sequences", "-1"], "--follow-sequences must be"),
+    (["--period", "0"], "--period must be an integer >= 1"),
 ])
 def test_full_nlp_options_with_the_reduced_one_exit_2(capsys, tmp_path, extra, needle):
     code = main(["optimize", "hopper", "--set", "kt=5", "--set", "c=11.9", "--free", "kt", *extra, "--out", str(tmp_path)])
@@ -498,3 +524,73 @@ def test_an_active_lower_bound_holds_the_reduced_optimum():
     # IPOPT relaxes bounds by 1e-8 relative (its bound_relax_factor)
     assert opt.feasible and opt.parameters[2] == pytest.approx(0.5, rel=1e-7)
     assert opt.binding == ["bound[b >= 0.5]"] and opt.z[0] == pytest.approx((0.5 / (1 - E)) ** 2 / (2 * G), rel=1e-7)
+
+
+def _ricker_cycle(r):
+    """The Ricker census map's period-2 orbit in closed form (toy_systems.ricker_census): (x1, x2),
+    x1 the larger, and the multiplier of P^2."""
+    total = 2 * np.log(r)
+    x1 = brentq(lambda x: 2 * np.log(x / (total - x)) - (2 * x - total), total / 2 + 1e-9, total - 1e-9, xtol=1e-14)
+    x2 = total - x1
+    return x1, x2, (1 - x1) * (1 - x2)
+
+
+def test_a_period_two_orbit_is_optimised_on_p_squared_and_verified_at_its_own_phase():
+    """The Ricker census past its period doubling: maximising r from r = 10 (multiplier of P^2
+    -0.1747) with rho(P^2) <= 0.5 stops where the closed-form 2-cycle's multiplier is -0.5, held
+    on the two-return sequence. The check finds the orbit again on P^2 (the period-1 fixed point
+    there, ln r, has multiplier 1 - ln r ~ -1.4: a check on P would fail), simulates whole
+    periods and reads every second return: the deviation from the phase-0 point converges at
+    the multiplier's rate per period, |lambda|^(1/2) per return."""
+    from toy_systems import ricker_census
+
+    from stability import section_returns, verify_optimum
+
+    system, section = ricker_census()
+    x1, _, lam0 = _ricker_cycle(10.0)
+    fp = fixed_point(system, section, [10.0], [x1 + 0.05], returns=2, check=False)
+    assert section_returns(fp.sequence, section) == 2 and fp.z[0] == pytest.approx(x1, abs=1e-10)
+    assert fp.multipliers[0].value.real == pytest.approx(lam0, abs=1e-9)
+    fecundity = Objective("fecundity", "minus r", lambda z, p: -p[0])
+    problem = ReducedOrbitNLP(system, section, fp.sequence, fp.parameters, fp.z, fp.durations, [0], rho_max=0.5,
+                              objective=fecundity, bounds=[(8.0, 12.0)])
+    assert problem.returns == 2
+    opt = optimize_reduced(problem)
+    r_c = brentq(lambda r: _ricker_cycle(r)[2] + 0.5, 10.0, 12.0, xtol=1e-13)
+    assert opt.feasible and opt.parameters[0] == pytest.approx(r_c, rel=1e-8)
+    assert opt.z[0] == pytest.approx(_ricker_cycle(r_c)[0], rel=1e-8)
+    assert opt.binding[0].startswith("spectral_radius") and opt.spectral_radius == pytest.approx(0.5, abs=1e-7)
+    check = verify_optimum(system, section, opt, problem.sequence, fp.z, rho_max=0.5, returns=61)
+    sim = check["simulation"]
+    assert check["verified"] and check["sequence_held"] and check["spectral_radius"] == pytest.approx(0.5, abs=1e-7)
+    # 61 returns asked: 31 periods, more than the 1e-6 / d0 at 0.5 a period needs (plus 10)
+    d0 = abs(fp.z[0] - check["z"][0])
+    assert np.ceil(np.log(1e-6 / d0) / np.log(check["spectral_radius"])) + 10 < 31
+    assert sim["returns_per_period"] == 2 and sim["returns"] == 62
+    assert sim["reached"] == sim["returns"] and sim["converged"] and sim["last_deviation"] <= 1e-6
+    assert sim["fitted_rate_per_period"] == pytest.approx(0.5, rel=1e-3)
+    assert sim["fitted_rate_per_return"] == pytest.approx(np.sqrt(0.5), rel=1e-3)
+    with pytest.raises(ValueError, match="does not end on the section"):
+        section_returns(type(fp.sequence)(fp.sequence.transitions[:0]), section)
+
+
+def test_following_a_period_two_problem_finds_the_two_return_orbit_past_the_edge():
+    """The sensor ball's highest-apex problem held as a period-2 orbit (P^2 of its period-1 one,
+    rho_max 0.81 = 0.9^2): the switch past the sensor's edge finds the orbit on P^2 again, two
+    returns of impact -> sensor -> apex, and the solve ends at the bound with the closed form's
+    apex and the multiplier squared."""
+    from toy_systems import kicked_ball_with_sensor
+
+    system, section = kicked_ball_with_sensor()
+    p = np.array([G, E, 1.2, H, KAPPA])
+    fp = fixed_point(system, section, p, [0.3], t_max=5.0, check=False, returns=2)
+    height = Objective("height", "minus the apex height (m)", lambda z, p: -z[0])
+    problem = ReducedOrbitNLP(system, section, fp.sequence, p, fp.z, fp.durations, [2], rho_max=0.81,
+                              objective=height, bounds=[(0.0, 3.0)])
+    opt, switches, last = optimize_following_sequences(problem, t_max=5.0)
+    h3, lam3 = _sensor_branch(3.0)
+    assert [sw["switched"] for sw in switches] == [True] and last.returns == 2
+    assert str(last.sequence) == " -> ".join(["air[impact] -> air[sensor] -> air[apex]"] * 2)
+    assert opt.feasible and opt.parameters[2] == pytest.approx(3.0, rel=1e-8)
+    assert opt.z[0] == pytest.approx(h3, rel=1e-8) and opt.spectral_radius == pytest.approx(lam3**2, rel=1e-8)
+    assert switches[0]["spectral_radius_before"] == pytest.approx(E**2, abs=1e-9)

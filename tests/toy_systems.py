@@ -163,3 +163,25 @@ def damped_linear_kicks() -> tuple[HybridSystem, Section]:
                       lambda z, p: ca.vertcat(z[0], z[1], z[2], 0.0), lambda x, p: x[:3],
                       removed=("flow direction (the clock s)",))
     return system, section
+
+
+def ricker_census() -> tuple[HybridSystem, Section]:
+    """A population x counted and reset once a year by the Ricker map x -> r x e^-x (the flow
+    holds x; s' = 1 is the time since the last census). Parameter r.
+
+    In closed form: the fixed point x* = ln r, multiplier 1 - ln r, period-doubling at r = e^2;
+    past it a period-2 orbit (x1, x2) with x1 + x2 = 2 ln r and 2 ln(x1 / x2) = x1 - x2 (from
+    x2 = r x1 e^-x1 and x1 = r x2 e^-x2), whose multiplier of P^2 is (1 - x1)(1 - x2). It falls
+    from +1 at r = e^2 to -1 at the next doubling (r ~ 12.51).
+    """
+    def flow_field(x, p):
+        return ca.vertcat(0.0, 1.0)
+
+    year = Mode("year", flow_field, (
+        Guard("census", lambda x, p: x[1] - 1.0, RISING, next_mode="year",
+              reset=lambda x, p: ca.vertcat(p[0] * x[0] * ca.exp(-x[0]), 0.0)),
+    ))
+    system = HybridSystem("ricker_census", (Variable("x"), Variable("s", "yr")), (Variable("r"),), {"year": year})
+    section = Section("year", "census", (Variable("x"),), lambda z, p: ca.vertcat(z[0], 0.0),
+                      lambda x, p: x[0], removed=("flow direction (the clock s)",))
+    return system, section

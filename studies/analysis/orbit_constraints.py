@@ -87,8 +87,9 @@ def _static_margin_m(model: Model, at: Mapping[str, float]) -> float:
     return support_margin(pose)
 
 
-def _values(model: Model, params: Mapping[str, float], keep: float) -> dict:
-    """name -> (label, description, value(z, p)); ``keep`` = 1 - the friction margin."""
+def _values(model: Model, params: Mapping[str, float], keep: float, returns: int = 1) -> dict:
+    """name -> (label, description, value(z, p)); ``keep`` = 1 - the friction margin; ``returns``
+    = k: a period-k orbit's k returns sampled."""
     h = _robot(model)
     weight = _weight(model)
     r_min, r_max = h.params.min_extension_m, h.params.max_extension_m
@@ -97,14 +98,14 @@ def _values(model: Model, params: Mapping[str, float], keep: float) -> dict:
     i_max = float(actuator_from_parameters(h.params).saturation_current_A[-1])
 
     def contact(z, p):
-        return period_contact(model, params, z, p)
+        return period_contact(model, params, z, p, returns)
 
     def reach(z, p):
-        ext = period_facts(model, params, z, p)["samples"].extension
+        ext = period_facts(model, params, z, p, returns)["samples"].extension
         return min(float(np.min(np.minimum(r - r_min, r_max - r))) for r in ext.values()) / LENGTH_UNIT_M
 
     def current(z, p):
-        cur = period_facts(model, params, z, p)["samples"].currents
+        cur = period_facts(model, params, z, p, returns)["samples"].currents
         return (i_max - max(float(np.max(np.abs(c))) for c in cur.values())) / i_max
 
     def impulse(z, p):
@@ -139,9 +140,10 @@ def _values(model: Model, params: Mapping[str, float], keep: float) -> dict:
 
 def robot_constraints(model: Model, params: Mapping[str, float], *, names: Sequence[str] = CONTACT_AND_HARDWARE,
                       friction_margin: float = DEFAULT_FRICTION_MARGIN, speed_min: float | None = None,
-                      speed: float | None = None) -> list[NumericConstraint]:
+                      speed: float | None = None, returns: int = 1) -> list[NumericConstraint]:
     """The named constraints (module docstring) and the speed's, for ``model`` at the settings
-    ``params``; ValueError naming a bad option."""
+    ``params`` (``returns`` = k: of a period-k orbit, over its k returns); ValueError naming a bad
+    option."""
     if not (isinstance(friction_margin, (int, float)) and 0 <= friction_margin < 1):
         raise ValueError(f"--friction-margin must be a number in [0, 1), got {friction_margin!r}")
     if speed_min is not None and speed is not None:
@@ -152,7 +154,7 @@ def robot_constraints(model: Model, params: Mapping[str, float], *, names: Seque
     unknown = [n for n in names if n not in CONTACT_AND_HARDWARE]
     if unknown:
         raise ValueError(f"--constraints {', '.join(unknown)}: unknown; known: {', '.join(CONTACT_AND_HARDWARE)}")
-    table = _values(model, params, 1.0 - friction_margin)
+    table = _values(model, params, 1.0 - friction_margin, returns)
     h = _robot(model)
     out = []
     for name in names:
@@ -164,7 +166,7 @@ def robot_constraints(model: Model, params: Mapping[str, float], *, names: Seque
     target = speed if speed is not None else speed_min
     if target is not None:
         def fore_aft(z, p, v=target):
-            return (abs(period_facts(model, params, z, p)["energetics"]["fore_aft_speed_m_s"]) - v) / v
+            return (abs(period_facts(model, params, z, p, returns)["energetics"]["fore_aft_speed_m_s"]) - v) / v
 
         out.append(NumericConstraint(f"speed[|v| {'=' if speed is not None else '>='} {target:g} m/s]",
                                      f"(|v| - {target:g} m/s) / {target:g} m/s, v the fore-aft speed", fore_aft,

@@ -44,9 +44,10 @@ PERIOD_CACHE_SIZE = 64
 _PERIODS: OrderedDict = OrderedDict()
 
 
-def period_facts(model: Model, params: Mapping[str, float], z, p) -> dict:
+def period_facts(model: Model, params: Mapping[str, float], z, p, returns: int = 1) -> dict:
     """One simulated period of the orbit through section point z at the parameter vector p (the
-    other settings from ``params``), and what the objectives and constraints read from it:
+    other settings from ``params``; ``returns`` = k: a period-k orbit's k returns, every average
+    and extreme over all of them), and what the objectives and constraints read from it:
     ``energetics`` (:func:`studies.analysis.cost_of_transport.energetics`), ``samples``
     (:class:`studies.analysis.robot_cycle.OrbitSamples`), ``trajectory`` (the simulated return)
     and ``parameters`` (the settings used); the contact block is :func:`period_contact`'s.
@@ -54,13 +55,13 @@ def period_facts(model: Model, params: Mapping[str, float], z, p) -> dict:
     from robots.minitaur.hybrid import hybrid_of
 
     z, p = np.asarray(z, float).reshape(-1), np.asarray(p, float).reshape(-1)
-    key = (id(model), tuple(sorted((k, repr(v)) for k, v in params.items())), z.tobytes(), p.tobytes())
+    key = (id(model), tuple(sorted((k, repr(v)) for k, v in params.items())), z.tobytes(), p.tobytes(), int(returns))
     if key in _PERIODS and _PERIODS[key]["model"] is model:     # the same model, not one at a reused id
         _PERIODS.move_to_end(key)
         return _PERIODS[key]
     at = {**dict(params), **dict(zip(model.system.parameter_names, p.tolist()))}
     robot = hybrid_of(model)
-    trajectory = orbit_period(model, at, z)
+    trajectory = orbit_period(model, at, z, returns=returns)
     samples = sample_orbit(model, at, z, trajectory=trajectory)
     facts = {"model": model, "parameters": at, "trajectory": trajectory, "samples": samples,
              "energetics": energetics(samples, at, robot)}
@@ -70,23 +71,23 @@ def period_facts(model: Model, params: Mapping[str, float], z, p) -> dict:
     return facts
 
 
-def period_contact(model: Model, params: Mapping[str, float], z, p) -> dict:
+def period_contact(model: Model, params: Mapping[str, float], z, p, returns: int = 1) -> dict:
     """The contact block of :func:`robots.minitaur.diagnostics.diagnostics` on :func:`period_facts`'s
     period (forces and impulses at every sample: computed on first use only, so an objective
     without contact constraints does not pay for it)."""
     from robots.minitaur.diagnostics import diagnostics
     from robots.minitaur.hybrid import hybrid_of
 
-    facts = period_facts(model, params, z, p)
+    facts = period_facts(model, params, z, p, returns)
     if "contact" not in facts:
         facts["contact"] = diagnostics(hybrid_of(model), facts["trajectory"], facts["parameters"])["contact"]
     return facts["contact"]
 
 
-def robot_energetics(model: Model, params: Mapping[str, float], z, p) -> dict:
+def robot_energetics(model: Model, params: Mapping[str, float], z, p, returns: int = 1) -> dict:
     """``energetics`` of the orbit through section point z at the parameter vector p (the other
-    settings from ``params``)."""
-    return period_facts(model, params, z, p)["energetics"]
+    settings from ``params``; ``returns``: a period-k orbit's k)."""
+    return period_facts(model, params, z, p, returns)["energetics"]
 
 
 def robot_objective(name: str) -> Callable[..., Objective]:
@@ -94,12 +95,13 @@ def robot_objective(name: str) -> Callable[..., Objective]:
     description, pick = ROBOT_OBJECTIVES[name]
 
     def build(model: Model, params, fp, free) -> Objective:
+        k = fp.returns     # a period-k start orbit: every trial point's period spans k returns
         if name == "cot":
-            speed = robot_energetics(model, params, fp.z, model.vector(params))["fore_aft_speed_m_s"]
+            speed = robot_energetics(model, params, fp.z, model.vector(params), k)["fore_aft_speed_m_s"]
             if abs(speed) < MIN_SPEED:
                 raise ValueError(f"--objective cot needs a fore-aft speed >= {MIN_SPEED} m/s; the start orbit "
                                  f"moves at {speed:.3g} m/s (a vertical pronk): use heat, power or speed")
-        return Objective(name, description, numeric=lambda z, p: float(pick(robot_energetics(model, params, z, p))))
+        return Objective(name, description, numeric=lambda z, p: float(pick(robot_energetics(model, params, z, p, k))))
 
     return build
 

@@ -63,13 +63,34 @@ class OrbitSamples:
         return np.any(np.vstack([self.in_stance[l] for l in self.legs]), axis=0)
 
 
-def orbit_period(model: Model, params: Mapping[str, float], z, points: int = CYCLE_POINTS):
-    """The simulated return from the apex point ``z`` (``stability.first_return``), each segment
-    sampled on ``points`` instants: what :func:`sample_orbit` tabulates."""
+def orbit_period(model: Model, params: Mapping[str, float], z, points: int = CYCLE_POINTS, returns: int = 1):
+    """The simulated return from the apex point ``z`` (``stability.first_return``; ``returns`` = k:
+    the k returns of a period-k orbit), each segment sampled on ``points`` instants: what
+    :func:`sample_orbit` tabulates."""
     if points < 2:
         raise ValueError(f"points = {points!r} must be >= 2")
     return first_return(model.system, model.section, np.asarray(z, float), model.vector(params),
-                        t_max=model.max_period, dense_points=points, rtol=1e-10)
+                        t_max=model.max_period, dense_points=points, rtol=1e-10, returns=returns)
+
+
+def _forward(traj, seg_ids: np.ndarray, X: np.ndarray, section) -> np.ndarray:
+    """The trunk's forward travel at each sample [m]: within each return to the section, along the
+    heading (yaw) at that return's start, the returns' travels added up. Over one return it is the
+    displacement along the start heading; over the k returns of a period-k orbit, the sum of each
+    hop's forward travel in its own heading frame (the orbit is periodic in that frame, not in the
+    world's: a turning gait's later hops point elsewhere)."""
+    ends = [k for k, e in enumerate(traj.events) if (e.mode, e.guard) == (section.mode, section.guard)]
+    return_of_segment = np.searchsorted(np.array(ends), np.arange(len(traj.segments)))   # return j ends at segment ends[j]
+    ret = return_of_segment[seg_ids]
+    forward = np.zeros(len(X))
+    travelled = 0.0
+    for j in np.unique(ret):
+        rows = np.flatnonzero(ret == j)
+        yaw = rpy(X[rows[0], 3:7])[2]
+        step = (X[rows, :2] - X[rows[0], :2]) @ np.array([math.cos(yaw), math.sin(yaw)])
+        forward[rows] = travelled + step
+        travelled += float(step[-1])
+    return forward
 
 
 def sample_orbit(model: Model, params: Mapping[str, float], z, points: int = CYCLE_POINTS,
@@ -102,9 +123,7 @@ def sample_orbit(model: Model, params: Mapping[str, float], z, points: int = CYC
         com_z.append(float(data.com[0][2])); com_vz.append(float(data.vcom[0][2]))
         r_, p_, _ = rpy(q[3:7])
         roll.append(r_); pitch.append(p_)
-    yaw0 = rpy(X[0, 3:7])[2]
-    heading = np.array([math.cos(yaw0), math.sin(yaw0)])
-    forward = (X[:, :2] - X[0, :2]) @ heading
+    forward = _forward(traj, np.array(seg_ids), X, model.section)
     return OrbitSamples(
         t=t - t[0], segment=np.array(seg_ids), legs=legs,
         in_stance={leg: np.array([s[j] for s in stance_rows]) for j, leg in enumerate(legs)},

@@ -31,6 +31,10 @@ ordinary multipliers against rho_max, ``returns`` returns simulated from the sta
 point; and the constraint's exact gradient against central differences of the other route's
 exact Jacobians (:func:`stability.optimize.constraint_gradient_check`).
 
+``--period K``: the orbit is period K (a fixed point of P^K, found as ``fixed-point --returns K``
+finds it); the NLP holds its K-return sequence, and the following, the checks and the robot's
+sampled numbers span the K returns.
+
 Writes ``DIR/result.json`` and ``DIR/report.md``.
 """
 from __future__ import annotations
@@ -197,7 +201,7 @@ def check_options(model: Model, params: Mapping[str, float], free: Sequence[str]
                   objective: str = "distance", bounds: Mapping[str, tuple[float, float]] | None = None,
                   state_weight: float = 1.0, returns: int = DEFAULT_RETURNS,
                   max_iter: int = DEFAULT_MAX_ITER,
-                  spectral_constraint: str = "auto") -> tuple[list[int], list[tuple[float, float]]]:
+                  spectral_constraint: str = "auto", period: int = 1) -> tuple[list[int], list[tuple[float, float]]]:
     """(free parameter indices, their bounds) after checking every option: a ValueError (or the
     model's ParameterError) naming the bad one and its value. Runs before the start orbit and the
     NLP (the expensive parts), so Jury's asked for above 2 section coordinates fails here."""
@@ -213,6 +217,8 @@ def check_options(model: Model, params: Mapping[str, float], free: Sequence[str]
         raise ValueError(f"--returns must be >= 1, got {returns}")
     if max_iter < 1:
         raise ValueError(f"--max-iter must be >= 1, got {max_iter}")
+    if not (isinstance(period, int) and period >= 1):
+        raise ValueError(f"--period must be an integer >= 1 (returns per period of the orbit), got {period!r}")
     if not free:
         raise ValueError("--free: name at least one parameter to optimise")
     check_spectral_constraint(spectral_constraint)
@@ -257,7 +263,7 @@ def optimize_study(model: Model, params: Mapping[str, float], *, free: Sequence[
                    spectral_constraint: str = "auto", second_derivatives: str = "auto", formulation: str = "auto",
                    follow_sequences: int = 0, constraints: Sequence[str] | None = None,
                    friction_margin: float | None = None, allow_slip: bool = False, speed_min: float | None = None,
-                   speed: float | None = None, edge_margin: float = 0.0, orbit=None,
+                   speed: float | None = None, edge_margin: float = 0.0, period: int = 1, orbit=None,
                    log: Callable[[str], None] | None = None) -> dict:
     """The study's result (module docstring). ``orbit``: the start's FixedPoint at ``params``
     instead of solving for one. ``constraints`` (robot: names of
@@ -266,9 +272,13 @@ def optimize_study(model: Model, params: Mapping[str, float], *, free: Sequence[
     constraints (:mod:`studies.analysis.orbit_constraints`). Raises NoFixedPoint /
     SimulationError when there is no start orbit, InadmissibleStart when it slides without
     ``allow_slip``. ``edge_margin``: the reduced NLP's (stability.reduced), the sequence-edge
-    constraints held at that fraction of their start values."""
+    constraints held at that fraction of their start values. ``period`` = k: a period-k orbit (a
+    fixed point of P^k, as ``fixed-point --returns k``); the NLP, its following, its checks and the
+    robot's sampled numbers then span k returns; an ``orbit`` given must have ``returns`` = k."""
     indices, box = check_options(model, params, free, rho_max, objective, bounds, state_weight, returns, max_iter,
-                                 spectral_constraint)
+                                 spectral_constraint, period)
+    if orbit is not None and orbit.returns != period:
+        raise ValueError(f"--period {period}: the orbit given is period {orbit.returns}")
     used = resolve_formulation(formulation, model.system.nx, spectral_constraint, second_derivatives)
     check_follow(follow_sequences, used)
     check_edge_margin(edge_margin, used)
@@ -282,9 +292,9 @@ def optimize_study(model: Model, params: Mapping[str, float], *, free: Sequence[
 
     margin = DEFAULT_FRICTION_MARGIN if friction_margin is None else friction_margin
     names = check_constraints(model, used, constraints, margin, allow_slip, speed_min, speed)
-    extra = (robot_constraints(model, params, names=names, friction_margin=margin, speed_min=speed_min, speed=speed)
-             if is_robot(model) else [])
-    fp = orbit if orbit is not None else find_orbit(model, params)
+    fp = orbit if orbit is not None else find_orbit(model, params, returns=period)
+    extra = (robot_constraints(model, params, names=names, friction_margin=margin, speed_min=speed_min, speed=speed,
+                               returns=period) if is_robot(model) else [])
     if is_robot(model) and not allow_slip and slip_segments(fp.sequence):
         raise InadmissibleStart(f"the start orbit's toes slide ({refuse_slip(fp.sequence)}); its sequence is "
                                 f"{fp.sequence}")
@@ -330,14 +340,14 @@ def optimize_study(model: Model, params: Mapping[str, float], *, free: Sequence[
              if opt.feasible else None)
     if check is not None and check.get("newton_ok"):
         at = {**dict(params), **{n: float(opt.parameters[i]) for n, i in zip(free, indices)}}
-        check["from_start_pose"] = pose_check(model, at, check["z"])
+        check["from_start_pose"] = pose_check(model, at, check["z"], period=period)
     coords = model.section.coordinate_names
-    gait_numbers = _gait_numbers(model, params, fp.z, p0, opt.z, opt.parameters) if is_robot(model) else None
+    gait_numbers = _gait_numbers(model, params, fp.z, p0, opt.z, opt.parameters, period) if is_robot(model) else None
     result = {
         "model": model.name, "options": {k: str(v) for k, v in model.options.items()},
         "objective": {"name": goal.name, "description": goal.description, "start": opt.objective_start,
                       "optimum": opt.objective},
-        "max_spectral_radius": rho_max,
+        "max_spectral_radius": rho_max, "period_returns": period,
         "nlp": {"requested": formulation, "used": used,
                 "variables": ("the free parameters, each trial point's orbit solved by Newton" if used == "reduced"
                               else "the section state and the free parameters, the fixed point an equality")},
@@ -396,15 +406,15 @@ GAIT_NUMBERS = {"fore_aft_speed_m_s": "fore-aft speed (m/s)", "period_s": "perio
                 "energy_balance_rel_err": "energy balance, relative error"}
 
 
-def _gait_numbers(model: Model, params, z0, p0, z, p) -> dict:
-    """GAIT_NUMBERS at the start orbit and at the optimum (each one sampled period; a failure is
-    recorded, not raised)."""
+def _gait_numbers(model: Model, params, z0, p0, z, p, period: int = 1) -> dict:
+    """GAIT_NUMBERS at the start orbit and at the optimum (each one sampled period of ``period``
+    returns; a failure is recorded, not raised)."""
     from studies.analysis.orbit_objectives import period_facts
 
     out = {}
     for side, (zz, pp) in (("start", (z0, p0)), ("optimum", (z, p))):
         try:
-            e = period_facts(model, params, zz, pp)["energetics"]
+            e = period_facts(model, params, zz, pp, period)["energetics"]
             out[side] = {k: e[k] for k in GAIT_NUMBERS}
         except (MapError, SimulationError, ValueError) as exc:
             out[side] = {"error": f"{type(exc).__name__}: {exc}"}
@@ -417,20 +427,27 @@ POSE_HOPS = 50
 POSE_TOL = 1e-6
 
 
-def pose_check(model: Model, params: Mapping[str, float], orbit_z, hops: int = POSE_HOPS, tol: float = POSE_TOL) -> dict:
+def pose_check(model: Model, params: Mapping[str, float], orbit_z, hops: int = POSE_HOPS, tol: float = POSE_TOL,
+               period: int = 1) -> dict:
     """Does a run from the model's start pose (its ``start_point``: the robot dropped from its
     quasi-static pose) at ``params`` reach the orbit through ``orbit_z`` within ``hops`` returns?
+    A period-k orbit (``period`` = k) has k section points, simulated from ``orbit_z``; each
+    return's deviation is then from the nearest of them (the run may enter the cycle at any phase).
     Reported, not required: the start pose may lie in another basin."""
     from stability import section_points
 
     z0 = model.start_point(params)
+    p = model.vector(params)
+    options = {"t_max_per_return": model.max_period, "events_per_return": model.solve.max_events_per_return}
     try:
-        zs, traj = section_points(model.system, model.section, z0, model.vector(params), hops,
-                                  t_max_per_return=model.max_period, events_per_return=model.solve.max_events_per_return)
+        cycle = (np.asarray(orbit_z, float).reshape(1, -1) if period == 1
+                 else section_points(model.system, model.section, orbit_z, p, period, **options)[0])
+        zs, traj = section_points(model.system, model.section, z0, p, hops, **options)
     except SimulationError as exc:
         return {"hops": hops, "reached": 0, "stopped": f"{type(exc).__name__}: {exc}", "reaches_orbit": False,
                 "first_deviation": None, "last_deviation": None, "tol": tol}
-    dev = np.abs(np.asarray(zs) - np.asarray(orbit_z, float)).max(axis=1) if len(zs) else np.array([np.inf])
+    dev = (np.abs(np.asarray(zs)[:, None, :] - cycle[None, :, :]).max(axis=2).min(axis=1) if len(zs)
+           else np.array([np.inf]))
     return {"hops": hops, "reached": len(zs), "stopped": traj.reason if len(zs) < hops else "",
             "first_deviation": float(dev[0]), "last_deviation": float(dev[-1]), "tol": tol,
             "reaches_orbit": bool(len(zs) == hops and dev[-1] <= tol)}
@@ -549,8 +566,10 @@ def _switch_lines(result: dict) -> list[str]:
 
 def format_optimize(result: dict) -> str:
     _ok, line = outcome(result)
+    k = result.get("period_returns", 1)
     lines = [(f"{result['model']}: {result['objective']['name']} with spectral radius <= {result['max_spectral_radius']:g} "
-             f"({result['spectral_constraint']['used']}) along {result['mode_sequence']} (IPOPT: {result['status']})"),
+             f"({result['spectral_constraint']['used']}{f', of P^{k}: a period-{k} orbit' if k > 1 else ''}) along "
+             f"{result['mode_sequence']} (IPOPT: {result['status']})"),
              f"  {line}"]
     lines += [f"  {line}" for line in _switch_lines(result)]
     for f in result["free"]:
@@ -598,6 +617,11 @@ def report_markdown(result: dict, command: str | None = None) -> str:
            + (f", its edges (segment durations, event transversality, unfired guards) kept at "
               f"{result['edge_margin']:g} of their start values (--edge-margin)" if result.get("edge_margin") else "")
            + "."), "",
+           *([f"A period-{result['period_returns']} orbit (`--period {result['period_returns']}`): a fixed point of "
+              f"P^{result['period_returns']}, its {result['period_returns']} returns to the section one period; the "
+              f"spectral radius is P^{result['period_returns']}'s, the gait's numbers are over the whole period. "
+              f"`tripedal fixed-point --gait DIR/gait.toml --returns {result['period_returns']}` finds it again.", ""]
+             if result.get("period_returns", 1) > 1 else []),
            *[f"- {line}" for line in _switch_lines(result)], "",
            "| | start | optimum | change |", "|---|---|---|---|"]
     for f in result["free"]:
@@ -696,7 +720,9 @@ def run_optimize(model: Model, params: Mapping[str, float], out_dir, *, command:
              write_text(out / "report.md", report_markdown(result, command))]
     if model.gait_file is not None:   # the optimum as a gait file: --gait DIR/gait.toml rebuilds it
         ok, line = outcome(result)
+        k = result["period_returns"]
+        period = f"a period-{k} orbit (fixed-point --returns {k}). " if k > 1 else ""
         files.append(write_text(out / "gait.toml", model.gait_file(
             result["parameters_optimum"], f"tripedal optimize ({'verified' if ok else 'NOT verified'}): {command or ''}",
-            f"{'Optimum' if ok else 'Last point (no verified optimum)'} of tripedal optimize: {line}"[:300])))
+            f"{period}{'Optimum' if ok else 'Last point (no verified optimum)'} of tripedal optimize: {line}"[:300])))
     return result, files

@@ -289,6 +289,33 @@ def test_the_robots_contact_and_hardware_constraints_on_the_orbit(orbit):
     assert not cons["speed"].equality and values["speed"] < 0
 
 
+def test_a_period_two_reading_of_the_orbit_samples_both_returns_and_agrees(orbit):
+    """``tripedal optimize minitaur --period 2`` reads the robot's numbers over the whole period
+    of a period-2 orbit. On the period-1 orbit read as period 2 (two returns simulated), the
+    period is twice the hop's, the forward drift twice, and every average (speed, Joule heat,
+    power) and extreme (the constraints) is the hop's again; a reading of one return only would
+    give half the period."""
+    import dataclasses
+
+    from studies.analysis.orbit_constraints import robot_constraints
+    from studies.analysis.orbit_objectives import period_facts, robot_objectives
+
+    model, params, p, fp = orbit
+    with policy_override("never"):
+        one, two = period_facts(model, params, fp.z, p), period_facts(model, params, fp.z, p, 2)
+        assert two is not one and sum(e.guard == "apex" for e in two["trajectory"].events) == 2
+        heat_two = robot_objectives()["heat"](model, params, dataclasses.replace(fp, returns=2), [0]).numeric(fp.z, p)
+        cons = [robot_constraints(model, params, returns=k, speed_min=0.05) for k in (1, 2)]
+        values = [[c.value(fp.z, p) for c in group] for group in cons]
+    e1, e2 = one["energetics"], two["energetics"]
+    assert e2["period_s"] == pytest.approx(2 * e1["period_s"], rel=1e-9)
+    assert e2["forward_per_hop_m"] == pytest.approx(2 * e1["forward_per_hop_m"], rel=1e-6)
+    for key in ("fore_aft_speed_m_s", "joule_power_W", "physical_power_W"):
+        assert e2[key] == pytest.approx(e1[key], rel=1e-6), key
+    assert heat_two == pytest.approx(e1["joule_power_W"], rel=1e-6)
+    assert values[1] == pytest.approx(values[0], rel=1e-6)
+
+
 def test_the_robots_constraint_options_are_checked_before_any_orbit(orbit):
     """The options' errors name them; a toe sliding in a coulomb mode is what --allow-slip permits."""
     from types import SimpleNamespace
