@@ -696,7 +696,8 @@ def build_parser() -> argparse.ArgumentParser:
                         "(default 0)")
     p.add_argument("--constraints", nargs="+", default=None, metavar="NAME",
                    help="the robot's contact and hardware constraints, numbers of a sampled period (reduced NLP): "
-                        "normal_force, normal_impulse, friction, reach, current, static_margin (default: all), or "
+                        "normal_force, normal_impulse (the pinned ground only: the one-sided grounds enforce them), friction, reach, "
+                        "current, static_margin (default: all that apply), or "
                         "none")
     p.add_argument("--friction-margin", type=float, default=0.1, metavar="M",
                    help="robot: sticking toes use at most 1 - M of the friction cone (default 0.1)")

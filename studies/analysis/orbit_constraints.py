@@ -23,6 +23,18 @@ Each value is scaled to order 1 in a stated unit:
 * ``speed``: ``--speed-min V``: (|v| - V) / V >= 0; ``--speed V``: (|v| - V) / V = 0, v the
   fore-aft speed of the trunk (m/s, the apex heading frame).
 
+Not every one applies on every ground (:func:`not_applied` says why, the report lists them):
+the one-sided grounds enforce the normal-force and impulse bounds by their laws. On ``coulomb``
+a toe lifts off where its normal force reaches 0 and its touchdown impulses are >= 0 by the
+impact law, so min F_n is 0 at every liftoff (6e-16 of the weight measured at mu = 3, S = 6.5
+mm, Dec 24 2026) and the least impulse is that of the gentlest touchdown (8.7e-7 there): both sit
+at their bound with no useful gradient, and an interior-point solve with a constraint pinned at
+its bound takes tiny steps (kst moved 0.003 an iteration in that run). Their real content, a
+toe about to lift off or a touchdown about to graze, is a sequence edge, which the reduced NLP's
+own constraints (unfired guards, transversality) hold. On ``compliant`` the force law is >= 0
+and there are no impacts. So ``normal_force`` applies on ``pinned`` only and ``normal_impulse``
+on ``pinned`` only.
+
 Whether a toe may slide is a property of the held mode sequence: without ``allow_slip`` a start
 orbit with a sliding segment is refused (:func:`slip_segments`) and so is a sequence switch into
 one (:func:`refuse_slip`).
@@ -46,6 +58,22 @@ CONTACT_AND_HARDWARE = ("normal_force", "normal_impulse", "friction", "reach", "
 LENGTH_UNIT_M = 0.01
 #: m/s, the unit of the impulse constraint's velocity (impulse / (m * 1 m/s))
 IMPULSE_SPEED_M_S = 1.0
+
+
+def not_applied(model: Model, name: str) -> str | None:
+    """Why the constraint ``name`` is not built for ``model`` (its ground, its legs), or None."""
+    h = _robot(model)
+    if name == "normal_force" and h.contact != "pinned":
+        return (f"the {h.contact} ground's law keeps F_n >= 0 (a toe lifts off where F_n reaches 0, so min F_n "
+                f"is 0 at every liftoff); a liftoff about to happen is a sequence edge")
+    if name == "normal_impulse" and h.contact == "coulomb":
+        return ("the coulomb impact law gives impulses >= 0; a touchdown about to graze (impulse -> 0) is a "
+                "sequence edge")
+    if name == "normal_impulse" and h.contact == "compliant":
+        return "no impacts on the compliant ground"
+    if name == "static_margin" and len(h.legs) != 3:
+        return "the margin of a triangle of stance toes (statics): three-legged models only"
+    return None
 
 
 def _robot(model: Model):
@@ -141,7 +169,8 @@ def _values(model: Model, params: Mapping[str, float], keep: float, returns: int
 def robot_constraints(model: Model, params: Mapping[str, float], *, names: Sequence[str] = CONTACT_AND_HARDWARE,
                       friction_margin: float = DEFAULT_FRICTION_MARGIN, speed_min: float | None = None,
                       speed: float | None = None, returns: int = 1) -> list[NumericConstraint]:
-    """The named constraints (module docstring) and the speed's, for ``model`` at the settings
+    """The named constraints (module docstring) that apply to ``model`` (:func:`not_applied`) and
+    the speed's, for ``model`` at the settings
     ``params`` (``returns`` = k: of a period-k orbit, over its k returns); ValueError naming a bad
     option."""
     if not (isinstance(friction_margin, (int, float)) and 0 <= friction_margin < 1):
@@ -155,14 +184,7 @@ def robot_constraints(model: Model, params: Mapping[str, float], *, names: Seque
     if unknown:
         raise ValueError(f"--constraints {', '.join(unknown)}: unknown; known: {', '.join(CONTACT_AND_HARDWARE)}")
     table = _values(model, params, 1.0 - friction_margin, returns)
-    h = _robot(model)
-    out = []
-    for name in names:
-        if name == "normal_impulse" and h.contact == "compliant":
-            continue    # no impacts on the compliant ground
-        if name == "static_margin" and len(h.legs) != 3:
-            continue    # the margin of a triangle of stance toes (statics): three-legged models only
-        out.append(NumericConstraint(*table[name]))
+    out = [NumericConstraint(*table[name]) for name in names if not_applied(model, name) is None]
     target = speed if speed is not None else speed_min
     if target is not None:
         def fore_aft(z, p, v=target):

@@ -285,6 +285,7 @@ def optimize_study(model: Model, params: Mapping[str, float], *, free: Sequence[
     check_objective_nlp(objective, used)
     from studies.analysis.orbit_constraints import (
         DEFAULT_FRICTION_MARGIN,
+        not_applied,
         refuse_slip,
         robot_constraints,
         slip_segments,
@@ -386,6 +387,8 @@ def optimize_study(model: Model, params: Mapping[str, float], *, free: Sequence[
              "start": float(start_values[len(start_values) - len(extra) + k]),
              "optimum": next(r["value"] for r in opt.constraints if r["name"] == c.name)}
             for k, c in enumerate(extra)],
+        "constraints_not_applied": [{"name": n, "reason": not_applied(model, n)} for n in names
+                                    if not_applied(model, n) is not None] if is_robot(model) else [],
         "friction_margin": margin if is_robot(model) else None, "allow_slip": bool(allow_slip),
         "edge_margin": float(edge_margin), "gait_numbers": gait_numbers,
         "not_covered": ["a guard outside the held mode sequence that crosses and comes back within a segment "
@@ -654,6 +657,9 @@ def report_markdown(result: dict, command: str | None = None) -> str:
         for c in result["numeric_constraints"]:
             md.append(f"| {_cell(c['name'])} | {c['kind']} | {c['start']:.6g} | {c['optimum']:.6g} | "
                       f"{_cell(c['description'])} |")
+    if result.get("constraints_not_applied"):
+        md += ["", "Not applied on this model: " + "; ".join(f"`{c['name']}`: {c['reason']}"
+                                                        for c in result["constraints_not_applied"]) + "."]
     cert = result["spectral_constraint"]["stein_certificate"]
     if cert is not None:
         md += ["", (f"Stein's certificate at the optimum: certified radius {cert['certified_radius']:.10g}, m = "

@@ -352,3 +352,23 @@ def test_the_robots_constraint_options_are_checked_before_any_orbit(orbit):
     from studies.jobs.optimize import _cell
 
     assert _cell("friction[sticking |F_t| / (mu F_n) <= 0.9]") == "friction[sticking \\|F_t\\| / (mu F_n) <= 0.9]"
+
+
+@pytest.mark.parametrize("contact, dropped", [("pinned", set()), ("coulomb", {"normal_force", "normal_impulse"}),
+                                              ("compliant", {"normal_force", "normal_impulse"})])
+def test_the_one_sided_grounds_drop_the_bounds_their_laws_enforce(contact, dropped):
+    """On coulomb min F_n is 0 at every liftoff and the impulses are >= 0 by the impact law
+    (measured at mu 3: 6e-16 and 8.7e-7, pinned at the bound with no gradient), so those two are
+    built on pinned only; each one dropped is named with its reason; the rest keep their order."""
+    from studies.analysis.orbit_constraints import CONTACT_AND_HARDWARE, not_applied, robot_constraints
+
+    model = get_model("minitaur", gait="tripedal-vertical", contact=contact)
+    params = model.resolve({})
+    built = [c.name.split("[")[0] for c in robot_constraints(model, params)]
+    assert built == [n for n in CONTACT_AND_HARDWARE if n not in dropped]
+    assert {n for n in CONTACT_AND_HARDWARE if not_applied(model, n)} == dropped
+    if contact == "coulomb":
+        assert "lifts off where F_n reaches 0" in not_applied(model, "normal_force")
+        assert "impulses >= 0" in not_applied(model, "normal_impulse")
+    if contact == "compliant":
+        assert not_applied(model, "normal_impulse") == "no impacts on the compliant ground"
