@@ -59,6 +59,12 @@ def test_point_mass_closed_form(rule):
     # Moving up: leaves with no impulse.
     r = touchdown_impact(M, Jn, Jt, np.array([0.1, 0.05, 0.3]), 0.5, slip_rule=rule)
     assert r.labels == (LEAVE,) and np.all(r.P_n == 0)
+    # Frictionless, straight down: stops with no tangential impulse (no slip angle to solve for).
+    r = touchdown_impact(M, Jn, Jt, np.array([0.0, 0.0, -2.0]), 0.0, slip_rule=rule)
+    assert r.kind == "unique" and r.labels == (SLIDE,)
+    np.testing.assert_allclose(r.v_plus, 0.0, atol=1e-14)
+    np.testing.assert_allclose(r.P_n, [4.0], atol=1e-14)
+    np.testing.assert_allclose(r.P_t, 0.0, atol=1e-14)
 
 
 def box_on_toe(offset=(0.15, 0.0, -0.05)):
@@ -236,3 +242,66 @@ def test_the_mixed_rule_at_zero_speed_is_the_pre_rule_and_the_result_reports_ene
     assert 0 < mixed.kinetic_energy_after < mixed.kinetic_energy_before
     with pytest.raises(ValueError, match="slip_rule = 'either'"):
         touchdown_impact(t.M, t.J_n, t.J_t, v, mu, slip_rule="either")
+
+
+def _box_touchdown(vx, vy):
+    """The box of box_on_toe landing at 1 m/s with its toe moving (vx, vy) m/s along the ground,
+    and the sticking impulse's tangential-to-normal ratio there (mu = inf)."""
+    model, f = box_on_toe()
+    q = pin.neutral(model)
+    v = np.array([vx, vy, -1.0, 0.0, 0.0, 0.0])
+    t = contact_terms(model, model.createData(), q, v, [f])
+    stuck = touchdown_impact(t.M, t.J_n, t.J_t, v, np.inf)
+    return t, v, stuck, np.linalg.norm(stuck.P_t[0]) / stuck.P_n[0]
+
+
+def _same_velocities(a, b):
+    """The two lists of post-impact velocities are one set (1e-12 m/s)."""
+    return len(a) == len(b) and all(any(np.allclose(x, y, atol=1e-12) for y in b) for x in a)
+
+
+def test_the_mixed_rule_with_a_moving_toe_enumerates_both_directions_and_keeps_the_least_energy():
+    """A toe sliding at touchdown whose sticking impulse is outside the cone: "mixed" lets it slide
+    along its pre-impact velocity ("pre"'s direction) or along its sticking impulse (the
+    zero-speed rule's, as "pre" gives it when the toe's speed counts as zero: slip_speed_tol
+    above it). Its consistent velocities are the union of the two, with the directions each
+    rule states, and it keeps the least kinetic energy (maximal dissipation):
+    * toe at (0.3, 0.1) m/s, mu 0.6 x the sticking ratio: both consistent and distinct ("multiple");
+    * toe at (-0.1, 0) m/s: "pre" has no consistent labelling (the slip would reverse), so
+      "mixed" takes the sticking-impulse direction alone ("unique");
+    * the same toe at mu 2 x the ratio (the sticking impulse inside the cone): no second
+      direction, "mixed" is "pre" (the toe sticks)."""
+    t, v, stuck, ratio = _box_touchdown(0.3, 0.1)
+    mu = 0.6 * ratio
+    pre = touchdown_impact(t.M, t.J_n, t.J_t, v, mu, slip_rule="pre")
+    along = touchdown_impact(t.M, t.J_n, t.J_t, v, mu, slip_rule="pre", slip_speed_tol=10.0)
+    mixed = touchdown_impact(t.M, t.J_n, t.J_t, v, mu, slip_rule="mixed")
+    assert pre.unique and along.unique and not np.allclose(pre.v_plus, along.v_plus, atol=1e-6)
+    assert mixed.kind == "multiple" and _same_velocities([s.v_plus for s in mixed.solutions], [pre.v_plus, along.v_plus])
+    u = t.J_t @ v
+    s_pre = next(s for s in mixed.solutions if np.allclose(s.v_plus, pre.v_plus, atol=1e-12)).slip_directions[0]
+    s_along = next(s for s in mixed.solutions if np.allclose(s.v_plus, along.v_plus, atol=1e-12)).slip_directions[0]
+    np.testing.assert_allclose(s_pre, u / np.linalg.norm(u), atol=1e-12)
+    np.testing.assert_allclose(s_along, -stuck.P_t[0] / np.linalg.norm(stuck.P_t[0]), atol=1e-12)
+    least = min((pre, along), key=lambda r: r.kinetic_energy_after)
+    np.testing.assert_allclose(mixed.v_plus, least.v_plus, atol=1e-12)
+    assert mixed.kinetic_energy_after == pytest.approx(least.kinetic_energy_after, rel=1e-12)
+    assert mixed.kinetic_energy_after < max(pre.kinetic_energy_after, along.kinetic_energy_after)
+    assert all(s.kinetic_energy < mixed.kinetic_energy_before for s in mixed.solutions)
+    assert max(mixed.residuals.values()) < 1e-12
+
+    t, v, stuck, ratio = _box_touchdown(-0.1, 0.0)
+    pre = touchdown_impact(t.M, t.J_n, t.J_t, v, 0.6 * ratio, slip_rule="pre")
+    along = touchdown_impact(t.M, t.J_n, t.J_t, v, 0.6 * ratio, slip_rule="pre", slip_speed_tol=10.0)
+    mixed = touchdown_impact(t.M, t.J_n, t.J_t, v, 0.6 * ratio, slip_rule="mixed")
+    assert pre.kind == "none" and pre.v_plus is None
+    assert mixed.unique and mixed.labels == along.labels == (SLIDE,)
+    np.testing.assert_allclose(mixed.v_plus, along.v_plus, atol=1e-12)
+    np.testing.assert_allclose(mixed.P_t, along.P_t, atol=1e-12)
+
+    t, v, stuck, ratio = _box_touchdown(0.3, 0.1)
+    pre = touchdown_impact(t.M, t.J_n, t.J_t, v, 2.0 * ratio, slip_rule="pre")
+    mixed = touchdown_impact(t.M, t.J_n, t.J_t, v, 2.0 * ratio, slip_rule="mixed")
+    assert _same_velocities([s.v_plus for s in mixed.solutions], [s.v_plus for s in pre.solutions])
+    assert mixed.labels == pre.labels and mixed.kind == pre.kind
+    np.testing.assert_allclose(mixed.v_plus, pre.v_plus, atol=1e-12)
