@@ -452,7 +452,7 @@ def cmd_info(args) -> int:
         raise UsageError(f"info knows the robot only: MODEL must be minitaur, got {args.model!r} "
                          f"(for a template, try `tripedal parameters {args.model}`)")
     model = _model(args)      # checks the gait and the leg (exit 2)
-    info = robot_info(model.options["gait"], model.options["missing_leg"])
+    info = robot_info(model.options["gait"], model.options["missing_leg"], model.options.get("com_offset", 0.0))
     if args.json:
         _print_json(info)
     else:

@@ -47,7 +47,7 @@ from robots.minitaur.diagnostics import diagnostics
 from robots.minitaur.gaits import DEFAULT, Gait, gait_document, load_gait
 from robots.minitaur.coulomb import coulomb_hybrid_system
 from robots.minitaur.modes import compliant_hybrid_system, hybrid_system
-from robots.minitaur.parameters import MinitaurParameters
+from robots.minitaur.parameters import MinitaurParameters, load_parameters
 from robots.minitaur.robot import CONTACT_MODELS, DEFAULT_CONTACT, DEFAULT_GAIT, MinitaurRobot, build_robot
 from robots.minitaur.section import apex_section
 from robots.minitaur.statics import static_pose
@@ -100,6 +100,32 @@ def _missing_leg(text: str):
     return None if text.lower() == "none" else leg_name(text)
 
 
+#: m, the largest |com_offset|: the trunk box's mass centre then moves 9.7 cm (of its 17 cm half
+#: length); the paper says only that the robot is heavier at the rear, so sweeps stay within it.
+COM_OFFSET_MAX_M = 0.05
+
+
+def _com_offset(text) -> float:
+    try:
+        value = float(text)
+    except (TypeError, ValueError):
+        value = math.nan
+    if not (math.isfinite(value) and abs(value) <= COM_OFFSET_MAX_M):
+        raise ValueError(f"com_offset = {text!r}: expected a length in m within +-{COM_OFFSET_MAX_M} m")
+    return value
+
+
+def with_com_offset(params: MinitaurParameters, com_offset_m: float) -> MinitaurParameters:
+    """``params`` with the whole robot's centre of mass moved ``com_offset_m`` forward (negative:
+    rearward, the paper's "heavier at the rear"), by moving the trunk box's mass centre by
+    com_offset_m x total mass / box mass (the legs, plates and motors stay; the CoM of the
+    intact robot at any pose moves by exactly com_offset_m; the missing leg's welded links are
+    the robot's own and move nothing)."""
+    com_offset_m = _com_offset(com_offset_m)
+    shift = com_offset_m * params.total_mass_kg / params.trunk_box_mass_kg
+    return replace(params, trunk_mass_offset_x_m=params.trunk_mass_offset_x_m + shift)
+
+
 #: The Minitaur's build options (``tripedal ... --gait G --calibration C --missing-leg L``).
 OPTIONS = (
     ModelOption("gait", "tripedal-vertical (default), tripedal-fore-aft, quadrupedal-fore-aft, or a gait file",
@@ -107,6 +133,9 @@ OPTIONS = (
     ModelOption("calibration", f"how u_j becomes a leg force (default: the gait file's, else {DEFAULT_CALIBRATION})",
                 DEFAULT, choices=("voltage", "template")),
     ModelOption("missing_leg", "LF, LB, RF, RB or none (default: the gait's)", DEFAULT, parse=_missing_leg),
+    ModelOption("com_offset", f"m: the robot's centre of mass moved forward (negative: rearward) by moving the "
+                f"trunk's mass, within +-{COM_OFFSET_MAX_M} m (default 0: the symmetric estimate)", 0.0,
+                parse=_com_offset),
     ModelOption("contact", f"the ground: coulomb (rigid one-sided toes, Coulomb friction mu = friction, frictional "
                 f"impacts; the stick/slip/leave set solved at every event; default), compliant (one-sided "
                 f"Hunt-Crossley normal force, regularised Coulomb friction) or pinned (bilateral no-slip toes, "
@@ -171,17 +200,19 @@ def pose_state(h: MinitaurRobot, params: Mapping[str, float], clearance: float =
 
 
 @lru_cache(maxsize=None)
-def _cached_hybrid(gait, calibration, missing_leg, contact=DEFAULT_CONTACT) -> MinitaurHybrid:
-    return build_hybrid(gait, calibration, missing_leg, contact=contact)
+def _cached_hybrid(gait, calibration, missing_leg, contact=DEFAULT_CONTACT, com_offset=0.0) -> MinitaurHybrid:
+    params = with_com_offset(load_parameters(), com_offset) if com_offset else None
+    return build_hybrid(gait, calibration, missing_leg, contact=contact, params=params)
 
 
 def hybrid_of(model: Model) -> MinitaurHybrid:
     """The :class:`MinitaurHybrid` a Minitaur :class:`Model` was built from (from its options):
     for the jobs that need the robot's own data (the orbit sampler, energetics, the CSV)."""
-    return _cached_hybrid(**{o.name: model.options[o.name] for o in OPTIONS})
+    return _cached_hybrid(**{o.name: model.options.get(o.name, o.default) for o in OPTIONS})
 
 
-def model(gait: str = DEFAULT_GAIT, calibration=DEFAULT, missing_leg=DEFAULT, contact=DEFAULT) -> Model:
+def model(gait: str = DEFAULT_GAIT, calibration=DEFAULT, missing_leg=DEFAULT, contact=DEFAULT,
+          com_offset: float = 0.0) -> Model:
     """The Minitaur as a :class:`robots.model.Model` (name "minitaur").
 
     ``start``: the gait's quasi-static pose (legs at rest length and theta_td, toes coplanar and
@@ -201,9 +232,11 @@ def model(gait: str = DEFAULT_GAIT, calibration=DEFAULT, missing_leg=DEFAULT, co
         calibration = loaded.calibration or DEFAULT_CALIBRATION
     if contact is DEFAULT:
         contact = loaded.contact or DEFAULT_CONTACT
-    return model_from_hybrid(_cached_hybrid(gait, calibration, missing_leg, contact),
-                             {"gait": gait, "calibration": calibration, "missing_leg": missing_leg,
-                              "contact": contact})
+    com_offset = _com_offset(com_offset)
+    options = {"gait": gait, "calibration": calibration, "missing_leg": missing_leg, "contact": contact}
+    if com_offset:   # recorded only when set: studies stored before the option resume unchanged
+        options["com_offset"] = com_offset
+    return model_from_hybrid(_cached_hybrid(gait, calibration, missing_leg, contact, com_offset), options)
 
 
 def orbit_summary(fp, orbit, params) -> dict:
@@ -226,6 +259,8 @@ def model_from_hybrid(h: MinitaurHybrid, options: Mapping[str, object] | None = 
     if options is None:
         options = {"gait": h.gait.name, "calibration": h.calibration, "missing_leg": h.gait.missing_leg,
                    "contact": h.contact}
+        if h.params.trunk_mass_offset_x_m:
+            options["com_offset"] = h.params.trunk_mass_offset_x_m * h.params.trunk_box_mass_kg / h.params.total_mass_kg
     calibration = h.calibration
     sx, px = ca.SX.sym("x", h.system.nx), ca.SX.sym("p", h.system.np)
     project = ca.Function("project", [sx, px], [h.section.project(sx, px)])

@@ -85,9 +85,10 @@ def shin_inertia(opening_rad: float, params: MinitaurParameters) -> pin.Inertia:
 
 
 def trunk_inertia(params: MinitaurParameters) -> pin.Inertia:
-    """Trunk box, side plates and all eight hip motors, in the trunk frame."""
+    """Trunk box (its mass centre at ``trunk_mass_offset_x_m`` fore-aft), side plates and all
+    eight hip motors, in the trunk frame."""
     p = params
-    total = box_inertia(p.trunk_box_mass_kg, p.trunk_box_size_m, np.zeros(3))
+    total = box_inertia(p.trunk_box_mass_kg, p.trunk_box_size_m, [p.trunk_mass_offset_x_m, 0.0, 0.0])
     for side in (1.0, -1.0):
         total += box_inertia(p.side_plate_mass_kg, p.side_plate_size_m, [0.0, side * p.side_plate_y_m, 0.0])
     motor_offsets = np.linspace(-p.motor_lateral_offset_m, p.motor_lateral_offset_m, p.motors_per_leg)

@@ -57,6 +57,10 @@ class MinitaurParameters:
     retracted_angle_rad: float
     retracted_extension_m: float
     quantities: Mapping[str, Quantity]  # every entry of the file, keyed "section.name"
+    #: m, fore-aft position of the trunk box's mass centre in the trunk frame (a shifted payload:
+    #: the box's geometry, and so the trunk's ground contact, stays centred). Not in the file: 0
+    #: there; the model option ``com_offset`` sets it (robots.minitaur.hybrid.with_com_offset).
+    trunk_mass_offset_x_m: float = 0.0
 
     @property
     def min_extension_m(self) -> float:

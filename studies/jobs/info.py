@@ -9,9 +9,12 @@ from robots.minitaur.parameters import load_parameters
 from robots.minitaur.statics import resting_height, start_procedure
 
 
-def robot_info(gait_name: str = "tripedal-vertical", missing_leg=DEFAULT) -> dict:
-    """Mass, resting heights, leg geometry and the start procedure's static margins."""
-    params = load_parameters()
+def robot_info(gait_name: str = "tripedal-vertical", missing_leg=DEFAULT, com_offset: float = 0.0) -> dict:
+    """Mass, resting heights, leg geometry and the start procedure's static margins (``com_offset``:
+    the model option's, m; robots.minitaur.hybrid.with_com_offset)."""
+    from robots.minitaur.hybrid import with_com_offset
+
+    params = with_com_offset(load_parameters(), com_offset) if com_offset else load_parameters()
     gait = load_gait(gait_name, missing_leg)
     model = build_model(params, gait.missing_leg)
     four = build_model(params, None)
@@ -25,6 +28,7 @@ def robot_info(gait_name: str = "tripedal-vertical", missing_leg=DEFAULT) -> dic
         "missing_leg": gait.missing_leg,
         "active_legs": list(active_legs(model)),
         "mass_kg": float(pin.computeTotalMass(model)),
+        "com_offset_m": float(com_offset),
         "paper_mass_kg": params.total_mass_kg,
         "resting_height": {
             "extension_m": params.resting_limb_length_m,
@@ -69,7 +73,9 @@ def format_info(info: dict) -> str:
     lines = [
         f"minitaur, gait {info['gait']} ({info['gait_file']})",
         f"  missing leg        : {info['missing_leg'] or 'none'}; hopping legs {', '.join(info['active_legs'])}",
-        f"  mass               : {info['mass_kg']:.4f} kg (paper {info['paper_mass_kg']} kg)",
+        f"  mass               : {info['mass_kg']:.4f} kg (paper {info['paper_mass_kg']} kg)"
+        + (f"; centre of mass moved {1e3 * info['com_offset_m']:+.1f} mm forward (--com-offset)"
+           if info.get("com_offset_m") else ""),
         f"  at rest, legs {r['extension_m']} m : marker {r['marker_height_m']:.4f} m (paper {r['paper_resting_height_m']} m), "
         f"hips {r['hip_height_m']:.4f} m, CoM {r['com_height_m_four_legs']:.4f} m "
         f"({r['com_height_m_missing_leg_retracted']:.4f} m with the missing leg retracted)",

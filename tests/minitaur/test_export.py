@@ -369,3 +369,29 @@ def test_the_cli_export_carries_the_models_friction(tmp_path, capsys):
     bad = tmp_path / "bad.xml"
     assert main(["export", "minitaur", "--format", "mjcf", "--set", "friction=0", "--out", str(bad)]) == 2
     assert not bad.exists() and "friction" in capsys.readouterr().err
+
+
+@needs_mujoco
+@pytest.mark.parametrize("offset, missing", [(-0.03, "LB"), (0.02, None)])
+def test_a_com_offset_moves_the_centre_of_mass_by_itself_in_the_trunk_frame(offset, missing):
+    """``--com-offset`` (robots.minitaur.hybrid.with_com_offset) moves the trunk's mass, so at any
+    state the robot's centre of mass moves by exactly offset along the trunk's x axis (R e_x
+    offset in the world), the mass unchanged; MuJoCo's subtree centre of mass of the exported
+    MJCF (mj_forward) is Pinocchio's at the same state, and the trunk's collision box stays."""
+    from robots.minitaur.hybrid import with_com_offset
+
+    moved = with_com_offset(PARAMS, offset)
+    code, base = builder.build_model(moved, missing), builder.build_model(PARAMS, missing)
+    assert pin.computeTotalMass(code) == pytest.approx(pin.computeTotalMass(base), rel=1e-15)
+    mj = mujoco.MjModel.from_xml_string(ex.export_mjcf(moved, missing))
+    md = mujoco.MjData(mj)
+    iq, iv = mj_maps(code, mj)
+    for q, v in random_states(code, seed=5):
+        c = pin.centerOfMass(code, code.createData(), q)
+        c0 = pin.centerOfMass(base, base.createData(), q)
+        R = pin.Quaternion(q[3:7]).toRotationMatrix()
+        np.testing.assert_allclose(c - c0, offset * R[:, 0], rtol=0, atol=1e-14)
+        md.qpos[:], md.qvel[:] = to_mujoco(code, q, v, iq, iv)[:2]
+        mujoco.mj_forward(mj, md)
+        np.testing.assert_allclose(md.subtree_com[mj.body("trunk").id], c, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(mj.geom("trunk_box").pos, 0.0, atol=0)

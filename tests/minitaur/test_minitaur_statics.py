@@ -139,3 +139,43 @@ def test_resting_height_footnote():
         assert 0.15 < rest["com_height_m"] < 0.18  # legs hang below the hips
     lower = st.resting_height(MODELS[None], PARAMS, 0.15)
     assert lower["marker_height_m"] == pytest.approx(0.15 + 0.067)
+
+
+@pytest.mark.parametrize("missing", LEG_NAMES)
+def test_a_com_offset_moves_the_projection_not_the_pose(missing):
+    """``--com-offset`` moves mass only: the quasi-static pose (toes coplanar, set by geometry) is
+    the same, the CoM's ground projection moves by offset x the trunk's x axis, and the margin
+    moves the way the statics say: a three-toe pose stands (margin > 0) exactly when the toes'
+    normal forces from force and moment balance are all > 0, and moving the CoM away from the
+    missing leg's end (rearward for a front leg) widens the margin."""
+    from robots.minitaur.hybrid import with_com_offset
+
+    gait = load_gait("tripedal-vertical", missing)
+    base = _pose(gait)
+    front = missing.endswith("F")
+    margins = {}
+    for offset in (-0.03, 0.0, 0.03):
+        params = with_com_offset(PARAMS, offset) if offset else PARAMS
+        model = build_model(params, missing) if offset else MODELS[missing]
+        pose = st.static_pose(model, params, dict(gait.touchdown_angle_rad), dict(gait.rest_length_m), gait.legs)
+        np.testing.assert_allclose(pose.q, base.q, rtol=0, atol=1e-14)
+        R = pin.Quaternion(pose.q[3:7]).toRotationMatrix()
+        np.testing.assert_allclose(pose.com_projection, base.com_projection + offset * R[:2, 0], rtol=0, atol=1e-13)
+        margins[offset] = st.support_margin(pose)
+        assert (margins[offset] > 0) == bool(np.all(_normal_forces(pose) > 0))
+    away = -0.03 if front else 0.03
+    assert margins[away] > margins[0.0] > margins[-away]
+
+
+def test_the_com_offset_option_is_recorded_when_set_and_checked():
+    from robots.minitaur.hybrid import hybrid_of
+    from robots.model import ParameterError
+    from robots.registry import get_model
+
+    assert "com_offset" not in get_model("minitaur").options
+    moved = get_model("minitaur", com_offset="-0.02")
+    assert moved.options["com_offset"] == -0.02 and moved is get_model("minitaur", com_offset=-0.02)
+    assert hybrid_of(moved).params.trunk_mass_offset_x_m == pytest.approx(-0.02 * 6.173 / 3.173, rel=1e-12)
+    for bad in ("0.06", "nan", "rear"):
+        with pytest.raises(ParameterError, match=r"--com-offset .*within \+-0.05 m"):
+            get_model("minitaur", com_offset=bad)
