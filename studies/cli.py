@@ -9,6 +9,7 @@ go to stderr.
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 import traceback
 from pathlib import Path
@@ -452,6 +453,19 @@ def cmd_info(args) -> int:
         raise UsageError(f"info knows the robot only: MODEL must be minitaur, got {args.model!r} "
                          f"(for a template, try `tripedal parameters {args.model}`)")
     model = _model(args)      # checks the gait and the leg (exit 2)
+    if args.which_leg is not None:
+        from robots.minitaur.hybrid import COM_OFFSET_MAX_M
+        from studies.jobs.info import format_which_leg, which_leg_table
+
+        bad = [x for x in args.which_leg if not (math.isfinite(x) and abs(x) <= COM_OFFSET_MAX_M)]
+        if bad:
+            raise UsageError(f"--which-leg {bad[0]!r}: a CoM offset in m within +-{COM_OFFSET_MAX_M}")
+        rows = which_leg_table(model.options["gait"], args.which_leg)
+        if args.json:
+            _print_json({"gait": model.options["gait"], "rows": rows})
+        else:
+            print(format_which_leg(model.options["gait"], rows))
+        return 0
     info = robot_info(model.options["gait"], model.options["missing_leg"], model.options.get("com_offset", 0.0))
     if args.json:
         _print_json(info)
@@ -742,6 +756,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = model_command("info", "the robot model: mass, resting height, leg geometry, static margins", "minitaur")
     p.add_argument("--json", action="store_true")
+    p.add_argument("--which-leg", type=float, nargs="+", default=None, metavar="OFFSET",
+                   help="instead: the gait mirrored to each of the four missing legs, its poses' static margins at "
+                        "each CoM offset OFFSET (m, + forward; as --com-offset)")
     p.set_defaults(func=cmd_info)
 
     p = model_command("parameters", "list a model's parameters with units and defaults")

@@ -90,3 +90,38 @@ def format_info(info: dict) -> str:
     lines.append(f"  static stability margin of the gait's pose: {1e3 * info['static_stability_margin_m']:+.2f} mm")
     return "\n".join(lines)
 
+
+
+#: the four missing-leg choices the which-leg table compares (the gait's tables mirrored by the
+#: gait files' symmetry rule, robots.minitaur.gaits.map_to_missing_leg)
+WHICH_LEGS = ("LF", "LB", "RF", "RB")
+
+
+def which_leg_table(gait_name: str, offsets_m) -> list[dict]:
+    """For each missing leg and each CoM offset (m, ``--com-offset``'s): the static margins of the
+    gait's quasi-static touchdown and liftoff poses and of the step that retracts the leg from
+    four-legged standing (the statics of issue 14's "which leg to lose"; the dynamic comparison
+    needs orbits). With the mass symmetric left-right, LF and RF (LB and RB) are mirror images at
+    every offset, and a front leg at X is a rear leg at -X (the fore-aft mirror); the table shows
+    all four so that this can be seen."""
+    rows = []
+    for leg in WHICH_LEGS:
+        for x in offsets_m:
+            info = robot_info(gait_name, leg, float(x))
+            last = info["start_procedure"][-1]
+            rows.append({"missing_leg": leg, "com_offset_m": float(x),
+                         "retract_margin_m": info["start_procedure"][1]["support_margin_m"],
+                         "touchdown_margin_m": last["support_margin_m"],
+                         "liftoff_margin_m": last.get("liftoff_pose_margin_m")})
+    return rows
+
+
+def format_which_leg(gait_name: str, rows: list[dict]) -> str:
+    lines = [f"minitaur, gait {gait_name} mirrored to each missing leg: static margins (mm; > 0 stands) "
+             f"against the CoM offset (mm, + forward)",
+             f"  {'missing':<8} {'offset':>7} {'retract':>9} {'touchdown':>10} {'liftoff':>9}"]
+    for r in rows:
+        lift = "" if r["liftoff_margin_m"] is None else f"{1e3 * r['liftoff_margin_m']:+9.2f}"
+        lines.append(f"  {r['missing_leg']:<8} {1e3 * r['com_offset_m']:+7.1f} {1e3 * r['retract_margin_m']:+9.2f} "
+                     f"{1e3 * r['touchdown_margin_m']:+10.2f} {lift}")
+    return "\n".join(lines)

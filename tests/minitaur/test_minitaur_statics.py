@@ -179,3 +179,32 @@ def test_the_com_offset_option_is_recorded_when_set_and_checked():
     for bad in ("0.06", "nan", "rear"):
         with pytest.raises(ParameterError, match=r"--com-offset .*within \+-0.05 m"):
             get_model("minitaur", com_offset=bad)
+
+
+def test_the_which_leg_table_has_the_mirror_symmetries_and_favours_the_light_end(capsys):
+    """``tripedal info minitaur --which-leg X ...``: the mass is symmetric left-right, so LF and RF
+    (LB and RB) give the same margins at every offset, and the fore-aft mirror makes a front leg
+    at X a rear leg at -X (1e-12 m: two separately built, mirrored models). A rear-heavy robot
+    stands better on three legs without a front one: retracting RF from four-legged standing,
+    unstable at 0 (-3.77 mm), stands at -20 mm, and the touchdown pose's margin grows with it."""
+    import json
+
+    from studies.cli import main
+    from studies.jobs.info import which_leg_table
+
+    offsets = (-0.02, 0.0, 0.03)
+    rows = {(r["missing_leg"], r["com_offset_m"]): r for r in which_leg_table("tripedal-fore-aft", offsets)}
+    keys = ("retract_margin_m", "touchdown_margin_m", "liftoff_margin_m")
+    for x in offsets:
+        for a, b, y in (("LF", "RF", x), ("LB", "RB", x), ("RF", "LB", -x), ("LF", "RB", -x)):
+            if (b, y) in rows:
+                for k in keys:
+                    assert rows[(a, x)][k] == pytest.approx(rows[(b, y)][k], abs=1e-12), (a, b, x, k)
+    assert rows[("RF", 0.0)]["retract_margin_m"] == pytest.approx(-3.77e-3, abs=1e-5)
+    assert rows[("RF", -0.02)]["retract_margin_m"] > 0 > rows[("RB", -0.02)]["retract_margin_m"]
+    assert rows[("RF", -0.02)]["touchdown_margin_m"] > rows[("RF", 0.0)]["touchdown_margin_m"] > rows[("RF", 0.03)]["touchdown_margin_m"]
+    assert main(["info", "minitaur", "--which-leg", "0", "-0.02", "--json"]) == 0
+    out = json.loads(capsys.readouterr()[0])
+    assert out["gait"] == "tripedal-vertical" and len(out["rows"]) == 8
+    assert main(["info", "minitaur", "--which-leg", "0.07"]) == 2
+    assert "--which-leg 0.07" in capsys.readouterr()[1]
