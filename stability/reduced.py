@@ -165,6 +165,12 @@ class ReducedOrbitNLP:
         self.duration_scale = np.where(start.durations > 0, start.durations, 1.0)
         rate0 = self._rate_values(start)
         self.rate_scale = np.where(rate0 != 0, rate0, 1.0)
+        self.constraint_names = (["spectral_radius[1 - rho(J) / rho_max]"]
+                                 + [f"positive_duration[{tr.mode}[{tr.guard}]]" for tr in sequence.transitions]
+                                 + [f"transversal[{tr.mode}[{tr.guard}]]" for tr in sequence.transitions]
+                                 + [f"unfired[{sequence.transitions[i].mode}[{sequence.transitions[i].guard}]: {h}]"
+                                    for i, h, _, _ in self.unfired]
+                                 + [c.name for c in self.constraints])
         self.objective_scale = 1.0
         f0 = self._objective(start.z, start.parameters)
         if not math.isfinite(f0):
@@ -174,12 +180,6 @@ class ReducedOrbitNLP:
             raise ValueError(f"objective {objective.name!r}: its gradient at the start is not finite (the "
                              f"difference points {self.fd_step:g} of each scale away have no value)")
         self.objective_scale = float(grad0) if grad0 > 1e-8 else 1.0
-        self.constraint_names = (["spectral_radius[1 - rho(J) / rho_max]"]
-                                 + [f"positive_duration[{tr.mode}[{tr.guard}]]" for tr in sequence.transitions]
-                                 + [f"transversal[{tr.mode}[{tr.guard}]]" for tr in sequence.transitions]
-                                 + [f"unfired[{sequence.transitions[i].mode}[{sequence.transitions[i].guard}]: {h}]"
-                                    for i, h, _, _ in self.unfired]
-                                 + [c.name for c in self.constraints])
         n_own = len(self.constraint_names) - len(self.constraints)
         self.equality = np.concatenate([np.zeros(n_own, bool), [c.equality for c in self.constraints]]).astype(bool)
         self.lbg = np.zeros(len(self.constraint_names))

@@ -168,6 +168,23 @@ def test_where_the_held_sequence_has_no_orbit_the_values_are_nan():
     assert np.all(np.isnan(problem.values([-0.5])))     # b = 1.0 < b_c = 1.566
 
 
+def test_a_start_at_the_edge_of_its_sequence_is_refused_by_name():
+    """A start orbit so near a graze that a difference point has no orbit on the held sequence
+    (the sensor branch at b_c (1 + 1e-7), the step 1e-5 of b's scale) cannot give the objective's
+    gradient: a ValueError that says so (it was an AttributeError of a half-built problem, met on
+    the robot's period-2 orbit at S = 6.5 mm, Dec 24 2026)."""
+    from toy_systems import kicked_ball_with_sensor
+
+    system, section = kicked_ball_with_sensor()
+    b_c = (1 - E) * np.sqrt(2 * G * H)
+    p = np.array([G, E, b_c * (1 + 1e-7), H, KAPPA])
+    fp = fixed_point(system, section, p, [H], t_max=5.0, check=False)
+    assert "sensor" in str(fp.sequence)
+    with pytest.raises(ValueError, match="its gradient at the start is not finite"):
+        ReducedOrbitNLP(system, section, fp.sequence, p, fp.z, fp.durations, [2], rho_max=0.9,
+                        objective=distance_objective(fp.z, p, [2]))
+
+
 def test_the_spectral_gap_counts_a_complex_pair_once():
     c, s = np.cos(0.3), np.sin(0.3)
     J = np.zeros((3, 3))
