@@ -22,7 +22,9 @@ reported values are then the excess over m.
 
 z(q) solves P(z, q) = z by Newton with the exact Jacobian of the variational route (a cached
 neighbour's orbit, moved by the implicit-function predictor dz/dq = (I - J)^-1 dP/dq, as its
-start), to :data:`NEWTON_TOL` in section units. A held sequence spanning k returns to the section
+start; where the map's event solves fail from the neighbour's segment durations, once more
+from the durations of a simulation from the predicted point, if the flow takes the held
+sequence there), to :data:`NEWTON_TOL` in section units. A held sequence spanning k returns to the section
 is a period-k orbit: P is then the k-th return map P^k, and rho the spectral radius of its
 Jacobian (per k returns). A point where Newton fails or the held
 sequence's map fails (an event missed) has no value: IPOPT gets NaN there and cuts its step back.
@@ -56,7 +58,7 @@ from .fixed_points import fixed_point
 from .floquet import floquet_multipliers, max_modulus
 from .map_value import MapError
 from .numeric_function import NumericFunction
-from .orbit import NoFixedPoint, section_returns
+from .orbit import NoFixedPoint, first_return, section_returns
 from .optimize import (
     NumericConstraint,
     Objective,
@@ -91,6 +93,10 @@ NEWTON_MAX = 12
 FD_STEP = 1e-5
 #: Orbits kept per problem (trial points, their difference neighbours).
 CACHE_SIZE = 256
+#: The simulation that restarts a failed Newton (:meth:`ReducedOrbitNLP.orbit`): its time and
+#: event budgets per return (s, count), as ``stability.first_return``'s defaults.
+FALLBACK_T_MAX_S = 10.0
+FALLBACK_EVENTS_PER_RETURN = 200
 
 
 @dataclass
@@ -159,6 +165,8 @@ class ReducedOrbitNLP:
         self._rates = [_guard_rate(system, tr.mode, tr.guard) for tr in sequence]
         self._cache: OrderedDict = OrderedDict()
         self.newton_solves = 0
+        #: Newton solves restarted from a simulation's durations (see :meth:`orbit`)
+        self.simulated_restarts = 0
         start = self.orbit(self.q0, guess=self.z0)
         self.unfired = other_guards(system, sequence, start.x_events, self.p0) if unfired_constraints else []
         self._unfired_fns = [_guard_value(system, sequence.transitions[i].mode, h) for i, h, _, _ in self.unfired]
@@ -224,17 +232,23 @@ class ReducedOrbitNLP:
         p = self.parameters(q)
         nz = self.section.nz
         self.newton_solves += 1
-        for k in range(NEWTON_MAX + 1):
-            value, X = self.pmap.with_events(z, p, T, "all")
-            r = value.z_next - z
-            residual = float(np.abs(r).max())
-            if residual <= NEWTON_TOL * max(1.0, float(np.abs(z).max())):
-                break
-            if k == NEWTON_MAX:
-                raise MapError(f"Newton on {self.sequence} at {self._named(q)}: residual {residual:.3g} after "
-                               f"{NEWTON_MAX} iterations")
-            z = z - np.linalg.solve(value.jacobian - np.eye(nz), r)
-            T = value.durations
+        try:
+            z, value, X, k, residual = self._newton(q, p, z, T)
+        except MapError as first:
+            # The map's event solves start from the segment durations given; the neighbour's can
+            # miss an event that is nearly tangential (the robot's stick/slip captures on the
+            # coulomb ground, Dec 24 2026: |g| ~ 1e-12 unconverged, where a simulation's durations
+            # converge). So once more from the durations of a simulation of the held number of
+            # returns from the predicted point, if the flow takes the held sequence there.
+            try:
+                traj = first_return(self.system, self.section, z, p, returns=self.returns, rtol=1e-10,
+                                    max_events=FALLBACK_EVENTS_PER_RETURN, t_max=FALLBACK_T_MAX_S)
+            except SimulationError:
+                raise first from None
+            if traj.sequence() != self.sequence:
+                raise first from None
+            self.simulated_restarts += 1
+            z, value, X, k, residual = self._newton(q, p, z, traj.durations())
         J = value.jacobian
         dz_dq = np.linalg.solve(np.eye(nz) - J, value.parameter_jacobian[:, self.free])
         point = OrbitPoint(q, p, z, value.durations, X, J, dz_dq, residual, k,
@@ -243,6 +257,22 @@ class ReducedOrbitNLP:
         if len(self._cache) > CACHE_SIZE:
             self._cache.popitem(last=False)
         return point
+
+    def _newton(self, q, p, z, T):
+        """Newton on P(z) = z along the held sequence from (z, durations T): (z, value, events,
+        iterations, residual); MapError where it fails."""
+        nz = self.section.nz
+        for k in range(NEWTON_MAX + 1):
+            value, X = self.pmap.with_events(z, p, T, "all")
+            r = value.z_next - z
+            residual = float(np.abs(r).max())
+            if residual <= NEWTON_TOL * max(1.0, float(np.abs(z).max())):
+                return z, value, X, k, residual
+            if k == NEWTON_MAX:
+                raise MapError(f"Newton on {self.sequence} at {self._named(q)}: residual {residual:.3g} after "
+                               f"{NEWTON_MAX} iterations")
+            z = z - np.linalg.solve(value.jacobian - np.eye(nz), r)
+            T = value.durations
 
     def _named(self, q) -> str:
         return ", ".join(f"{self.system.parameter_names[i]} = {v:.10g}" for i, v in zip(self.free, q))

@@ -185,6 +185,49 @@ def test_a_start_at_the_edge_of_its_sequence_is_refused_by_name():
                         objective=distance_objective(fp.z, p, [2]))
 
 
+def test_a_newton_whose_event_solves_fail_from_the_neighbours_durations_restarts_from_a_simulation(hopper, monkeypatch):
+    """The map's event solves start from the durations given; from a neighbour's they can fail at a
+    nearly tangential event (the robot's coulomb captures). Then the orbit is solved again from
+    the durations of a simulation from the predicted point: the same orbit as a solve that never
+    failed, the restart counted; if the held sequence fails again, its error is the caller's."""
+    from stability.map_value import MapError
+
+    model, params, fp, _, _, _ = hopper
+    p0 = model.vector(params)
+    free = [model.system.parameter_names.index("kt")]
+
+    def problem():
+        return ReducedOrbitNLP(model.system, model.section, fp.sequence, p0, fp.z, fp.durations, free,
+                               rho_max=RHO_MAX, objective=distance_objective(fp.z, p0, free),
+                               variational_options=dict(model.solve.integrator_options))
+
+    clean, flaky = problem(), problem()
+    q = np.array([4.5])
+    expected = clean.orbit(q)
+    real = flaky.pmap.with_events
+    failures = iter([True])
+
+    def with_events(z, p, T, which):
+        if next(failures, False):
+            raise MapError("event stance[liftoff]: Newton did not converge in 30 iterations (stand-in)")
+        return real(z, p, T, which)
+
+    monkeypatch.setattr(flaky.pmap, "with_events", with_events)
+    got = flaky.orbit(q)
+    assert flaky.simulated_restarts == 1 and clean.simulated_restarts == 0
+    np.testing.assert_allclose(got.z, expected.z, rtol=0, atol=1e-11)
+    assert got.spectral_radius == pytest.approx(expected.spectral_radius, abs=1e-10)
+
+    def always(z, p, T, which):
+        raise MapError("stand-in: no event")
+
+    monkeypatch.setattr(flaky.pmap, "with_events", always)
+    with pytest.raises(MapError, match="stand-in: no event"):
+        flaky.orbit(np.array([4.0]))
+    assert flaky.simulated_restarts == 2
+    assert np.all(np.isnan(flaky.values(flaky.y0 - 0.3)))
+
+
 def test_the_spectral_gap_counts_a_complex_pair_once():
     c, s = np.cos(0.3), np.sin(0.3)
     J = np.zeros((3, 3))
