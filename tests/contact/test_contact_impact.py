@@ -56,9 +56,12 @@ def test_point_mass_closed_form(rule):
     assert r.labels == (STICK,)
     np.testing.assert_allclose(r.v_plus, 0.0, atol=1e-14)
     np.testing.assert_allclose(r.P_t[0], [-0.2, -0.1], atol=1e-14)
+    # a toe that sticks (or leaves, below) has no slip direction: NaN, not its pre-impact heading
+    assert np.isnan(r.solutions[0].slip_directions).all()
     # Moving up: leaves with no impulse.
     r = touchdown_impact(M, Jn, Jt, np.array([0.1, 0.05, 0.3]), 0.5, slip_rule=rule)
     assert r.labels == (LEAVE,) and np.all(r.P_n == 0)
+    assert np.isnan(r.solutions[0].slip_directions).all()
     # Frictionless, straight down: stops with no tangential impulse (no slip angle to solve for).
     r = touchdown_impact(M, Jn, Jt, np.array([0.0, 0.0, -2.0]), 0.0, slip_rule=rule)
     assert r.kind == "unique" and r.labels == (SLIDE,)
@@ -92,6 +95,14 @@ def test_zero_tangential_velocity_rule():
     assert max(r.residuals.values()) < 1e-12
     # Inside the cone it sticks.
     assert touchdown_impact(t.M, t.J_n, t.J_t, v, 2.0 * ratio).labels == (STICK,)
+    # The law is homogeneous of degree 1 in v-: at a twentieth of the speed (impulses ~0.1 N s,
+    # below 1, where a cone test mu / P_n instead of mu P_n would differ) the labels and
+    # direction are the same and the impulses a twentieth.
+    slow = touchdown_impact(t.M, t.J_n, t.J_t, 0.05 * v, 0.5 * ratio)
+    assert slow.P_n[0] < 1.0 and slow.kind == "unique" and slow.labels == (SLIDE,)
+    np.testing.assert_allclose(slow.solutions[0].slip_directions[0], s, atol=1e-12)
+    np.testing.assert_allclose(slow.P_n, 0.05 * r.P_n, rtol=1e-12)
+    np.testing.assert_allclose(slow.v_plus, 0.05 * r.v_plus, atol=1e-13)
 
 
 @pytest.mark.parametrize("rule", ["pre", "post"])
