@@ -18,7 +18,7 @@ from .fixed_points import fixed_point, fixed_points
 from .sweep import Grid, PointResult, iter_sweep, sweep
 from .robustness import Extent, Trial, basin_extent
 from .optimize import Objective, Optimum, OrbitNLP, distance_objective, optimize_orbit, verify_optimum
-from .reduced import ReducedOrbitNLP, optimize_following_sequences, optimize_reduced
+from .reduced import ReducedOrbitNLP, StartNotEvaluable, optimize_following_sequences, optimize_reduced
 from .continuation import (Branch, BranchPoint, HomotopyFailed, HomotopyStep, PiecewiseBranch, SequenceSwitch,
                            continuation, continuation_across, homotopy)
 

@@ -24,7 +24,8 @@ z(q) solves P(z, q) = z by Newton with the exact Jacobian of the variational rou
 neighbour's orbit, moved by the implicit-function predictor dz/dq = (I - J)^-1 dP/dq, as its
 start; where the map's event solves fail from the neighbour's segment durations, once more
 from the durations of a simulation from the predicted point, if the flow takes the held
-sequence there), to :data:`NEWTON_TOL` in section units. A held sequence spanning k returns to the section
+sequence there), to :data:`NEWTON_TOL` in section units (or, where Newton stalls at the map's
+own accuracy, to :data:`NEWTON_FLOOR`; the orbit records its residual). A held sequence spanning k returns to the section
 is a period-k orbit: P is then the k-th return map P^k, and rho the spectral radius of its
 Jacobian (per k returns). A point where Newton fails or the held
 sequence's map fails (an event missed) has no value: IPOPT gets NaN there and cuts its step back.
@@ -81,14 +82,19 @@ from .poincare import poincare_map
 from .simulate import SimulationError
 from .system import HybridSystem, ModeSequence, Section
 
-__all__ = ["FD_STEP", "NEWTON_TOL", "SEQUENCE_EDGES", "OrbitPoint", "ReducedOrbitNLP", "optimize_following_sequences",
-           "optimize_reduced", "reduced_gradient_check", "spectral_gap"]
+__all__ = ["FD_STEP", "NEWTON_FLOOR", "NEWTON_TOL", "SEQUENCE_EDGES", "OrbitPoint", "ReducedOrbitNLP", "optimize_following_sequences",
+           "StartNotEvaluable", "optimize_reduced", "reduced_gradient_check", "spectral_gap"]
 
 #: Newton's stopping test on the held sequence: max |P(z) - z| below this, in section units
 #: relative to max(1, |z|).
 NEWTON_TOL = 1e-11
 #: Newton's iteration budget per orbit (a warm start converges in 1 to 3).
 NEWTON_MAX = 12
+#: The map's own accuracy floor: a Newton step that no longer halves max |P(z) - z| has met the
+#: map's event and integration tolerances, and is accepted there if below this (relative to
+#: max(1, |z|), as NEWTON_TOL). Measured on the robot's period-2 coulomb orbit (57 events per
+#: period, Dec 24 2026): Newton stalled at 1.2e-10 from the difference points 1e-5 away.
+NEWTON_FLOOR = 1e-9
 #: Central-difference step of the reduced gradients, relative to each free parameter's scale.
 FD_STEP = 1e-5
 #: Orbits kept per problem (trial points, their difference neighbours).
@@ -113,6 +119,10 @@ class OrbitPoint:
     residual: float            #: max |P(z) - z| at z
     newton_iterations: int
     spectral_radius: float
+
+
+class StartNotEvaluable(ValueError):
+    """The start's objective, gradient or a constraint has no finite value: IPOPT cannot start there."""
 
 
 def spectral_gap(J) -> float:
@@ -182,10 +192,10 @@ class ReducedOrbitNLP:
         self.objective_scale = 1.0
         f0 = self._objective(start.z, start.parameters)
         if not math.isfinite(f0):
-            raise ValueError(f"objective {objective.name!r} is {f0} at the start ({self._named(self.q0)})")
+            raise StartNotEvaluable(f"objective {objective.name!r} is {f0} at the start ({self._named(self.q0)})")
         grad0 = np.abs(self.jacobian(np.zeros(len(self.free)))[0]).max()
         if not math.isfinite(grad0):
-            raise ValueError(f"objective {objective.name!r}: its gradient at the start is not finite (the "
+            raise StartNotEvaluable(f"objective {objective.name!r}: its gradient at the start is not finite (the "
                              f"difference points {self.fd_step:g} of each scale away have no value)")
         self.objective_scale = float(grad0) if grad0 > 1e-8 else 1.0
         n_own = len(self.constraint_names) - len(self.constraints)
@@ -195,7 +205,7 @@ class ReducedOrbitNLP:
         for c in self.constraints:
             c0 = float(c.value(start.z, start.parameters))
             if not math.isfinite(c0):
-                raise ValueError(f"constraint {c.name!r} is {c0} at the start ({self._named(self.q0)})")
+                raise StartNotEvaluable(f"constraint {c.name!r} is {c0} at the start ({self._named(self.q0)})")
 
     # -- orbits ---------------------------------------------------------------------------------
     def decode(self, v) -> np.ndarray:
@@ -262,12 +272,17 @@ class ReducedOrbitNLP:
         """Newton on P(z) = z along the held sequence from (z, durations T): (z, value, events,
         iterations, residual); MapError where it fails."""
         nz = self.section.nz
+        previous = math.inf
         for k in range(NEWTON_MAX + 1):
             value, X = self.pmap.with_events(z, p, T, "all")
             r = value.z_next - z
             residual = float(np.abs(r).max())
-            if residual <= NEWTON_TOL * max(1.0, float(np.abs(z).max())):
+            size = max(1.0, float(np.abs(z).max()))
+            if residual <= NEWTON_TOL * size:
                 return z, value, X, k, residual
+            if residual <= NEWTON_FLOOR * size and residual > 0.5 * previous:
+                return z, value, X, k, residual   # stalled at the map's accuracy (NEWTON_FLOOR)
+            previous = residual
             if k == NEWTON_MAX:
                 raise MapError(f"Newton on {self.sequence} at {self._named(q)}: residual {residual:.3g} after "
                                f"{NEWTON_MAX} iterations")

@@ -16,7 +16,7 @@ from pathlib import Path
 
 from robots.model import ParameterError, coerce
 from robots.registry import MODELS, all_options, get_model, model_options
-from stability import NoFixedPoint, SimulationError
+from stability import NoFixedPoint, SimulationError, StartNotEvaluable
 
 EXIT_INTERNAL = 1
 EXIT_BAD_INPUT = 2
@@ -394,6 +394,9 @@ def cmd_optimize(args) -> int:
             speed_min=args.speed_min, speed=args.speed, edge_margin=args.edge_margin, period=args.period, log=log)
     except job.InadmissibleStart as exc:
         print(f"tripedal: optimize: the start orbit is not admissible: {exc}", file=sys.stderr)
+        return EXIT_NO_ORBIT
+    except StartNotEvaluable as exc:   # no orbit beside the start, so no gradient: IPOPT cannot begin
+        print(f"tripedal: optimize: cannot start from this orbit: {exc}", file=sys.stderr)
         return EXIT_NO_ORBIT
     if args.json:
         _print_json(result)

@@ -268,6 +268,23 @@ def test_bad_input_exits_2_with_one_line_naming_it(capsys, tmp_path, extra, need
     assert not (tmp_path / "result.json").exists()
 
 
+def test_a_start_that_cannot_be_evaluated_exits_3_in_one_line(capsys, tmp_path, monkeypatch):
+    """A start whose difference points have no orbit (the robot's period-2 orbit, Dec 24 2026)
+    is not an internal error: exit 3, one line that says IPOPT cannot start there and why."""
+    from stability import StartNotEvaluable
+    from studies.jobs import optimize as job
+
+    def refuse(*args, **kwargs):
+        raise StartNotEvaluable("objective 'heat': its gradient at the start is not finite (...)")
+
+    monkeypatch.setattr(job, "run_optimize", refuse)
+    code, out, err = run(capsys, "optimize", "hopper", "--set", "kt=5", "--set", "c=11.9", "--free", "kt",
+                         "--quiet", "--out", str(tmp_path))
+    last = err.strip().splitlines()[-1]
+    assert code == 3 and out == "" and "Traceback" not in err and "internal error" not in err
+    assert last.startswith("tripedal: optimize: cannot start from this orbit:") and "'heat'" in last
+
+
 def test_an_infeasible_problem_exits_3_naming_the_constraint_that_binds(capsys, tmp_path):
     """With kt >= 4 the smallest multiplier reachable is |lambda(4)| = 0.776 > 0.75."""
     code, _, err = run(capsys, "optimize", "hopper", "--set", "kt=5", "--set", "c=11.9", "--free", "kt",

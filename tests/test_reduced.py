@@ -5,6 +5,7 @@ Independent routes: the hopper's nearest stable gain is the root of |lambda(kt)|
 brentq on the ordinary fixed point's multiplier (tests/test_optimize.py's route); the sensor
 ball's closed forms (the kick at which the apex reaches the sensor); the full NLP's optimum on
 the same problem; the implicit function theorem's dz/dp against differences of Newton's orbits."""
+import dataclasses
 import json
 
 import numpy as np
@@ -16,6 +17,7 @@ from stability import fixed_point
 from stability.optimize import Objective, distance_objective
 from stability.reduced import (
     ReducedOrbitNLP,
+    StartNotEvaluable,
     optimize_following_sequences,
     optimize_reduced,
     reduced_gradient_check,
@@ -180,7 +182,7 @@ def test_a_start_at_the_edge_of_its_sequence_is_refused_by_name():
     p = np.array([G, E, b_c * (1 + 1e-7), H, KAPPA])
     fp = fixed_point(system, section, p, [H], t_max=5.0, check=False)
     assert "sensor" in str(fp.sequence)
-    with pytest.raises(ValueError, match="its gradient at the start is not finite"):
+    with pytest.raises(StartNotEvaluable, match="its gradient at the start is not finite"):
         ReducedOrbitNLP(system, section, fp.sequence, p, fp.z, fp.durations, [2], rho_max=0.9,
                         objective=distance_objective(fp.z, p, [2]))
 
@@ -226,6 +228,47 @@ def test_a_newton_whose_event_solves_fail_from_the_neighbours_durations_restarts
         flaky.orbit(np.array([4.0]))
     assert flaky.simulated_restarts == 2
     assert np.all(np.isnan(flaky.values(flaky.y0 - 0.3)))
+
+
+@pytest.mark.parametrize("noise, accepted", [(3e-11, True), (3e-8, False)])
+def test_a_newton_that_stalls_at_the_maps_accuracy_is_accepted_below_the_floor_only(hopper, monkeypatch, noise,
+                                                                                     accepted):
+    """A map whose values carry noise of a few 1e-11 (the robot's 57-event period-2 orbit: Newton
+    stalled at 1.2e-10) cannot reach NEWTON_TOL = 1e-11; Newton stops where a step no longer halves
+    the residual, if it is below NEWTON_FLOOR, and the orbit records that residual. Noise above the
+    floor is no orbit (MapError), as before."""
+    from stability.map_value import MapError
+    from stability.reduced import NEWTON_FLOOR, NEWTON_TOL
+
+    model, params, fp, _, _, _ = hopper
+    p0 = model.vector(params)
+    free = [model.system.parameter_names.index("kt")]
+
+    def problem():
+        return ReducedOrbitNLP(model.system, model.section, fp.sequence, p0, fp.z, fp.durations, free,
+                               rho_max=RHO_MAX, objective=distance_objective(fp.z, p0, free),
+                               variational_options=dict(model.solve.integrator_options))
+
+    clean, noisy = problem(), problem()
+    q = np.array([4.5])
+    expected = clean.orbit(q)
+    real = noisy.pmap.with_events
+    calls = []
+
+    def with_events(z, p, T, which):   # kicks of alternating sign: each Newton step meets a new one
+        value, X = real(z, p, T, which)
+        calls.append(None)
+        kick = noise * (-1.0) ** len(calls)
+        return dataclasses.replace(value, z_next=value.z_next + kick), X
+
+    monkeypatch.setattr(noisy.pmap, "with_events", with_events)
+    if not accepted:
+        with pytest.raises(MapError, match="after 12 iterations"):
+            noisy.orbit(q)
+        return
+    got = noisy.orbit(q)
+    assert NEWTON_TOL < got.residual <= NEWTON_FLOOR and got.newton_iterations < 12
+    np.testing.assert_allclose(got.z, expected.z, rtol=0, atol=100 * noise)
 
 
 def test_the_spectral_gap_counts_a_complex_pair_once():
