@@ -34,6 +34,31 @@ def rpy(quat_xyzw) -> tuple[float, float, float]:
     return float(roll), float(pitch), float(yaw)
 
 
+def sticking_phases_ending_in_slip(modes) -> set[tuple[int, str]]:
+    """The (segment index, leg) pairs of the rigid Coulomb ground's sticking phases after which the
+    toe slides: a toe labelled ``stick`` over consecutive segments ``modes[i]`` and ``slip`` or
+    ``slip0`` in the segment right after. Its slip onset is either continuous (the ``slip_LEG``
+    guard: |F_t| reaches mu F_n there by the law, utilisation 1 whatever the gait) or made by an
+    event (a stance switch's torques, another toe's capture or touchdown: the force leaves the
+    cone at the event). A phase that ends otherwise (liftoff, the trajectory's end) is not in the
+    set."""
+    from robots.minitaur.coulomb import SLIP, SLIP0, STICK, mode_labels
+
+    marked: set[tuple[int, str]] = set()
+    phase: dict[str, list[int]] = {}
+    for i, mode in enumerate(modes):
+        labels = mode_labels(mode)[0]
+        for leg in list(phase):
+            if labels.get(leg) != STICK:
+                if labels.get(leg) in (SLIP, SLIP0):
+                    marked.update((j, leg) for j in phase[leg])
+                del phase[leg]
+        for leg, lab in labels.items():
+            if lab == STICK:
+                phase.setdefault(leg, []).append(i)
+    return marked
+
+
 def diagnostics(h: MinitaurRobot, trajectory, params: Mapping[str, float]) -> dict:
     """Physical facts of one trajectory.
 
@@ -45,7 +70,10 @@ def diagnostics(h: MinitaurRobot, trajectory, params: Mapping[str, float]) -> di
     least NORMAL_FORCE_FLOOR of the weight (> 1: the orbit needs more friction than mu; the
     compliant law keeps it < 1), ``max_sticking_friction_utilisation`` the same over sticking toes
     only (coulomb: toes labelled ``stick``, a sliding toe's is 1 by the law; pinned: every stance
-    toe; compliant: every stance toe, the law has no sticking), ``sliding`` (per toe and interval, compliant only: where
+    toe; compliant: every stance toe, the law has no sticking), ``max_held_friction_utilisation``
+    the same over the sticking phases after which the toe does not slide (coulomb: one that ends in
+    a continuous slip onset reaches 1 there by the law, :func:`sticking_phases_ending_in_slip`; the
+    other grounds: equal to the sticking one), ``sliding`` (per toe and interval, compliant only: where
     |u_t| > ground.SLIDING_RATIO v_s, friction within 1 % of the cone; coulomb: where the mode
     labels the toe ``slip``; the pinned toes cannot slide), ``max_creep_speed_m_s`` (compliant:
     the largest tangential toe speed while not sliding; coulomb: of a sticking toe, ~0), ``events_per_hop`` (events / apexes) and ``max_events_per_hop``,
@@ -65,9 +93,10 @@ def diagnostics(h: MinitaurRobot, trajectory, params: Mapping[str, float]) -> di
     compliant = h.contact == "compliant"
     coulomb = h.contact == "coulomb"
     slip_speed = float(params["slip_speed"]) if compliant else None
-    mu_needed, mu_all, f_min, f_min_at, stick_needed = 0.0, 0.0, math.inf, None, 0.0
+    mu_needed, mu_all, f_min, f_min_at, stick_needed, held_needed = 0.0, 0.0, math.inf, None, 0.0, 0.0
     creep, sliding, open_slides = 0.0, [], {}
-    for seg in trajectory.segments:
+    onsets = sticking_phases_ending_in_slip([seg.mode for seg in trajectory.segments]) if coulomb else set()
+    for index, seg in enumerate(trajectory.segments):
         stance = mode_sets(seg.mode)[0]
         if not stance:
             for leg in list(open_slides):
@@ -91,6 +120,8 @@ def diagnostics(h: MinitaurRobot, trajectory, params: Mapping[str, float]) -> di
                     mu_needed = max(mu_needed, ratio)
                     if leg in sticking:
                         stick_needed = max(stick_needed, ratio)
+                        if (index, leg) not in onsets:
+                            held_needed = max(held_needed, ratio)
             if compliant or coulomb:
                 # a toe slides where the mode labels it so (coulomb) or where its tangential speed
                 # passes SLIDING_RATIO v_s (compliant); elsewhere its speed is creep
@@ -142,6 +173,7 @@ def diagnostics(h: MinitaurRobot, trajectory, params: Mapping[str, float]) -> di
         "min_normal_impulse_Ns": min(impulses) if impulses else None,
         "max_friction_utilisation": mu_needed / mu,
         "max_sticking_friction_utilisation": stick_needed / mu,
+        "max_held_friction_utilisation": held_needed / mu,
         "sliding": sliding,
         "max_creep_speed_m_s": creep if (compliant or coulomb) else None,
         "events_per_hop": len(trajectory.events) / apex_count if apex_count else float(len(trajectory.events)),

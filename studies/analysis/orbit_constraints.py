@@ -13,7 +13,11 @@ Each value is scaled to order 1 in a stated unit:
 * ``friction``: (1 - margin) - max |F_t| / (mu F_n) over the *sticking* toes' stance samples
   whose normal force is at least :data:`robots.minitaur.diagnostics.NORMAL_FORCE_FLOOR` of the
   weight (near liftoff F_n -> 0 and the ratio says nothing; coulomb: toes labelled stick, a
-  sliding one is at the cone by its law; pinned: every stance toe), >= 0.
+  sliding one is at the cone by its law; pinned: every stance toe), >= 0. A sticking phase after
+  which the toe slides is left out (``--allow-slip``; without it such a sequence is refused): the
+  held sequence has the toe slide there anyway, and a continuous onset reaches utilisation 1 by the
+  law, whatever the gait, so counting it made every gait with a stick-to-slip transition
+  infeasible by the margin (-0.1 on the period-2 orbit at mu 0.8, S = 6.5 mm, Dec 24 2026).
 * ``reach``: the 5-bar's reach, min over legs and samples of min(r - r_min, r_max - r) / 1 cm
   >= 0 (r the leg extension, [r_min, r_max] = [l2 - l1, l2 + l1]).
 * ``current``: the motor current, (I_max - max |I|) / I_max >= 0 over every motor and sample,
@@ -145,7 +149,7 @@ def _values(model: Model, params: Mapping[str, float], keep: float, returns: int
         return math.nan if f is None else f / weight
 
     def friction(z, p):
-        return keep - contact(z, p)["max_sticking_friction_utilisation"]
+        return keep - contact(z, p)["max_held_friction_utilisation"]
 
     def margin(z, p):
         at = {**dict(params), **dict(zip(model.system.parameter_names, np.asarray(p, float).tolist()))}
@@ -156,7 +160,8 @@ def _values(model: Model, params: Mapping[str, float], keep: float, returns: int
         "normal_force": ("normal_force[min F_n >= 0]", "min F_n / (m g) over the stance toes and the period", force),
         "normal_impulse": ("normal_impulse[min >= 0]", "min toe normal impulse at touchdown / (m * 1 m/s)", impulse),
         "friction": (f"friction[sticking |F_t| / (mu F_n) <= {keep:g}]",
-                     f"{keep:g} - max |F_t| / ({mu:g} F_n) over the sticking toes' loaded samples", friction),
+                     f"{keep:g} - max |F_t| / ({mu:g} F_n) over the sticking toes' loaded samples, but for "
+                     f"the sticking phases after which the toe slides", friction),
         "reach": ("reach[5-bar]", f"min over legs and samples of min(r - {r_min:.4g} m, {r_max:.4g} m - r) / 1 cm",
                   reach),
         "current": ("current[|I| <= I_max]", f"({i_max:g} A - max |I|) / {i_max:g} A over every motor and sample",

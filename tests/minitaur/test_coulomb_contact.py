@@ -187,6 +187,54 @@ def test_report_states_the_contact_admissibility(hop):
     assert contact["admissible"]
 
 
+def test_sticking_phases_after_which_the_toe_slides_are_found_by_toe():
+    """Consecutive stick segments of one toe form a phase; it is marked (for that toe only) when the
+    toe slides (slip or slip0) in the segment right after; a phase ending in liftoff, in flight or
+    at the end is not, nor another toe's phase at that onset."""
+    from robots.minitaur.diagnostics import sticking_phases_ending_in_slip
+
+    modes = ["flight", "LF:stick+RB:slip/LF+RB", "LF:stick+RB:stick/LF+RB", "LF:slip0+RB:stick/LF+RB",
+             "LF:slip+RB:stick/LF+RB", "LF:stick+RB:stick/LF+RB", "LF:stick/LF", "flight"]
+    assert sticking_phases_ending_in_slip(modes) == {(1, "LF"), (2, "LF")}
+    # RB's phase (segments 2-5) ends in its liftoff, LF's second (5-6) in flight: neither marked.
+    modes[3:5] = ["LF:stick+RB:slip0/LF+RB", "LF:stick+RB:slip/LF+RB"]   # RB slides after 2, LF sticks to 6
+    assert sticking_phases_ending_in_slip(modes) == {(2, "RB")}
+    assert sticking_phases_ending_in_slip(["LF:stick/LF", "LF:stick/LF"]) == set()
+
+
+def test_the_held_friction_utilisation_leaves_out_the_phases_that_end_in_slip_only(hop):
+    """From the CSV alone (the contact labels, not the events): the sticking toes' utilisation
+    over the loaded samples, with and without the stick runs whose next label is slip or slip0.
+    A phase ending in a continuous slip onset reaches the cone (utilisation 1); the rest is the
+    constraint `tripedal optimize` holds to 1 - margin."""
+    from robots.minitaur.diagnostics import NORMAL_FORCE_FLOOR
+
+    run, result, h, _, params = hop
+    contact = result["physics"]["contact"]
+    floor = NORMAL_FORCE_FLOOR * run.mass * float(np.linalg.norm(run.gravity))
+    mu = params["friction"]
+    every, held = 0.0, 0.0
+    for leg in run.legs:
+        phase = []
+        for r in run.rows + [None]:
+            label = None if r is None else r[f"{leg}_contact"]
+            if label == "stick":
+                phase.append(r)
+                continue
+            if phase:
+                ratios = [math.hypot(*vec(q, leg + "_force_{}_N")[:2]) / float(q[f"{leg}_force_z_N"])
+                          for q in phase if float(q[f"{leg}_force_z_N"]) >= floor]
+                top = max(ratios, default=0.0) / mu
+                every = max(every, top)
+                if label not in ("slip", "slip0"):
+                    held = max(held, top)
+            phase = []
+    assert contact["max_sticking_friction_utilisation"] == pytest.approx(every, rel=1e-9)
+    assert every == pytest.approx(1.0, abs=1e-6)          # a slip onset: at the cone
+    assert contact["max_held_friction_utilisation"] == pytest.approx(held, rel=1e-9)
+    assert held < 0.99
+
+
 def test_the_robots_default_ground_is_coulomb():
     model = get_model("minitaur")
     assert model.options["contact"] == "coulomb" and model is get_model("minitaur", contact="coulomb")
