@@ -187,6 +187,16 @@ def test_a_start_at_the_edge_of_its_sequence_is_refused_by_name():
                         objective=distance_objective(fp.z, p, [2]))
 
 
+def _kt_problem(hopper) -> ReducedOrbitNLP:
+    """A fresh reduced problem over the hopper's kt (its own orbit cache and counters)."""
+    model, params, fp, _, _, _ = hopper
+    p0 = model.vector(params)
+    free = [model.system.parameter_names.index("kt")]
+    return ReducedOrbitNLP(model.system, model.section, fp.sequence, p0, fp.z, fp.durations, free,
+                           rho_max=RHO_MAX, objective=distance_objective(fp.z, p0, free),
+                           variational_options=dict(model.solve.integrator_options))
+
+
 def test_a_newton_whose_event_solves_fail_from_the_neighbours_durations_restarts_from_a_simulation(hopper, monkeypatch):
     """The map's event solves start from the durations given; from a neighbour's they can fail at a
     nearly tangential event (the robot's coulomb captures). Then the orbit is solved again from
@@ -194,16 +204,7 @@ def test_a_newton_whose_event_solves_fail_from_the_neighbours_durations_restarts
     failed, the restart counted; if the held sequence fails again, its error is the caller's."""
     from stability.map_value import MapError
 
-    model, params, fp, _, _, _ = hopper
-    p0 = model.vector(params)
-    free = [model.system.parameter_names.index("kt")]
-
-    def problem():
-        return ReducedOrbitNLP(model.system, model.section, fp.sequence, p0, fp.z, fp.durations, free,
-                               rho_max=RHO_MAX, objective=distance_objective(fp.z, p0, free),
-                               variational_options=dict(model.solve.integrator_options))
-
-    clean, flaky = problem(), problem()
+    clean, flaky = _kt_problem(hopper), _kt_problem(hopper)
     q = np.array([4.5])
     expected = clean.orbit(q)
     real = flaky.pmap.with_events
@@ -240,16 +241,7 @@ def test_a_newton_that_stalls_at_the_maps_accuracy_is_accepted_below_the_floor_o
     from stability.map_value import MapError
     from stability.reduced import NEWTON_FLOOR, NEWTON_TOL
 
-    model, params, fp, _, _, _ = hopper
-    p0 = model.vector(params)
-    free = [model.system.parameter_names.index("kt")]
-
-    def problem():
-        return ReducedOrbitNLP(model.system, model.section, fp.sequence, p0, fp.z, fp.durations, free,
-                               rho_max=RHO_MAX, objective=distance_objective(fp.z, p0, free),
-                               variational_options=dict(model.solve.integrator_options))
-
-    clean, noisy = problem(), problem()
+    clean, noisy = _kt_problem(hopper), _kt_problem(hopper)
     q = np.array([4.5])
     expected = clean.orbit(q)
     real = noisy.pmap.with_events
