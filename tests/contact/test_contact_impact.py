@@ -105,6 +105,27 @@ def test_zero_tangential_velocity_rule():
     np.testing.assert_allclose(slow.v_plus, 0.05 * r.v_plus, atol=1e-13)
 
 
+def test_a_mostly_tangential_sticking_impulse_slides_below_its_ratio():
+    """A toe far out on a long lever (0.5 m out, 0.1 m down): stopping it at touchdown takes a
+    tangential impulse 1.875 x the normal one. At mu = 0.75 x that ratio (> 1) it slides along the
+    sticking impulse with |P_t| = mu P_n; the cone test compares |P_t| with mu P_n, whatever the
+    size of a tangential component (a test against mu P_t,x would call it inside)."""
+    model, f = box_on_toe((-0.5, 0.0, -0.1))
+    q = pin.neutral(model)
+    v = np.array([0.0, 0.0, -1.0, 0.0, 0.0, 0.0])
+    t = contact_terms(model, model.createData(), q, v, [f])
+    stuck = touchdown_impact(t.M, t.J_n, t.J_t, v, np.inf)
+    ratio = np.linalg.norm(stuck.P_t[0]) / stuck.P_n[0]
+    assert ratio == pytest.approx(1.875, rel=1e-9) and stuck.P_t[0][0] > 0
+    mu = 0.75 * ratio
+    r = touchdown_impact(t.M, t.J_n, t.J_t, v, mu)
+    assert r.kind == "unique" and r.labels == (SLIDE,)
+    np.testing.assert_allclose(r.solutions[0].slip_directions[0], -stuck.P_t[0] / np.linalg.norm(stuck.P_t[0]),
+                               atol=1e-12)
+    assert np.linalg.norm(r.P_t[0]) == pytest.approx(mu * r.P_n[0], rel=1e-12)
+    assert max(r.residuals.values()) < 1e-12
+
+
 @pytest.mark.parametrize("rule", ["pre", "post"])
 @pytest.mark.parametrize("mu", [0.0, 0.3, 0.8, 1.5, np.inf])
 def test_energy_and_residuals_on_the_robot(touchdowns, mu, rule):
