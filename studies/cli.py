@@ -9,7 +9,6 @@ go to stderr.
 from __future__ import annotations
 
 import argparse
-import math
 import sys
 import traceback
 from pathlib import Path
@@ -457,12 +456,14 @@ def cmd_info(args) -> int:
                          f"(for a template, try `tripedal parameters {args.model}`)")
     model = _model(args)      # checks the gait and the leg (exit 2)
     if args.which_leg is not None:
-        from robots.minitaur.hybrid import COM_OFFSET_MAX_M
+        from robots.minitaur.hybrid import check_com_offset
         from studies.jobs.info import format_which_leg, which_leg_table
 
-        bad = [x for x in args.which_leg if not (math.isfinite(x) and abs(x) <= COM_OFFSET_MAX_M)]
-        if bad:
-            raise UsageError(f"--which-leg {bad[0]!r}: a CoM offset in m within +-{COM_OFFSET_MAX_M}")
+        for x in args.which_leg:
+            try:
+                check_com_offset(x)
+            except ValueError as exc:
+                raise UsageError(f"--which-leg {x!r}: {exc}") from None
         rows = which_leg_table(model.options["gait"], args.which_leg)
         if args.json:
             _print_json({"gait": model.options["gait"], "rows": rows})

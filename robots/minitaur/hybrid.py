@@ -105,7 +105,8 @@ def _missing_leg(text: str):
 COM_OFFSET_MAX_M = 0.05
 
 
-def _com_offset(text) -> float:
+def check_com_offset(text) -> float:
+    """``text`` as a CoM offset in m within +-COM_OFFSET_MAX_M; ValueError naming it."""
     try:
         value = float(text)
     except (TypeError, ValueError):
@@ -121,7 +122,7 @@ def with_com_offset(params: MinitaurParameters, com_offset_m: float) -> Minitaur
     com_offset_m x total mass / box mass (the legs, plates and motors stay; the CoM of the
     intact robot at any pose moves by exactly com_offset_m; the missing leg's welded links are
     the robot's own and move nothing)."""
-    com_offset_m = _com_offset(com_offset_m)
+    com_offset_m = check_com_offset(com_offset_m)
     shift = com_offset_m * params.total_mass_kg / params.trunk_box_mass_kg
     return replace(params, trunk_mass_offset_x_m=params.trunk_mass_offset_x_m + shift)
 
@@ -135,7 +136,7 @@ OPTIONS = (
     ModelOption("missing_leg", "LF, LB, RF, RB or none (default: the gait's)", DEFAULT, parse=_missing_leg),
     ModelOption("com_offset", f"m: the robot's centre of mass moved forward (negative: rearward) by moving the "
                 f"trunk's mass, within +-{COM_OFFSET_MAX_M} m (default 0: the symmetric estimate)", 0.0,
-                parse=_com_offset),
+                parse=check_com_offset),
     ModelOption("contact", f"the ground: coulomb (rigid one-sided toes, Coulomb friction mu = friction, frictional "
                 f"impacts; the stick/slip/leave set solved at every event; default), compliant (one-sided "
                 f"Hunt-Crossley normal force, regularised Coulomb friction) or pinned (bilateral no-slip toes, "
@@ -232,7 +233,7 @@ def model(gait: str = DEFAULT_GAIT, calibration=DEFAULT, missing_leg=DEFAULT, co
         calibration = loaded.calibration or DEFAULT_CALIBRATION
     if contact is DEFAULT:
         contact = loaded.contact or DEFAULT_CONTACT
-    com_offset = _com_offset(com_offset)
+    com_offset = check_com_offset(com_offset)
     options = {"gait": gait, "calibration": calibration, "missing_leg": missing_leg, "contact": contact}
     if com_offset:   # recorded only when set: studies stored before the option resume unchanged
         options["com_offset"] = com_offset

@@ -91,7 +91,6 @@ def format_info(info: dict) -> str:
     return "\n".join(lines)
 
 
-
 #: the four missing-leg choices the which-leg table compares (the gait's tables mirrored by the
 #: gait files' symmetry rule, robots.minitaur.gaits.map_to_missing_leg)
 WHICH_LEGS = ("LF", "LB", "RF", "RB")
